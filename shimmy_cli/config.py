@@ -1,0 +1,148 @@
+"""Configuration files (TOML): model parameters and study settings, validated and hashed.
+
+A config has a `[model]` table with exactly the keys of `ModelParameters` (SI units) and
+optional study tables such as `[chart]`; command-line options override study settings.
+Every problem raises `ShimmyInputError` with a one-line message naming the key and value.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+from .errors import ShimmyInputError
+from .model.parameters import ModelParameters
+
+MODEL_KEYS = tuple(f.name for f in fields(ModelParameters))
+_POSITIVE = ("mass", "J_C", "k", "Fz", "mu", "a")
+_NON_NEGATIVE = ("lC_over_l", "b_t")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A loaded configuration: its name (file stem), model parameters and raw study tables."""
+
+    name: str
+    path: Path
+    model: ModelParameters
+    study: dict
+
+    @property
+    def hash(self) -> str:
+        """Short SHA-256 of the model parameters (canonical JSON)."""
+        return stable_hash(self.model.as_dict())
+
+
+def stable_hash(obj) -> str:
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _number(table: str, key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ShimmyInputError(f"[{table}] {key} = {value!r} is not a finite number")
+    return float(value)
+
+
+def parse_model(table: dict, source: str = "config") -> ModelParameters:
+    """Validate a `[model]` table and build the parameters."""
+    missing = [k for k in MODEL_KEYS if k not in table]
+    if missing:
+        raise ShimmyInputError(f"{source}: missing key [model] {missing[0]}")
+    unknown = sorted(set(table) - set(MODEL_KEYS))
+    if unknown:
+        raise ShimmyInputError(f"{source}: unknown key [model] {unknown[0]} (allowed: {', '.join(MODEL_KEYS)})")
+    values = {k: _number("model", k, table[k]) for k in MODEL_KEYS}
+    for k in _POSITIVE:
+        if values[k] <= 0:
+            raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} must be positive")
+    for k in _NON_NEGATIVE:
+        if values[k] < 0:
+            raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} must not be negative")
+    return ModelParameters(**values)
+
+
+def load_config(path) -> Config:
+    """Read and validate a TOML config file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ShimmyInputError(f"config file {str(path)!r} does not exist")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ShimmyInputError(f"config {path}: not valid TOML ({exc})") from None
+    if not isinstance(data.get("model"), dict):
+        raise ShimmyInputError(f"{path}: missing table [model]")
+    model = parse_model(data["model"], str(path))
+    study = {k: v for k, v in data.items() if k != "model"}
+    return Config(name=path.stem, path=path, model=model, study=study)
+
+
+@dataclass(frozen=True)
+class ChartSettings:
+    """Grid and resolution of the linear stability chart.
+
+    Towing speeds V in [v_min, v_max] m/s (n_v points), caster lengths l in [l_min, l_max] m
+    (n_l points). The semi-discretisation step h is the smaller of delay / min_steps_per_delay
+    and one steps_per_period-th of the period of the undelayed oscillation. Boundary points
+    are solved at refine_factor times that resolution.
+    """
+
+    v_min: float = 0.1
+    v_max: float = 3.0
+    n_v: int = 200
+    l_min: float = 0.0
+    l_max: float = 0.3
+    n_l: int = 150
+    steps_per_period: int = 24
+    min_steps_per_delay: int = 20
+    refine_factor: int = 4
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _validate_grid(table: str, s, name: str, lo: str, hi: str, n: str):
+    vlo, vhi, count = getattr(s, lo), getattr(s, hi), getattr(s, n)
+    if vhi <= vlo:
+        raise ShimmyInputError(f"[{table}] {hi} = {vhi!r} must be greater than {lo} = {vlo!r}")
+    if count < 2:
+        raise ShimmyInputError(f"[{table}] {n} = {count!r}: the {name} grid needs at least 2 points")
+
+
+def _settings(cls, table_name: str, config: Config | None, overrides: dict):
+    """Build a settings dataclass from defaults, the config's table, then non-None overrides."""
+    table = dict(config.study.get(table_name, {})) if config else {}
+    allowed = {f.name: f.type for f in fields(cls)}
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise ShimmyInputError(f"[{table_name}] unknown key {unknown[0]} (allowed: {', '.join(allowed)})")
+    table.update({k: v for k, v in overrides.items() if v is not None})
+    values = {}
+    for key, value in table.items():
+        number = _number(table_name, key, value)
+        if allowed[key] == "int":
+            if number != int(number):
+                raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be an integer")
+            number = int(number)
+        values[key] = number
+    return replace(cls(), **values)
+
+
+def chart_settings(config: Config | None = None, **overrides) -> ChartSettings:
+    """Chart settings: defaults < config `[chart]` < overrides; validated."""
+    s = _settings(ChartSettings, "chart", config, overrides)
+    if s.v_min <= 0:
+        raise ShimmyInputError(f"[chart] v_min = {s.v_min!r}: towing speed V must be positive")
+    _validate_grid("chart", s, "speed", "v_min", "v_max", "n_v")
+    _validate_grid("chart", s, "caster-length", "l_min", "l_max", "n_l")
+    if s.l_min < 0:
+        raise ShimmyInputError(f"[chart] l_min = {s.l_min!r}: caster length must not be negative")
+    for key in ("steps_per_period", "min_steps_per_delay", "refine_factor"):
+        if getattr(s, key) < (1 if key == "refine_factor" else 2):
+            raise ShimmyInputError(f"[chart] {key} = {getattr(s, key)!r} must be at least 2")
+    return s

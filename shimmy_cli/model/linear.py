@@ -1,0 +1,231 @@
+"""Linearised caster dynamics: the distributed-delay DDE and its exact characteristic function.
+
+Around rectilinear rolling (ψ ≡ 0) sliding drops out and the contact deformation is
+q(x, t) = (l - x) ψ(t) + (a - l) ψ(t - (a - x)/V), so (see shared PHYSICS.md)
+
+    J_A ψ'' + b_t ψ' = -k I2 ψ(t) + ∫_0^{2a/V} w(θ) ψ(t - θ) dθ,
+    I2 = 2 a l² + 2 a³ / 3,   w(θ) = k (a - l) V (a - l - V θ).
+
+Its characteristic function, with z = λ L / V and L = 2a, is
+
+    D(λ) = J_A λ² + b_t λ + k I2 - k (a - l) [(a - l) L g1(z) - L² g2(z)],
+    g1(z) = (1 - e^{-z}) / z,   g2(z) = (1 - e^{-z} (1 + z)) / z².
+
+Units: V [m/s], l [m], λ [1/s], ω [rad/s].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..numerics.roots import newton_complex
+from ..numerics.semidiscretisation import characteristic_value, one_step_map
+from .parameters import ModelParameters
+
+_SERIES_BELOW = 1e-4  # |z| below which g1, g2 and their derivatives use Taylor series
+
+
+def _g(z):
+    """g1, g2 and their derivatives g1', g2' for complex z (array-friendly)."""
+    z = np.asarray(z, dtype=complex)
+    small = np.abs(z) < _SERIES_BELOW
+    zs = np.where(small, 1.0, z)  # avoid 0/0 on the series branch
+    e = np.exp(-zs)
+    num2 = 1.0 - e * (1.0 + zs)
+    g1 = np.where(small, 1 - z / 2 + z**2 / 6 - z**3 / 24, (1.0 - e) / zs)
+    g2 = np.where(small, 0.5 - z / 3 + z**2 / 8 - z**3 / 30, num2 / zs**2)
+    dg1 = np.where(small, -0.5 + z / 3 - z**2 / 8, (zs * e - (1.0 - e)) / zs**2)
+    dg2 = np.where(small, -1 / 3 + z / 4 - z**2 / 10, (zs**2 * e - 2.0 * num2) / zs**3)
+    return g1, g2, dg1, dg2
+
+
+def second_moment(p: ModelParameters, caster_length):
+    """I2 = ∫_{-a}^{a} (x - l)² dx [m^3]."""
+    return 2.0 * p.a * caster_length**2 + 2.0 * p.a**3 / 3.0
+
+
+@dataclass(frozen=True)
+class LinearDDE:
+    """ψ'' = -damping ψ' - stiffness ψ + ∫_0^delay (w0 + w1 θ) ψ(t - θ) dθ (per unit J_A)."""
+
+    damping: float  # b_t / J_A [1/s]
+    stiffness: float  # k I2 / J_A [1/s²]
+    delay: float  # 2a / V [s]
+    w0: float  # kernel at θ = 0 [1/s³]
+    w1: float  # kernel slope [1/s⁴]
+
+    def kernel(self, theta):
+        return self.w0 + self.w1 * np.asarray(theta)
+
+
+def linear_dde(p: ModelParameters, towing_speed: float, caster_length: float) -> LinearDDE:
+    """Coefficients of the linearised equation of motion at (V, l), divided by J_A."""
+    V, l = towing_speed, caster_length
+    J = p.inertia(l)
+    gain = p.k * (p.a - l) * V / J
+    return LinearDDE(
+        damping=p.b_t / J,
+        stiffness=p.k * second_moment(p, l) / J,
+        delay=2.0 * p.a / V,
+        w0=gain * (p.a - l),
+        w1=-gain * V,
+    )
+
+
+def characteristic_function(p: ModelParameters, lam, towing_speed, caster_length):
+    """D(λ) [N m]: the rectilinear motion has a mode e^{λt} where D(λ) = 0."""
+    V, l, L = towing_speed, caster_length, 2.0 * p.a
+    lam = np.asarray(lam, dtype=complex)
+    g1, g2, _, _ = _g(lam * L / V)
+    delayed = (p.a - l) * L * g1 - L**2 * g2
+    return p.inertia(l) * lam**2 + p.b_t * lam + p.k * second_moment(p, l) - p.k * (p.a - l) * delayed
+
+
+def characteristic_derivatives(p: ModelParameters, lam, towing_speed, caster_length):
+    """(∂D/∂λ [N m s], ∂D/∂V [N s]) at fixed l."""
+    V, l, L = towing_speed, caster_length, 2.0 * p.a
+    lam = np.asarray(lam, dtype=complex)
+    z = lam * L / V
+    _, _, dg1, dg2 = _g(z)
+    d_delayed_dz = (p.a - l) * L * dg1 - L**2 * dg2
+    dD_dz = -p.k * (p.a - l) * d_delayed_dz
+    dD_dlam = 2.0 * p.inertia(l) * lam + p.b_t + dD_dz * L / V
+    dD_dV = dD_dz * (-z / V)
+    return dD_dlam, dD_dV
+
+
+def speed_sensitivity(p: ModelParameters, lam, towing_speed, caster_length):
+    """dλ/dV [1/m] of a root λ of D, by implicit differentiation."""
+    dD_dlam, dD_dV = characteristic_derivatives(p, lam, towing_speed, caster_length)
+    return -dD_dV / dD_dlam
+
+
+def polish_root(p: ModelParameters, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50):
+    """Newton's method for D(λ) = 0 from lam0; returns the root or None if it fails."""
+    lam = complex(lam0)
+    for _ in range(max_iter):
+        d = complex(characteristic_function(p, lam, towing_speed, caster_length))
+        dd, _ = characteristic_derivatives(p, lam, towing_speed, caster_length)
+        step = d / complex(dd)
+        lam -= step
+        if abs(step) <= tol * max(1.0, abs(lam)):
+            return lam
+    return None
+
+
+def characteristic_roots(p, towing_speed, caster_length, re_range=(-30.0, 10.0), im_max=200.0, n_starts=(9, 41)):
+    """Roots of D with Im λ ≥ 0 found by Newton from a grid of starts in the given box.
+
+    Independent of any discretisation: meant as an oracle. Sorted by decreasing Re λ.
+    """
+    roots: list[complex] = []
+    for re in np.linspace(*re_range, n_starts[0]):
+        for im in np.linspace(0.0, im_max, n_starts[1]):
+            lam = polish_root(p, complex(re, im), towing_speed, caster_length)
+            if lam is None or lam.imag < -1e-9 or not (re_range[0] - 5 <= lam.real <= re_range[1] + 5):
+                continue
+            lam = complex(lam.real, abs(lam.imag))
+            if all(abs(lam - r) > 1e-6 * max(1.0, abs(lam)) for r in roots):
+                roots.append(lam)
+    return sorted(roots, key=lambda r: -r.real)
+
+
+def polish_boundary(p: ModelParameters, towing_speed, omega, caster_length):
+    """Newton on D(iω; V) = 0 in the unknowns (V, ω) at fixed l. Returns (V, ω) or None."""
+
+    def residual(x):
+        return characteristic_function(p, 1j * x[1], x[0], caster_length)
+
+    def jacobian(x):
+        dd_dlam, dd_dV = characteristic_derivatives(p, 1j * x[1], x[0], caster_length)
+        return dd_dV, 1j * dd_dlam
+
+    return newton_complex(residual, (towing_speed, omega), jacobian)
+
+
+def _phase_residual(p: ModelParameters, phi, caster_length):
+    """On the imaginary axis λ = iω, D depends on ω and on the phase φ = ω 2a/V only.
+
+    Returns (ω(φ), residual(φ)): for b_t > 0 the imaginary part of D fixes ω(φ) and the
+    residual is the real part; for b_t = 0 the residual is Im of the delayed bracket.
+    """
+    l, L = caster_length, 2.0 * p.a
+    g1, g2, _, _ = _g(1j * np.asarray(phi))
+    bracket = p.k * (p.a - l) * ((p.a - l) * L * g1 - L**2 * g2)
+    J = p.inertia(l)
+    stiffness = p.k * second_moment(p, l)
+    if p.b_t > 0:
+        omega = bracket.imag / p.b_t
+        return omega, -J * omega**2 + stiffness - bracket.real
+    omega2 = (stiffness - bracket.real) / J
+    return np.sqrt(np.maximum(omega2, 0.0)) * np.sign(omega2), bracket.imag
+
+
+def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2e-3):
+    """All (V, ω) with D(iω; V) = 0, v_min ≤ V ≤ v_max, ω > 0, at one caster length.
+
+    Scans the phase φ = 2aω/V, brackets sign changes of the residual and refines them with
+    Brent's method. Sorted by V. Does not use any discretisation: an oracle for the chart.
+    """
+    l, L = caster_length, 2.0 * p.a
+    J = p.inertia(l)
+    bound = p.k * (second_moment(p, l) + abs(p.a - l) * (abs(p.a - l) * L + L**2 / 2))
+    omega_bound = np.sqrt(bound / J) + (p.b_t / J if p.b_t > 0 else 0.0) + 1.0
+    phi_max = omega_bound * L / v_min
+    if abs(p.a - l) < 1e-15:
+        return []
+    phi = np.arange(phi_step, phi_max + phi_step, phi_step)
+    _, res = _phase_residual(p, phi, l)
+    out = []
+    for i in np.flatnonzero(np.sign(res[:-1]) * np.sign(res[1:]) < 0):
+        root = brentq(lambda f: _phase_residual(p, f, l)[1], phi[i], phi[i + 1], xtol=1e-14, rtol=1e-14)
+        omega = float(_phase_residual(p, root, l)[0])
+        if omega <= 0:
+            continue
+        V = omega * L / root
+        if v_min <= V <= v_max:
+            out.append((V, omega))
+    return sorted(out)
+
+
+def reference_frequency(p: ModelParameters, caster_length):
+    """√(k I2 / J_A) [rad/s]: the undelayed natural frequency, used to size time steps."""
+    return np.sqrt(p.k * second_moment(p, caster_length) / p.inertia(caster_length))
+
+
+def semi_discretisation_steps(p: ModelParameters, towing_speed, caster_length, steps_per_period, min_steps_per_delay):
+    """Steps r per delay 2a/V: at least min_steps_per_delay, and steps_per_period per
+    reference period 2π/ω_ref (a long delay at low speed needs many steps)."""
+    delay = 2.0 * p.a / np.asarray(towing_speed, dtype=float)
+    per_period = np.ceil(delay * reference_frequency(p, caster_length) * steps_per_period / (2 * np.pi))
+    return np.maximum(min_steps_per_delay, per_period).astype(int)
+
+
+def _state_space(p: ModelParameters, towing_speed, caster_length):
+    """(A, b, c, kernel, delay) of y = (ψ, Ω): y' = A y + b ∫ w(θ) c·y(t - θ) dθ."""
+    m = linear_dde(p, towing_speed, caster_length)
+    A = np.array([[0.0, 1.0], [-m.stiffness, -m.damping]])
+    return A, (0.0, 1.0), (1.0, 0.0), m.kernel, m.delay
+
+
+def semi_discretised_map(p: ModelParameters, towing_speed, caster_length, steps: int):
+    """(Φ, h): one-step map of the semi-discretised linear DDE on (ψ, Ω, ψ-history), step h [s]."""
+    system = _state_space(p, towing_speed, caster_length)
+    return one_step_map(*system, steps), system[-1] / steps
+
+
+def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_length, steps: int):
+    """(V, ω) where the semi-discretised map (r = steps per delay) has an eigenvalue e^{iωh}.
+
+    Newton from (towing_speed, omega) on the map's O(r) characteristic value; None if it fails.
+    """
+
+    def residual(x):
+        V, w = x
+        h = 2.0 * p.a / V / steps
+        return characteristic_value(*_state_space(p, V, caster_length), steps, np.exp(1j * w * h))
+
+    return newton_complex(residual, (towing_speed, omega))
