@@ -21,9 +21,13 @@ def chart_figure(chart, boundaries, params, title=""):
     grid = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy()
     fig, ax = plt.subplots(figsize=(7, 4.8))
     ax.pcolormesh(V, ls, (~grid).astype(float), cmap=ListedColormap([STABLE_COLOUR, UNSTABLE_COLOUR]), shading="nearest", vmin=0, vmax=1)
-    for crossing, marker, colour in ((1, "^", "#b2182b"), (-1, "v", "#2166ac")):
-        part = boundaries[boundaries["crossing"] == crossing]
-        ax.plot(part["V"], part["l"], marker, color=colour, ms=2.5, ls="none")
+    colours = {1: "#b2182b", -1: "#2166ac"}
+    for _, curve in boundaries.groupby("curve_id"):
+        colour = colours[1 if curve["crossing"].mean() >= 0 else -1]
+        if len(curve) > 1:
+            ax.plot(curve["V"], curve["l"], color=colour, lw=1.2)
+        else:
+            ax.plot(curve["V"], curve["l"], "o", color=colour, ms=2.5)
     ax.axhline(params.a, color="k", ls="--", lw=0.8)
     ax.set_xlabel("towing speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
@@ -33,8 +37,8 @@ def chart_figure(chart, boundaries, params, title=""):
     handles = [
         Patch(facecolor=STABLE_COLOUR, edgecolor="0.5", label="stable"),
         Patch(facecolor=UNSTABLE_COLOUR, edgecolor="0.5", label="unstable"),
-        Line2D([], [], marker="^", color="#b2182b", ls="none", label="loses stability as V grows"),
-        Line2D([], [], marker="v", color="#2166ac", ls="none", label="regains stability as V grows"),
+        Line2D([], [], color="#b2182b", label="boundary: loses stability as V grows"),
+        Line2D([], [], color="#2166ac", label="boundary: regains stability as V grows"),
         Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = a = {params.a:g} m"),
     ]
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)

@@ -54,7 +54,7 @@ def _column(task):
     return spectral_data(p, V, ls, steps), steps
 
 
-def _golden_flip(f, lo, hi, sign, max_iter=30):
+def _golden_flip(f, lo, hi, sign, max_iter=20):
     """Search (lo, hi) for x where sign * f(x) < 0, by golden-section on -sign * f."""
     a, b = lo, hi
     c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
@@ -77,8 +77,8 @@ def _golden_flip(f, lo, hi, sign, max_iter=30):
 
 def _brackets(V, g, f):
     """Intervals of V with one sign change of the growth rate: grid sign changes, plus a
-    pair around each grid extremum whose parabola through its neighbours crosses zero
-    (a lobe narrower than the grid spacing), confirmed by a golden-section search."""
+    pair around each grid extremum nearer to zero than the growth rate varies over one grid
+    step, where a golden-section search finds the other sign (a lobe between grid points)."""
     s = np.where(np.abs(g) < NEUTRAL_TOL, 0.0, np.sign(g))
     out = [(V[i], V[i + 1]) for i in range(len(V) - 1) if s[i] * s[i + 1] < 0]
     for i in range(1, len(V) - 1):
@@ -86,12 +86,8 @@ def _brackets(V, g, f):
             continue
         if not (s[i] * g[i] <= s[i] * g[i - 1] and s[i] * g[i] <= s[i] * g[i + 1]):
             continue  # not the grid point closest to zero among its neighbours
-        curvature = g[i + 1] - 2 * g[i] + g[i - 1]
-        if curvature == 0:
-            continue
-        vertex = g[i] - (g[i + 1] - g[i - 1]) ** 2 / (8 * curvature)
-        if np.sign(vertex) == s[i]:
-            continue
+        if abs(g[i]) > max(abs(g[i + 1] - g[i]), abs(g[i - 1] - g[i])):
+            continue  # zero is further away than the growth rate varies over one grid step
         x = _golden_flip(f, V[i - 1], V[i + 1], s[i])
         if x is not None:
             out += [(V[i - 1], x), (x, V[i + 1])]
@@ -124,10 +120,12 @@ def _refine_row(task):
         unstable_side = lam_hi if crossing > 0 else lam_lo
         r_ref = r * settings.refine_factor
         found = linear.semi_discretised_boundary(p, lo + frac * (hi - lo), unstable_side.imag, l, r_ref)
-        span = hi - lo
-        if found is None or not (lo - span <= found[0] <= hi + span):
-            v_sd = brentq(lambda v: growth_rate(p, v, l, r).real, lo, hi, xtol=1e-10, rtol=1e-10)
-            found, r_ref = (v_sd, growth_rate(p, v_sd, l, r).imag), r
+        if found is None or not (lo <= found[0] <= hi):  # failed, or went to another crossing
+            v_grid = brentq(lambda v: growth_rate(p, v, l, r).real, lo, hi, xtol=1e-10, rtol=1e-10)
+            omega_grid = growth_rate(p, v_grid, l, r).imag
+            found = linear.semi_discretised_boundary(p, v_grid, omega_grid, l, r_ref)
+            if found is None or abs(found[0] / v_grid - 1) > 0.05:
+                found, r_ref = (v_grid, omega_grid), r
         v_sd, omega_sd = found
         exact = linear.polish_boundary(p, v_sd, omega_sd, l)
         v_ex, w_ex = exact if exact else (np.nan, np.nan)

@@ -1,0 +1,90 @@
+"""The chart stage against the exact characteristic function D(iω) = 0."""
+
+import numpy as np
+import pytest
+from oracles import count_roots_right_of
+
+from shimmy_cli.config import chart_settings
+from shimmy_cli.model import linear
+from shimmy_cli.stages import chart as chart_stage
+
+SECTIONS = {"undamped": (0.02, 0.16, 0.30), "damped": (0.02, 0.16, 0.30)}
+
+
+def chart_boundaries_exact(p, l, v_min, v_max):
+    """Exact crossings of the imaginary axis at which no other root is unstable:
+    the points where the rectilinear motion changes stability (argument principle)."""
+    out = []
+    for V, _ in linear.exact_boundaries(p, l, v_min, v_max):
+        if count_roots_right_of(p, V, l, re_min=0.05) == 0:
+            out.append(V)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("cfg", ["undamped", "damped"])
+def test_boundaries_match_exact_roots_none_missed(cfg, request):
+    config = request.getfixturevalue(cfg)
+    p = config.model
+    ls = SECTIONS[cfg]
+    settings = chart_settings(config, v_min=0.2, v_max=3.0, n_v=150, l_min=ls[0], l_max=ls[-1], n_l=len(ls))
+    chart, b = chart_stage.compute_chart(p, settings, jobs=1, progress=False)
+    assert len(chart) == 150 * len(ls)
+    total = 0
+    for l in ls:
+        exact = chart_boundaries_exact(p, l, settings.v_min, settings.v_max)
+        found = np.sort(b.loc[np.isclose(b["l"], l), "V"].to_numpy())
+        assert len(found) == len(exact), (l, found, exact)  # none missed, none spurious
+        np.testing.assert_allclose(found, exact, rtol=5e-3)
+        total += len(exact)
+    assert total >= (12 if cfg == "undamped" else 6)
+    # the stage's own polish on D agrees with the independent oracle too
+    assert np.nanmax(np.abs(b["rel_error"])) < 5e-3
+
+
+def test_crossing_direction_matches_exact_sensitivity(damped):
+    p = damped.model
+    settings = chart_settings(damped, v_min=0.2, v_max=3.0, n_v=80, l_min=0.16, l_max=0.3, n_l=2)
+    _, b = chart_stage.compute_chart(p, settings, jobs=1, progress=False)
+    assert len(b) >= 4
+    for row in b.itertuples():
+        dlam_dV = linear.speed_sensitivity(p, 1j * row.omega_exact, row.V_exact, row.l)
+        assert np.sign(dlam_dV.real) == row.crossing
+
+
+def test_narrow_lobe_between_grid_points_is_found(damped):
+    """Near the tip of the damped unstable domain a whole lobe (0.584-0.624 m/s) falls between
+    grid speeds 0.52, 0.66, 0.80: every grid point is stable, the lobe is still found."""
+    p, l = damped.model, 0.108
+    exact = chart_boundaries_exact(p, l, 0.5, 0.8)
+    assert len(exact) == 2 and exact[1] - exact[0] < 0.05
+    settings = chart_settings(damped, v_min=0.52, v_max=0.80, n_v=3, l_min=l, l_max=l + 0.0001, n_l=2)
+    chart, b = chart_stage.compute_chart(p, settings, jobs=1, progress=False)
+    assert chart["stable"].all()
+    found = np.sort(b.loc[np.isclose(b["l"], l), "V"].to_numpy())
+    np.testing.assert_allclose(found, exact, rtol=5e-3)
+
+
+def test_undamped_chessboard_above_a_and_strip_below(undamped):
+    p = undamped.model
+    settings = chart_settings(undamped, v_min=0.2, v_max=3.0, n_v=120, l_min=0.0, l_max=0.3, n_l=13)
+    chart, b = chart_stage.compute_chart(p, settings, jobs=2, progress=False)
+    above = chart[chart["l"] > p.a + 0.02]
+    for _, section in above.groupby("l"):
+        flips = np.count_nonzero(np.diff(section.sort_values("V")["stable"].astype(int)))
+        assert flips >= 4  # alternating stable / unstable domains along V
+    below = chart[(chart["l"] < p.a - 0.01) & (chart["V"] > 0.6)]
+    assert not below["stable"].any()  # the unstable strip below l = a
+    # crossings alternate in direction along each section
+    for _, section in b[b["l"] > p.a].groupby("l"):
+        c = section.sort_values("V")["crossing"].to_numpy()
+        assert np.all(c[1:] == -c[:-1])
+
+
+def test_damped_unstable_domains_are_bounded(damped):
+    p = damped.model
+    settings = chart_settings(damped, v_min=0.1, v_max=3.0, n_v=80, l_min=0.0, l_max=0.3, n_l=16)
+    chart, _ = chart_stage.compute_chart(p, settings, jobs=2, progress=False)
+    unstable = chart[~chart["stable"]]
+    assert len(unstable) > 0
+    assert unstable["V"].max() < 2.5  # stable again at high speed: bounded in V
+    assert chart.loc[np.isclose(chart["l"], 0.1), "stable"].all()  # stable section between them
