@@ -12,7 +12,11 @@ import typer
 from .config import chart_settings, load_config
 from .errors import ShimmyInputError
 
-app = typer.Typer(help="Nonlinear dynamics of wheel shimmy: stability charts, limit cycles, measurements.", no_args_is_help=True, add_completion=False)
+app = typer.Typer(
+    help="Nonlinear dynamics of wheel shimmy: stability charts, limit cycles, measurements.",
+    no_args_is_help=True,
+    add_completion=False,
+)
 
 ConfigOpt = typer.Option(..., "--config", help="Model config (TOML), e.g. configs/paper-damped.toml.")
 OutOpt = typer.Option(None, "--out", help="Output folder [default: data/results/<config name>/].")
@@ -66,8 +70,15 @@ def chart(
 
     cfg = load_config(config)
     settings = chart_settings(
-        cfg, v_min=v_min, v_max=v_max, n_v=n_v, l_min=l_min, l_max=l_max, n_l=n_l,
-        steps_per_period=steps_per_period, min_steps_per_delay=min_steps_per_delay,
+        cfg,
+        v_min=v_min,
+        v_max=v_max,
+        n_v=n_v,
+        l_min=l_min,
+        l_max=l_max,
+        n_l=n_l,
+        steps_per_period=steps_per_period,
+        min_steps_per_delay=min_steps_per_delay,
     )
     run = run_chart(cfg, settings, _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet)
     b = run.boundaries

@@ -20,7 +20,8 @@ def chart_figure(chart, boundaries, params, title=""):
     ls = np.sort(chart["l"].unique())
     grid = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy()
     fig, ax = plt.subplots(figsize=(7, 4.8))
-    ax.pcolormesh(V, ls, (~grid).astype(float), cmap=ListedColormap([STABLE_COLOUR, UNSTABLE_COLOUR]), shading="nearest", vmin=0, vmax=1)
+    cmap = ListedColormap([STABLE_COLOUR, UNSTABLE_COLOUR])
+    ax.pcolormesh(V, ls, (~grid).astype(float), cmap=cmap, shading="nearest", vmin=0, vmax=1)
     colours = {1: "#b2182b", -1: "#2166ac"}
     for _, curve in boundaries.groupby("curve_id"):
         colour = colours[1 if curve["crossing"].mean() >= 0 else -1]

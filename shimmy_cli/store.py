@@ -7,7 +7,7 @@ import json
 import os
 import tempfile
 from contextlib import contextmanager
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pandas as pd
@@ -29,7 +29,7 @@ def run_metadata(stage: str, config, settings: dict) -> dict:
         "model": config.model.as_dict(),
         "settings": settings,
         "shimmy_version": __version__,
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 
 

@@ -89,6 +89,6 @@ def characteristic_value(A, b, c, kernel, delay: float, steps: int, z) -> comple
     """
     c, w, P, g_start, g_end = _blocks(A, b, c, kernel, delay, steps)
     z = complex(z)
-    S = np.polyval(w[:0:-1], 1.0 / z) / z  # Σ_j w_j z^{-j} by Horner in 1/z
+    S = np.dot(w[1:], np.power(z, -np.arange(1, steps + 1)))  # Σ_j w_j z^{-j}
     M = z * np.eye(P.shape[0]) - P - np.outer((g_start + z * g_end) * S, c)
     return complex(np.linalg.det(M))

@@ -94,13 +94,30 @@ def _brackets(V, g, f):
     return sorted(out)
 
 
+def _solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r_ref):
+    """(V, ω, steps) of the crossing in [lo, hi]: Newton on the map at r_ref steps per delay
+    from the interpolated guess; if that fails or leaves the bracket, Brent's method on the
+    growth rate at r steps, then Newton at r_ref from there (kept if it stays close)."""
+    frac = lam_lo.real / (lam_lo.real - lam_hi.real)
+    omega = (lam_hi if lam_lo.real < 0 else lam_lo).imag  # the crossing mode is rightmost on the unstable side
+    found = linear.semi_discretised_boundary(p, lo + frac * (hi - lo), omega, l, r_ref)
+    if found is not None and lo <= found[0] <= hi:
+        return (*found, r_ref)
+    v_grid = brentq(lambda v: growth_rate(p, v, l, r).real, lo, hi, xtol=1e-10, rtol=1e-10)
+    omega_grid = growth_rate(p, v_grid, l, r).imag
+    found = linear.semi_discretised_boundary(p, v_grid, omega_grid, l, r_ref)
+    if found is not None and abs(found[0] / v_grid - 1) < 0.05:
+        return (*found, r_ref)
+    return v_grid, omega_grid, r
+
+
 def _refine_row(task):
     """Boundary points along one caster length l: list of dicts.
 
     Each sign change of the grid's growth rate is bracketed, then the crossing is solved on
     the semi-discretised map at refine_factor times the grid resolution (Newton on its
-    characteristic value, O(r) per evaluation); Brent's method on the grid-resolution growth
-    rate is the fallback. The result is then polished on the exact D for comparison.
+    characteristic value, O(r) per evaluation). The result is polished on the exact D for
+    comparison.
     """
     p, l, V, g, steps, settings = task
     rows = []
@@ -115,21 +132,11 @@ def _refine_row(task):
         lam_lo, lam_hi = growth_rate(p, lo, l, r), growth_rate(p, hi, l, r)
         if lam_lo.real * lam_hi.real >= 0:
             continue  # the sign change was an artefact of a change of resolution
-        crossing = 1 if lam_lo.real < 0 else -1
-        frac = lam_lo.real / (lam_lo.real - lam_hi.real)
-        unstable_side = lam_hi if crossing > 0 else lam_lo
-        r_ref = r * settings.refine_factor
-        found = linear.semi_discretised_boundary(p, lo + frac * (hi - lo), unstable_side.imag, l, r_ref)
-        if found is None or not (lo <= found[0] <= hi):  # failed, or went to another crossing
-            v_grid = brentq(lambda v: growth_rate(p, v, l, r).real, lo, hi, xtol=1e-10, rtol=1e-10)
-            omega_grid = growth_rate(p, v_grid, l, r).imag
-            found = linear.semi_discretised_boundary(p, v_grid, omega_grid, l, r_ref)
-            if found is None or abs(found[0] / v_grid - 1) > 0.05:
-                found, r_ref = (v_grid, omega_grid), r
-        v_sd, omega_sd = found
+        v_sd, omega_sd, r_used = _solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r * settings.refine_factor)
         exact = linear.polish_boundary(p, v_sd, omega_sd, l)
         v_ex, w_ex = exact if exact else (np.nan, np.nan)
-        rows.append(dict(l=l, V=v_sd, omega=omega_sd, crossing=crossing, V_exact=v_ex, omega_exact=w_ex, steps_per_delay=r_ref))
+        crossing = 1 if lam_lo.real < 0 else -1
+        rows.append(dict(l=l, V=v_sd, omega=omega_sd, crossing=crossing, V_exact=v_ex, omega_exact=w_ex, steps_per_delay=r_used))
     return rows
 
 
@@ -178,7 +185,7 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, jobs: int = 2, pr
     cols = store.parallel_map(_column, [(p, V[j], ls, settings) for j in order], jobs, "chart grid", progress)
     data = np.empty((settings.n_l, settings.n_v, 3))
     steps = np.empty((settings.n_l, settings.n_v), dtype=int)
-    for j, (vals, st) in zip(order, cols):
+    for j, (vals, st) in zip(order, cols, strict=True):
         data[:, j, :], steps[:, j] = vals, st
     LL, VV = np.meshgrid(ls, V, indexing="ij")
     chart = pd.DataFrame(
@@ -209,7 +216,9 @@ class ChartRun:
     from_cache: bool
 
 
-def run_chart(config: Config, settings: ChartSettings, out_dir, jobs: int = 2, use_cache: bool = True, progress: bool = True) -> ChartRun:
+def run_chart(
+    config: Config, settings: ChartSettings, out_dir, jobs: int = 2, use_cache: bool = True, progress: bool = True
+) -> ChartRun:
     """Compute (or load from the cache) the chart and write its files into out_dir."""
     from ..plotting import chart_figure
 

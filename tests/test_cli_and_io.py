@@ -1,0 +1,159 @@
+"""CLI input validation, atomic writes, metadata and the cache."""
+
+import re
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from shimmy_cli import __version__, store
+from shimmy_cli.cli import app
+from shimmy_cli.config import chart_settings, load_config
+from shimmy_cli.stages import chart as chart_stage
+
+GOOD_MODEL = dict(mass=5.236, J_C=0.164, lC_over_l=1.0, k=240000.0, Fz=51.3651, mu=1.0, a=0.05, b_t=0.61)
+SMALL = ["--v-min", "0.5", "--v-max", "1.0", "--n-v", "6", "--l-min", "0.1", "--l-max", "0.2", "--n-l", "3", "--quiet"]
+
+
+def write_config(path, model=None, drop=None, extra=""):
+    model = dict(GOOD_MODEL if model is None else model)
+    if drop:
+        model.pop(drop)
+    body = "[model]\n" + "".join(f"{k} = {v!r}\n" for k, v in model.items()) + extra
+    path.write_text(body)
+    return path
+
+
+@pytest.mark.parametrize(
+    "change, options, expected",
+    [
+        (dict(drop="k"), [], r"missing key \[model\] k"),
+        (dict(model={**GOOD_MODEL, "mass": -1.0}), [], r"mass = -1\.0 must be positive"),
+        (dict(model={**GOOD_MODEL, "k": 0.0}), [], r"k = 0\.0 must be positive"),
+        (dict(model={**GOOD_MODEL, "Fz": -5.0}), [], r"Fz = -5\.0 must be positive"),
+        (dict(model={**GOOD_MODEL, "mu": 0.0}), [], r"mu = 0\.0 must be positive"),
+        (dict(model={**GOOD_MODEL, "a": -0.05}), [], r"a = -0\.05 must be positive"),
+        (dict(model={**GOOD_MODEL, "b_t": -0.1}), [], r"b_t = -0\.1 must not be negative"),
+        (dict(model={**GOOD_MODEL, "colour": 1.0}), [], r"unknown key \[model\] colour"),
+        (dict(), ["--v-max", "0.4"], r"v_max = 0\.4 must be greater than v_min = 0\.5"),
+        (dict(), ["--l-max", "0.05"], r"l_max = 0\.05 must be greater than l_min = 0\.1"),
+        (dict(), ["--n-v", "1"], r"n_v = 1: the speed grid needs at least 2 points"),
+        (dict(), ["--n-l", "1"], r"n_l = 1: the caster-length grid needs at least 2 points"),
+        (dict(), ["--v-min", "0"], r"v_min = 0\.0: towing speed V must be positive"),
+        (dict(), ["--v-min", "-1"], r"v_min = -1\.0: towing speed V must be positive"),
+        (dict(extra="[chart]\nv_min = -2.0\n"), ["--v-min", None], r"v_min = -2\.0: towing speed V must be positive"),
+    ],
+)
+def test_bad_input_exits_2_with_message_and_writes_nothing(tmp_path, change, options, expected):
+    cfg = write_config(tmp_path / "bad.toml", **change)
+    args = list(SMALL)
+    for i in range(0, len(options), 2):
+        k = args.index(options[i])
+        if options[i + 1] is None:
+            del args[k : k + 2]
+        else:
+            args[k + 1] = options[i + 1]
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(out), *args])
+    assert result.exit_code == 2
+    assert re.search(expected, result.output), result.output
+    assert "Traceback" not in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_missing_config_file(tmp_path):
+    result = CliRunner().invoke(app, ["chart", "--config", str(tmp_path / "nope.toml")])
+    assert result.exit_code == 2 and "does not exist" in result.output
+
+
+def test_every_command_has_help():
+    for args in (["--help"], ["chart", "--help"]):
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 0 and "Usage" in result.output
+
+
+def test_chart_command_writes_files_with_metadata(tmp_path):
+    cfg = write_config(tmp_path / "rig.toml")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(out), *SMALL])
+    assert result.exit_code == 0, result.output
+    for name in ("chart.parquet", "boundaries.parquet", "chart.png", "chart.pdf"):
+        assert (out / name).stat().st_size > 0
+    df, meta = store.read_table(out / "chart.parquet")
+    assert list(df.columns[:6]) == ["V", "l", "spectral_radius", "growth_rate", "frequency", "stable"]
+    assert meta["config_hash"] == load_config(cfg).hash
+    assert meta["shimmy_version"] == __version__
+    assert meta["settings"]["n_v"] == 6 and meta["stage"] == "chart"
+    b, _ = store.read_table(out / "boundaries.parquet")
+    assert {"l", "V", "omega", "crossing", "curve_id", "V_exact"} <= set(b.columns)
+    assert not list(out.glob(".*part"))
+
+
+def test_config_hash_changes_with_the_model(tmp_path):
+    a = load_config(write_config(tmp_path / "a.toml"))
+    b = load_config(write_config(tmp_path / "b.toml", model={**GOOD_MODEL, "b_t": 0.6}))
+    assert a.hash != b.hash and a.hash == load_config(tmp_path / "a.toml").hash
+
+
+def test_interrupted_write_leaves_no_file(tmp_path, monkeypatch):
+    target = tmp_path / "chart.parquet"
+
+    def broken_write(table, where, **kwargs):
+        with open(where, "wb") as fh:
+            fh.write(b"PAR1 half a file")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(store.pq, "write_table", broken_write)
+    with pytest.raises(KeyboardInterrupt):
+        store.write_table(pd.DataFrame({"x": [1.0]}), target, {})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_interrupted_overwrite_keeps_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "t.parquet"
+    store.write_table(pd.DataFrame({"x": [1.0]}), target, {"run": 1})
+
+    def broken_write(table, where, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(store.pq, "write_table", broken_write)
+    with pytest.raises(OSError):
+        store.write_table(pd.DataFrame({"x": [2.0]}), target, {"run": 2})
+    df, meta = store.read_table(target)
+    assert df["x"].tolist() == [1.0] and meta == {"run": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["t.parquet"]
+
+
+def test_second_identical_run_is_served_from_cache(tmp_path, monkeypatch, damped):
+    settings = chart_settings(damped, v_min=0.5, v_max=1.0, n_v=6, l_min=0.1, l_max=0.2, n_l=3)
+    first = chart_stage.run_chart(damped, settings, tmp_path / "a", jobs=1, progress=False)
+    assert not first.from_cache
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("recomputed despite the cache")
+
+    monkeypatch.setattr(chart_stage, "spectral_data", must_not_run)
+    second = chart_stage.run_chart(damped, settings, tmp_path / "b", jobs=1, progress=False)
+    assert second.from_cache
+    pd.testing.assert_frame_equal(first.chart, second.chart)
+    # --no-cache really recomputes (and so hits the patched function)
+    with pytest.raises(AssertionError, match="recomputed"):
+        chart_stage.run_chart(damped, settings, tmp_path / "c", jobs=1, use_cache=False, progress=False)
+    # other settings are not served by the cached entry
+    with pytest.raises(AssertionError, match="recomputed"):
+        chart_stage.run_chart(
+            damped,
+            chart_settings(damped, v_min=0.5, v_max=1.0, n_v=7, l_min=0.1, l_max=0.2, n_l=3),
+            tmp_path / "d",
+            jobs=1,
+            progress=False,
+        )
+
+
+def test_parallel_and_serial_results_are_identical(damped):
+    settings = chart_settings(damped, v_min=0.4, v_max=1.2, n_v=9, l_min=0.1, l_max=0.3, n_l=4)
+    one, b1 = chart_stage.compute_chart(damped.model, settings, jobs=1, progress=False)
+    two, b2 = chart_stage.compute_chart(damped.model, settings, jobs=2, progress=False)
+    pd.testing.assert_frame_equal(one, two)
+    pd.testing.assert_frame_equal(b1, b2)
