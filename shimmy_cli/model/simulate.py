@@ -1,0 +1,127 @@
+"""Time-domain simulation of the non-smooth caster model: the independent judge of stability.
+
+J_A Ω' + b_t Ω = k ∫ (x - l) q dx, ψ' = Ω, with the contact of `contact.py`. Each step of
+length dt integrates (ψ, Ω) by the classical Runge-Kutta scheme with the tips' anchors frozen
+(the clamp applied to every stage's deformation), then advances the tips: sliding tips are
+re-anchored on the limit and a new tip enters at x = a. Tips are spaced V dt apart.
+Before t = 0 the wheel rolls straight (ψ ≡ 0, no deformation); at t = 0 it is kicked to
+ψ(0) = psi0, Ω(0) = omega0 while the tips stick. Units: s, rad, rad/s, m/s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact import TipState, patch_integrals
+from .linear import reference_frequency
+from .parameters import ModelParameters
+
+
+def default_time_step(p: ModelParameters, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=40):
+    """dt [s]: at least min_steps_per_delay steps per delay 2a/V and steps_per_period per
+    natural period 2π/ω_ref."""
+    delay = 2.0 * p.a / towing_speed
+    period = 2.0 * np.pi / reference_frequency(p, caster_length)
+    return float(min(delay / min_steps_per_delay, period / steps_per_period))
+
+
+@dataclass
+class CasterState:
+    """Everything the simulator carries from one run (or treadmill speed step) to the next."""
+
+    t: float
+    psi: float
+    Omega: float
+    tips: TipState
+
+
+@dataclass
+class Simulation:
+    t: np.ndarray
+    psi: np.ndarray
+    Omega: np.ndarray
+    sliding_fraction: np.ndarray
+    final: CasterState
+    snapshot: dict = field(default_factory=dict)  # x, q, sliding of the tips at the end
+
+
+def initial_state(p: ModelParameters, psi0: float, omega0: float, spacing: float) -> CasterState:
+    return CasterState(t=0.0, psi=float(psi0), Omega=float(omega0), tips=TipState.straight_rolling(p, spacing))
+
+
+def simulate(
+    p: ModelParameters,
+    towing_speed: float,
+    caster_length: float,
+    t_end: float,
+    dt: float | None = None,
+    state: CasterState | None = None,
+    psi0: float = 0.0,
+    omega0: float = 0.0,
+    record_every: int = 1,
+    on_step=None,
+) -> Simulation:
+    """Integrate for t_end seconds from `state` (default: straight rolling kicked to psi0, omega0).
+
+    on_step(done_fraction) is called now and then (progress bars).
+    """
+    V, l = float(towing_speed), float(caster_length)
+    dt = dt or default_time_step(p, V, l)
+    n_steps = max(1, int(round(t_end / dt)))
+    dt = t_end / n_steps
+    st = state or initial_state(p, psi0, omega0, V * dt)
+    tips, psi, Om = st.tips, st.psi, st.Omega
+    J = p.inertia(l)
+    ds = V * dt
+
+    def accel(psi_, Om_, travel):
+        x, q, _ = tips.deformation(p, l, psi_, travel)
+        torque, _ = patch_integrals(p, l, x, q)
+        return (torque - p.b_t * Om_) / J
+
+    n_rec = n_steps // record_every + 1
+    t_rec, psi_rec, om_rec, sl_rec = np.empty(n_rec), np.empty(n_rec), np.empty(n_rec), np.zeros(n_rec)
+    t_rec[0], psi_rec[0], om_rec[0] = st.t, psi, Om
+    report = max(1, n_steps // 100)
+    x = q = sliding = None
+    for n in range(1, n_steps + 1):
+        a1 = accel(psi, Om, 0.0)
+        p2, o2 = psi + 0.5 * dt * Om, Om + 0.5 * dt * a1
+        a2 = accel(p2, o2, 0.5 * ds)
+        p3, o3 = psi + 0.5 * dt * o2, Om + 0.5 * dt * a2
+        a3 = accel(p3, o3, 0.5 * ds)
+        p4, o4 = psi + dt * o3, Om + dt * a3
+        a4 = accel(p4, o4, ds)
+        psi = psi + dt / 6.0 * (Om + 2 * o2 + 2 * o3 + o4)
+        Om = Om + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        x, q, sliding = tips.advance(p, l, psi, ds)
+        if n % record_every == 0:
+            i = n // record_every
+            t_rec[i], psi_rec[i], om_rec[i] = st.t + n * dt, psi, Om
+            inside = x >= -p.a
+            sl_rec[i] = np.mean(sliding[inside]) if inside.any() else 0.0
+        if on_step is not None and n % report == 0:
+            on_step(n / n_steps)
+    final = CasterState(t=st.t + n_steps * dt, psi=psi, Omega=Om, tips=tips)
+    snapshot = dict(x=x, q=q, sliding=sliding) if x is not None else {}
+    return Simulation(t_rec, psi_rec, om_rec, sl_rec, final, snapshot)
+
+
+def late_amplitude(t, psi, fraction=0.2):
+    """Half peak-to-peak of ψ over the last `fraction` of the run [rad]."""
+    tail = psi[t >= t[0] + (1.0 - fraction) * (t[-1] - t[0])]
+    return 0.5 * float(tail.max() - tail.min())
+
+
+def classify(t, psi, kick_scale, rest_ratio=0.01, cycle_tol=0.05):
+    """'rest', 'cycle', 'growing' or 'decaying', from the amplitudes of the last two fifths."""
+    last = late_amplitude(t, psi, 0.2)
+    mask = (t >= t[0] + 0.6 * (t[-1] - t[0])) & (t < t[0] + 0.8 * (t[-1] - t[0]))
+    prev = 0.5 * float(psi[mask].max() - psi[mask].min()) if mask.any() else last
+    if last < rest_ratio * kick_scale and last <= prev:
+        return "rest"
+    if prev > 0 and abs(last / prev - 1.0) < cycle_tol:
+        return "cycle"
+    return "growing" if last > prev else "decaying"
