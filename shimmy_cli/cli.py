@@ -9,7 +9,7 @@ from typing import Optional
 
 import typer
 
-from .config import chart_settings, load_config
+from .config import chart_settings, load_config, simulation_settings, treadmill_settings
 from .errors import ShimmyInputError
 
 app = typer.Typer(
@@ -88,6 +88,68 @@ def chart(
         f"on {b['curve_id'].nunique()} curves, max |V - V_exact| / V_exact = {b['rel_error'].abs().max():.2e}"
         + (" (served from cache)" if run.from_cache else "")
     )
+    for path in run.paths:
+        typer.echo(f"  wrote {path}")
+
+
+@app.command()
+@user_errors
+def simulate(
+    config: Path = ConfigOpt,
+    speed: float = typer.Option(..., "--speed", help="Towing speed V [m/s]."),
+    caster_length: float = typer.Option(..., "--caster-length", help="Caster length l [m]."),
+    psi0: float = typer.Option(..., "--psi0", help="Initial yaw kick ψ(0) [rad], |ψ(0)| < 1."),
+    omega0: float = typer.Option(0.0, "--omega0", help="Initial yaw rate Ω(0) [rad/s]."),
+    t_end: float = typer.Option(10.0, "--t-end", help="Simulated time [s]."),
+    dt: Optional[float] = typer.Option(None, "--dt", help="Time step [s] [default: tied to delay and period]."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output Parquet file (a .png of the same name is written too)."),
+    no_cache: bool = NoCacheOpt,
+    quiet: bool = QuietOpt,
+):
+    """Simulate the non-smooth model from straight rolling after a yaw kick."""
+    from .stages.simulation import run_simulation
+
+    cfg = load_config(config)
+    settings = simulation_settings(speed, caster_length, psi0, omega0, t_end, dt)
+    if out is not None and out.suffix != ".parquet":
+        raise ShimmyInputError(f"--out {str(out)!r} must end in .parquet")
+    run = run_simulation(cfg, settings, out, use_cache=not no_cache, progress=not quiet)
+    s = run.summary
+    typer.echo(f"simulate {cfg.name}: {s['outcome']}, late amplitude {s['late_amplitude']:.4g} rad (dt = {s['time_step']:.3g} s)")
+    for path in run.paths:
+        typer.echo(f"  wrote {path}")
+
+
+@app.command()
+@user_errors
+def treadmill(
+    config: Path = ConfigOpt,
+    caster_length: list[float] = typer.Option(..., "--caster-length", help="Caster length l [m]; repeat for several."),
+    v_start: Optional[float] = typer.Option(None, help="First belt speed [m/s]."),
+    v_stop: Optional[float] = typer.Option(None, help="Highest belt speed [m/s]."),
+    v_step: Optional[float] = typer.Option(None, help="Speed step [m/s]."),
+    dwell: Optional[float] = typer.Option(None, help="Time held at each speed [s]."),
+    disturbance: Optional[float] = typer.Option(None, help="Largest random yaw kick per step [rad]."),
+    threshold: Optional[float] = typer.Option(None, help="Late amplitude that counts as shimmy [rad]."),
+    seed: Optional[int] = typer.Option(None, help="Seed of the random kicks."),
+    out: Optional[Path] = OutOpt,
+    jobs: int = JobsOpt,
+    no_cache: bool = NoCacheOpt,
+    quiet: bool = QuietOpt,
+):
+    """The treadmill protocol on the simulator: onset speed going up, decay speed going down."""
+    from .stages.treadmill import run_treadmill
+
+    cfg = load_config(config)
+    settings = treadmill_settings(
+        cfg, v_start=v_start, v_stop=v_stop, v_step=v_step, dwell=dwell, disturbance=disturbance, threshold=threshold, seed=seed
+    )
+    for l in caster_length:
+        if not l >= 0:
+            raise ShimmyInputError(f"--caster-length {l!r} must not be negative")
+    run = run_treadmill(cfg, caster_length, settings, _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    for row in run.summary.itertuples():
+        typer.echo(f"l = {row.l:g} m: onset {row.V_onset:.3g} m/s, decay {row.V_decay:.3g} m/s")
     for path in run.paths:
         typer.echo(f"  wrote {path}")
 

@@ -146,3 +146,65 @@ def chart_settings(config: Config | None = None, **overrides) -> ChartSettings:
         if getattr(s, key) < (1 if key == "refine_factor" else 2):
             raise ShimmyInputError(f"[chart] {key} = {getattr(s, key)!r} must be at least 2")
     return s
+
+
+def _require(condition: bool, message: str):
+    if not condition:
+        raise ShimmyInputError(message)
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """One simulated run: speed V [m/s], caster length l [m], kick ψ(0) [rad], Ω(0) [rad/s],
+    duration t_end [s], time step dt [s] (None: tied to the delay and the natural period)."""
+
+    speed: float
+    caster_length: float
+    psi0: float
+    omega0: float = 0.0
+    t_end: float = 10.0
+    dt: float | None = None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def simulation_settings(speed, caster_length, psi0, omega0=0.0, t_end=10.0, dt=None) -> SimulationSettings:
+    for key, value in dict(speed=speed, caster_length=caster_length, psi0=psi0, omega0=omega0, t_end=t_end).items():
+        _number("simulate", key, value)
+    _require(speed > 0, f"speed = {speed!r}: towing speed V must be positive")
+    _require(caster_length >= 0, f"caster_length = {caster_length!r} must not be negative")
+    _require(t_end > 0, f"t_end = {t_end!r} must be positive")
+    _require(abs(psi0) < 1.0, f"psi0 = {psi0!r}: a kick of a radian or more is outside the model (|psi0| < 1 rad)")
+    _require(dt is None or dt > 0, f"dt = {dt!r} must be positive")
+    return SimulationSettings(float(speed), float(caster_length), float(psi0), float(omega0), float(t_end), dt)
+
+
+@dataclass(frozen=True)
+class TreadmillSettings:
+    """The measurement protocol on the simulator: the belt speed goes from v_start up in steps
+    of v_step [m/s] (at most to v_stop) until shimmy starts, then down until it dies out. Each
+    speed is held for dwell [s]; at each step the belt kicks the wheel by a random yaw of at
+    most disturbance [rad]; shimmy means a late amplitude above threshold [rad]."""
+
+    v_start: float = 0.3
+    v_stop: float = 1.5
+    v_step: float = 0.02
+    dwell: float = 8.0
+    disturbance: float = 5e-4
+    threshold: float = 5e-3
+    seed: int = 0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def treadmill_settings(config: Config | None = None, **overrides) -> TreadmillSettings:
+    s = _settings(TreadmillSettings, "treadmill", config, overrides)
+    _require(s.v_start > 0, f"[treadmill] v_start = {s.v_start!r}: towing speed V must be positive")
+    _require(s.v_stop > s.v_start, f"[treadmill] v_stop = {s.v_stop!r} must be greater than v_start = {s.v_start!r}")
+    _require(s.v_step > 0, f"[treadmill] v_step = {s.v_step!r} must be positive")
+    _require(s.dwell > 0, f"[treadmill] dwell = {s.dwell!r} must be positive")
+    _require(0 <= s.disturbance < 1, f"[treadmill] disturbance = {s.disturbance!r} must be in [0, 1) rad")
+    _require(s.threshold > 0, f"[treadmill] threshold = {s.threshold!r} must be positive")
+    return s

@@ -45,3 +45,48 @@ def chart_figure(chart, boundaries, params, title=""):
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
     fig.tight_layout()
     return fig
+
+
+def simulation_figure(series, patch, params, settings, summary):
+    """ψ(t) of a run and the contact patch at its end (sticking and sliding tips, limits)."""
+    from .model.contact import sliding_limit
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw=dict(width_ratios=[2, 1]))
+    ax1.plot(series["t"], series["psi"], lw=0.8, color="k")
+    ax1.set_xlabel("t [s]")
+    ax1.set_ylabel("yaw angle ψ [rad]")
+    ax1.set_title(
+        f"V = {settings.speed:g} m/s, l = {settings.caster_length:g} m, ψ(0) = {settings.psi0:g} rad: "
+        f"{summary['outcome']}, late amplitude {summary['late_amplitude']:.3g} rad",
+        fontsize=9,
+    )
+    x = np.linspace(-params.a, params.a, 200)
+    lim = sliding_limit(params, x)
+    ax2.plot(x * 1e3, lim * 1e3, "k--", lw=0.8, label="sliding limits s±")
+    ax2.plot(x * 1e3, -lim * 1e3, "k--", lw=0.8)
+    stick = patch[~patch["sliding"]]
+    slide = patch[patch["sliding"]]
+    ax2.plot(stick["x"] * 1e3, stick["q"] * 1e3, ".", color="#1a9850", ms=3, label="sticking")
+    ax2.plot(slide["x"] * 1e3, slide["q"] * 1e3, ".", color="#d73027", ms=3, label="sliding")
+    ax2.set_xlabel("x [mm]")
+    ax2.set_ylabel("lateral deformation q [mm]")
+    ax2.set_title(f"contact patch at t = {series['t'].iloc[-1]:.3g} s", fontsize=9)
+    ax2.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def treadmill_figure(steps, summary, settings):
+    """Late amplitude against belt speed, up and down sweeps, one line per caster length."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for l, part in steps.groupby("l"):
+        for sweep, style in (("up", "-o"), ("down", "--s")):
+            sw = part[part["sweep"] == sweep]
+            ax.plot(sw["V"], sw["amplitude"], style, ms=3, lw=1, label=f"l = {l:g} m, {sweep}")
+    ax.axhline(settings.threshold, color="0.5", lw=0.8, ls=":", label="shimmy threshold")
+    ax.set_yscale("log")
+    ax.set_xlabel("belt speed V [m/s]")
+    ax.set_ylabel("late amplitude of ψ [rad]")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig

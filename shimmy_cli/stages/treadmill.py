@@ -1,0 +1,96 @@
+"""Stage `treadmill`: the paper's measurement protocol (sect. 6) run on the simulator.
+
+For each caster length: raise the belt speed step by step, each speed held for a dwell time
+and the wheel kicked by a small random yaw (the belt's roughness), until shimmy starts by
+itself (onset speed; while an oscillation is still building up the speed is held for up to
+MAX_HOLDS dwell times); then lower the speed step by step until the shimmy dies out (decay
+speed). The state (yaw, yaw rate, tyre deformation) is carried from step to step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__, store
+from ..config import Config, TreadmillSettings
+from ..model import simulate as sim
+from ..model.parameters import ModelParameters
+
+
+MAX_HOLDS = 6  # dwell times an operator waits at one speed while an oscillation builds up
+
+
+def _hold(p, l, V, state, s: TreadmillSettings, rng, kick=True):
+    """Hold speed V for the dwell time (after a random kick); (new state, late amplitude, growing)."""
+    dt = sim.default_time_step(p, V, l)
+    if state is None:
+        state = sim.initial_state(p, 0.0, 0.0, V * dt)
+    if kick:
+        state.psi += s.disturbance * rng.uniform(-1.0, 1.0)
+    run = sim.simulate(p, V, l, s.dwell, dt=dt, state=state)
+    growing = sim.classify(run.t, run.psi, s.disturbance) == "growing"
+    return run.final, sim.late_amplitude(run.t, run.psi), growing
+
+
+def treadmill_protocol(p: ModelParameters, caster_length: float, s: TreadmillSettings):
+    """(summary row, per-step rows) for one caster length. Speeds are in m/s, amplitudes in rad."""
+    rng = np.random.default_rng([s.seed, int(round(caster_length * 1e6))])
+    speeds_up = np.arange(s.v_start, s.v_stop + 0.5 * s.v_step, s.v_step)
+    steps, state = [], None
+    onset = decay = np.nan
+    for V in speeds_up:
+        state, amp, growing = _hold(p, caster_length, V, state, s, rng)
+        for _ in range(MAX_HOLDS - 1):  # an oscillation building up: wait and see
+            if amp > s.threshold or not growing:
+                break
+            state, amp, growing = _hold(p, caster_length, V, state, s, rng, kick=False)
+        steps.append(dict(l=caster_length, sweep="up", V=V, amplitude=amp))
+        if amp > s.threshold:
+            onset = V
+            break
+    if np.isfinite(onset):
+        for V in np.arange(onset - s.v_step, s.v_start - 0.5 * s.v_step, -s.v_step):
+            state, amp, _ = _hold(p, caster_length, V, state, s, rng)
+            steps.append(dict(l=caster_length, sweep="down", V=V, amplitude=amp))
+            if amp < s.threshold:
+                decay = V
+                break
+    return dict(l=caster_length, V_onset=onset, V_decay=decay), steps
+
+
+def _one(task):
+    return treadmill_protocol(*task)
+
+
+def compute_treadmill(p, caster_lengths, s: TreadmillSettings, jobs=2, progress=True, version=__version__):
+    """(summary, steps) DataFrames for several caster lengths, in parallel. Pure: no files."""
+    results = store.parallel_map(_one, [(p, float(l), s) for l in caster_lengths], jobs, "treadmill", progress)
+    summary = pd.DataFrame([r[0] for r in results], columns=["l", "V_onset", "V_decay"])
+    steps = pd.DataFrame([row for r in results for row in r[1]], columns=["l", "sweep", "V", "amplitude"])
+    return summary, steps
+
+
+@dataclass
+class TreadmillRun:
+    summary: pd.DataFrame
+    steps: pd.DataFrame
+    paths: list[Path]
+
+
+def run_treadmill(config: Config, caster_lengths, s: TreadmillSettings, out_dir, jobs=2, use_cache=True, progress=True):
+    from ..plotting import treadmill_figure
+
+    cached = store.memory(use_cache).cache(compute_treadmill, ignore=["jobs", "progress"])
+    summary, steps = cached(config.model, tuple(caster_lengths), s, jobs=jobs, progress=progress)
+    out = Path(out_dir)
+    meta = store.run_metadata("treadmill", config, s.as_dict() | {"caster_lengths": list(caster_lengths)})
+    paths = [
+        store.write_table(summary, out / "treadmill.parquet", meta),
+        store.write_table(steps, out / "treadmill_steps.parquet", meta),
+    ]
+    paths += store.save_figure(treadmill_figure(steps, summary, s), out / "treadmill", formats=("png",))
+    return TreadmillRun(summary, steps, paths)
