@@ -18,3 +18,14 @@ def count_roots_right_of(p, towing_speed, caster_length, re_min=0.05, radius=400
     d = characteristic_function(p, z, towing_speed, caster_length)
     winding = np.sum(np.angle(d[1:] / d[:-1])) / (2 * np.pi)
     return int(round(winding))
+
+
+def fit_mode(t, psi):
+    """λ = σ + iω of a signal dominated by one damped/growing oscillation, by linear
+    prediction: ψ_{n+1} = α ψ_n - β ψ_{n-1} holds exactly for Re(c z^n), z = e^{λ dt}."""
+    dt = t[1] - t[0]
+    A = np.column_stack([psi[1:-1], -psi[:-2]])
+    alpha, beta = np.linalg.lstsq(A, psi[2:], rcond=None)[0]
+    z = complex(alpha / 2, np.sqrt(max(beta - alpha**2 / 4, 0.0)))
+    lam = np.log(z) / dt
+    return complex(lam.real, abs(lam.imag))

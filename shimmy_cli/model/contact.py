@@ -18,6 +18,7 @@ history, `TipState`) and the collocation (a periodic yaw history, `periodic_cont
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,34 +44,89 @@ def sliding_limit(p: ModelParameters, x):
 def clamp(p: ModelParameters, x, q):
     """(q clamped to the sliding limits, mask of sliding tips)."""
     lim = sliding_limit(p, x)
-    qc = np.clip(q, -lim, lim)
+    qc = np.minimum(np.maximum(q, -lim), lim)
     return qc, qc != q
 
 
-def patch_integrals(p: ModelParameters, caster_length, x, q):
-    """(torque k ∫ (x - l) q dx [N m], lateral force k ∫ q dx [N]) by the trapezoid rule.
+class _Scalar:
+    """The few numpy functions `_rear_edge` uses, for plain floats (the simulator's hot path)."""
 
-    x, q: tips ordered oldest first along axis 0 (x increasing), any trailing shape. The
-    leading edge (a, 0) is added; the rear edge x = -a is cut by linear interpolation between
-    the last tip inside and the first tip outside (tips further out contribute nothing).
+    sign = staticmethod(lambda v: math.copysign(1.0, v) if v else 0.0)
+    minimum = staticmethod(min)
+    maximum = staticmethod(max)
+    sqrt = staticmethod(math.sqrt)
+
+
+def _rear_edge(p: ModelParameters, caster_length, x_out, g_out, x_in, g_in, xp=np):
+    """Exact ∫_{-a}^{x_in} (x - l) q dx and ∫ q dx on the segment that crosses the rear edge.
+
+    g is the straight line through the trial (rolled, unclamped) deformations of the tip just
+    outside and the tip just inside; q = clamp(g) = σ min(σ g, N (a² - x²)) with σ the sign of
+    g at x = -a. The sliding limit vanishes at the rear edge, so for small amplitudes the
+    sliding zone is far narrower than the tip spacing; the trapezoid rule would make an error
+    of first order in the spacing here, this integral makes none. Works on arrays (xp = numpy)
+    and on floats (xp = _Scalar).
+    """
+    a, N, l = p.a, p.sliding_coefficient, caster_length
+    slope = (g_in - g_out) / xp.maximum(x_in - x_out, 1e-300)
+    g_edge = g_out + slope * (-a - x_out)
+    sigma = xp.sign(g_edge) + (g_edge == 0) * xp.sign(g_in)
+    m, c = sigma * slope, sigma * (g_edge + slope * a)  # σ g(x) = m x + c
+    # L - σg = -N x² - m x + C is positive between its roots: there σ g < L, the tips stick
+    C = N * a**2 - c
+    half = xp.sqrt(xp.maximum(m * m + 4 * N * C, 0.0)) / (2 * N)
+    centre = -m / (2 * N)
+    lo = xp.minimum(xp.maximum(centre - half, -a), x_in)
+    hi = xp.minimum(xp.maximum(centre + half, -a), x_in)
+
+    def limit_part(x):  # antiderivatives of (x - l) L and of L, L = N (a² - x²)
+        return x * x * (N * (a * a / 2 + l * x / 3) - N * x * x / 4) - N * l * a * a * x, N * x * (a * a - x * x / 3)
+
+    def gap_part(x):  # antiderivatives of (x - l)(L - σg) and of (L - σg)
+        moment = x * (-l * C + x * ((C + l * m) / 2 + x * ((l * N - m) / 3 - N * x / 4)))
+        return moment, x * (C + x * (-m / 2 - N * x / 3))
+
+    (m1, f1), (m0, f0) = limit_part(x_in), limit_part(-a)
+    (mh, fh), (ml, fl) = gap_part(hi), gap_part(lo)
+    return sigma * (m1 - m0 - (mh - ml)), sigma * (f1 - f0 - (fh - fl))
+
+
+def patch_integrals(p: ModelParameters, caster_length, x, q_trial):
+    """(torque k ∫ (x - l) q dx [N m], lateral force k ∫ q dx [N]) over the patch.
+
+    x, q_trial: tips (trial deformations, before the clamp) ordered oldest first along axis 0,
+    x increasing, any trailing shape; at least one tip at or beyond x = -a. The trapezoid rule
+    on the clamped deformation runs from the rearmost tip inside to the leading edge (a, 0);
+    the segment that crosses x = -a is integrated exactly (`_rear_edge`).
     """
     a = p.a
     lead_shape = (1,) + x.shape[1:]
     x = np.concatenate([x, np.full(lead_shape, a)], axis=0)
-    q = np.concatenate([q, np.zeros(lead_shape)], axis=0)
-    x_l, x_r, q_l, q_r = x[:-1], x[1:], q[:-1], q[1:]
-    # Cut each segment to [-a, a]: the left end moves to -a where it lies outside.
-    width = x_r - x_l
-    frac = np.where(width > 0, (-a - x_l) / np.where(width > 0, width, 1.0), 0.0)
-    cut = (x_l < -a) & (x_r > -a)
-    q_l = np.where(cut, q_l + frac * (q_r - q_l), q_l)
-    x_l = np.where(cut, -a, x_l)
-    inside = x_l >= -a
-    dx = np.where(inside, x_r - x_l, 0.0)
-    f_l, f_r = (x_l - caster_length) * q_l, (x_r - caster_length) * q_r
-    torque = p.k * np.sum(0.5 * dx * (f_l + f_r), axis=0)
-    force = p.k * np.sum(0.5 * dx * (q_l + q_r), axis=0)
-    return torque, force
+    qt = np.concatenate([q_trial, np.zeros(lead_shape)], axis=0)
+    q, _ = clamp(p, x, qt)
+    interior = x[:-1] >= -a
+    dx = np.where(interior, x[1:] - x[:-1], 0.0)
+    f = (x - caster_length) * q
+    torque = np.sum(0.5 * dx * (f[:-1] + f[1:]), axis=0)
+    force = np.sum(0.5 * dx * (q[:-1] + q[1:]), axis=0)
+    # the one segment that crosses x = -a: from the youngest tip outside to the next one
+    n_out = np.sum(x < -a, axis=0)
+    if x.ndim == 1:  # one instant (the simulator): plain floats are much faster
+        if n_out == 0:
+            return p.k * torque, p.k * force
+        i = int(n_out) - 1
+        args = (float(x[i]), float(qt[i]), float(x[i + 1]), float(qt[i + 1]))
+        rear_m, rear_f = _rear_edge(p, caster_length, *args, xp=_Scalar)
+        return p.k * (torque + rear_m), p.k * (force + rear_f)
+    i_out = np.maximum(n_out - 1, 0)
+    cols = np.arange(i_out.size)
+    x2, q2 = x.reshape(x.shape[0], -1), qt.reshape(x.shape[0], -1)
+    i2 = i_out.reshape(-1)
+    rear_m, rear_f = _rear_edge(p, caster_length, x2[i2, cols], q2[i2, cols], x2[i2 + 1, cols], q2[i2 + 1, cols])
+    has_rear = n_out > 0
+    torque = torque + np.where(has_rear, rear_m.reshape(n_out.shape), 0.0)
+    force = force + np.where(has_rear, rear_f.reshape(n_out.shape), 0.0)
+    return p.k * torque, p.k * force
 
 
 @dataclass
@@ -90,16 +146,17 @@ class TipState:
         zeros = np.zeros(n)
         return cls(x0=x, q0=zeros.copy(), psi0=zeros.copy(), s=zeros.copy())
 
-    def deformation(self, p: ModelParameters, caster_length, psi, ds=0.0):
-        """(x, q clamped, sliding mask) after a further travel ds at yaw ψ, without re-anchoring."""
-        x, q = roll(caster_length, self.x0, self.q0, self.psi0, self.s + ds, psi)
-        qc, sliding = clamp(p, x, q)
-        return x, qc, sliding
+    def trial(self, caster_length, psi, ds=0.0):
+        """(x, trial q) after a further travel ds at yaw ψ, rolling from the anchors."""
+        return roll(caster_length, self.x0, self.q0, self.psi0, self.s + ds, psi)
 
-    def advance(self, p: ModelParameters, caster_length, psi, ds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def advance(self, p: ModelParameters, caster_length, psi, ds):
         """Move on by ds at yaw ψ: re-anchor sliding tips, add a tip at the leading edge and
-        drop tips that left (all but the youngest beyond x = -a). Returns the new (x, q, sliding)."""
-        x, q, sliding = self.deformation(p, caster_length, psi, ds)
+        drop tips that left (all but the youngest beyond x = -a, which keeps rolling: the
+        rear-edge integral needs its trial deformation). Returns (x, q clamped, sliding)."""
+        x, qt = self.trial(caster_length, psi, ds)
+        q, sliding = clamp(p, x, qt)
+        sliding &= x >= -p.a
         s = np.where(sliding, 0.0, self.s + ds)
         x0 = np.where(sliding, x, self.x0)
         q0 = np.where(sliding, q, self.q0)
@@ -113,14 +170,33 @@ class TipState:
         self.s = np.append(s[keep], 0.0)
         return np.append(x[keep], p.a), np.append(q[keep], 0.0), np.append(sliding[keep], False)
 
+    def torque(self, p: ModelParameters, caster_length, psi, ds=0.0) -> float:
+        """Contact torque about the joint [N m] after a further travel ds at yaw ψ."""
+        x, qt = self.trial(caster_length, psi, ds)
+        return float(patch_integrals(p, caster_length, x, qt)[0])
 
-def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, period):
+
+@dataclass
+class PeriodicContact:
+    """Tips present at each mesh time of a periodic history: arrays of shape (ages, n),
+    column i for t_i, oldest first. q is clamped, q_trial before the clamp."""
+
+    x: np.ndarray
+    q: np.ndarray
+    q_trial: np.ndarray
+    sliding: np.ndarray
+
+    def integrals(self, p: ModelParameters, caster_length):
+        """(torque [N m], lateral force [N]) at each mesh time."""
+        return patch_integrals(p, caster_length, self.x, self.q_trial)
+
+
+def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, period) -> PeriodicContact:
     """Deformation over one period of a periodic yaw history on a uniform mesh.
 
     psi: ψ at t_i = i T / n, i = 0..n-1 (periodic, ψ_n = ψ_0). A tip enters at every mesh time
-    and is followed step by step (rolling, then the clamp with re-anchoring) until it leaves;
-    delays wrap around the period, also when 2a/V > T. Returns (x, q, sliding), arrays of shape
-    (ages, n): column i holds the tips present at t_i, oldest first.
+    and is followed step by step (rolling, then the clamp with re-anchoring) until it has left;
+    delays wrap around the period, also when 2a/V > T.
     """
     psi = np.asarray(psi, dtype=float)
     n = psi.size
@@ -128,16 +204,19 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     ages = int(np.ceil(2 * p.a / ds)) + 2  # enough steps for every tip to leave
     k = np.arange(n)  # entry index of each tip followed
     x0, q0, psi0, s = np.full(n, p.a), np.zeros(n), psi.copy(), np.zeros(n)
-    xs, qs, sl = np.empty((ages, n)), np.empty((ages, n)), np.zeros((ages, n), dtype=bool)
-    xs[0], qs[0] = p.a, 0.0
+    xs, qts = np.empty((ages, n)), np.empty((ages, n))
+    xs[0], qts[0] = p.a, 0.0
     for j in range(1, ages):
         psi_now = psi[(k + j) % n]
-        x, q = roll(caster_length, x0, q0, psi0, s + ds, psi_now)
-        qc, sliding = clamp(p, x, q)
+        x, qt = roll(caster_length, x0, q0, psi0, s + ds, psi_now)
+        qc, sliding = clamp(p, x, qt)
+        sliding &= x >= -p.a
         s = np.where(sliding, 0.0, s + ds)
         x0, q0, psi0 = np.where(sliding, x, x0), np.where(sliding, qc, q0), np.where(sliding, psi_now, psi0)
-        xs[j], qs[j], sl[j] = x, qc, sliding
+        xs[j], qts[j] = x, qt
     # At mesh time i the tip of age j entered at i - j: gather, oldest (largest age) first.
     j = np.arange(ages)[::-1, None]
     entry = (np.arange(n)[None, :] - j) % n
-    return xs[j, entry], qs[j, entry], sl[j, entry]
+    x, qt = xs[j, entry], qts[j, entry]
+    q, sliding = clamp(p, x, qt)
+    return PeriodicContact(x=x, q=q, q_trial=qt, sliding=sliding & (x >= -p.a))

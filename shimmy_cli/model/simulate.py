@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact import TipState, patch_integrals
+from .contact import TipState
 from .linear import reference_frequency
 from .parameters import ModelParameters
 
@@ -77,9 +77,7 @@ def simulate(
     ds = V * dt
 
     def accel(psi_, Om_, travel):
-        x, q, _ = tips.deformation(p, l, psi_, travel)
-        torque, _ = patch_integrals(p, l, x, q)
-        return (torque - p.b_t * Om_) / J
+        return (tips.torque(p, l, psi_, travel) - p.b_t * Om_) / J
 
     n_rec = n_steps // record_every + 1
     t_rec, psi_rec, om_rec, sl_rec = np.empty(n_rec), np.empty(n_rec), np.empty(n_rec), np.zeros(n_rec)
