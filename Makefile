@@ -25,6 +25,7 @@ chart: setup
 
 benchmark: setup
 	$(BIN)/python benchmarks/bench_chart.py
+	$(BIN)/python benchmarks/bench_simulate.py
 
 lint: setup
 	$(BIN)/ruff check shimmy_cli tests benchmarks

@@ -201,19 +201,24 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     psi = np.asarray(psi, dtype=float)
     n = psi.size
     ds = towing_speed * period / n
-    ages = int(np.ceil(2 * p.a / ds)) + 2  # enough steps for every tip to leave
     k = np.arange(n)  # entry index of each tip followed
     x0, q0, psi0, s = np.full(n, p.a), np.zeros(n), psi.copy(), np.zeros(n)
-    xs, qts = np.empty((ages, n)), np.empty((ages, n))
-    xs[0], qts[0] = p.a, 0.0
-    for j in range(1, ages):
+    xs, qts = [np.full(n, p.a)], [np.zeros(n)]
+    # Follow until every tip has left: then each mesh time has one tip beyond x = -a. Yawing
+    # about the joint moves tips along x too, so the number of steps is not simply 2a/ds.
+    for j in range(1, 10 * int(np.ceil(2 * p.a / ds)) + 10):
         psi_now = psi[(k + j) % n]
         x, qt = roll(caster_length, x0, q0, psi0, s + ds, psi_now)
         qc, sliding = clamp(p, x, qt)
         sliding &= x >= -p.a
         s = np.where(sliding, 0.0, s + ds)
         x0, q0, psi0 = np.where(sliding, x, x0), np.where(sliding, qc, q0), np.where(sliding, psi_now, psi0)
-        xs[j], qts[j] = x, qt
+        xs.append(x)
+        qts.append(qt)
+        if np.all(x < -p.a):
+            break
+    xs, qts = np.array(xs), np.array(qts)
+    ages = len(xs)
     # At mesh time i the tip of age j entered at i - j: gather, oldest (largest age) first.
     j = np.arange(ages)[::-1, None]
     entry = (np.arange(n)[None, :] - j) % n

@@ -20,7 +20,6 @@ from ..config import Config, TreadmillSettings
 from ..model import simulate as sim
 from ..model.parameters import ModelParameters
 
-
 MAX_HOLDS = 6  # dwell times an operator waits at one speed while an oscillation builds up
 
 

@@ -1,0 +1,166 @@
+"""The contact model against closed forms: PDE (5), linear deformation, full sliding, symmetry."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from shimmy_cli.model import contact
+
+
+def follow(p, l, V, psi_of_t, dt, t_end):
+    """Tips advanced step by step under a prescribed yaw history; snapshots (t, x, q, sliding)."""
+    tips = contact.TipState.straight_rolling(p, V * dt)
+    out = []
+    for n in range(1, int(round(t_end / dt)) + 1):
+        x, q, sliding = tips.advance(p, l, psi_of_t(n * dt), V * dt)
+        out.append((n * dt, x, q, sliding))
+    return out
+
+
+def follow_integrals(p, l, V, psi_of_t, dt, t_end):
+    """(torque, force) at the end of each step of `follow`, from the trial deformation."""
+    tips = contact.TipState.straight_rolling(p, V * dt)
+    out = []
+    for n in range(1, int(round(t_end / dt)) + 1):
+        out.append(contact.patch_integrals(p, l, *tips.trial(l, psi_of_t(n * dt), V * dt)))
+        tips.advance(p, l, psi_of_t(n * dt), V * dt)
+    return out
+
+
+def sticky(p):
+    return replace(p, mu=1e6)  # limits so wide that nothing slides
+
+
+def pde_residual(p, l, V, dt):
+    """max |residual| of PDE (5) on the patch interior from three consecutive snapshots."""
+    w = 40.0
+
+    def psi(t):
+        return 0.08 * np.sin(w * t) + 0.03 * np.sin(2.7 * w * t + 1.0)
+
+    def dpsi(t):
+        return 0.08 * w * np.cos(w * t) + 0.03 * 2.7 * w * np.cos(2.7 * w * t + 1.0)
+
+    snaps = follow(p, l, V, psi, dt, 0.5)
+    xs = np.linspace(-0.8 * p.a, 0.8 * p.a, 41)
+    fields = []
+    for _, x, q, _ in snaps[-3:]:
+        inside = x >= -p.a
+        fields.append(CubicSpline(x[inside], q[inside]))
+    t = snaps[-2][0]
+    dq_dt = (fields[2](xs) - fields[0](xs)) / (2 * dt)
+    q, dq_dx = fields[1](xs), fields[1](xs, 1)
+    rhs = V * np.sin(psi(t)) - (xs - l) * dpsi(t) - dq_dx * (q * dpsi(t) - V * np.cos(psi(t)))
+    return np.max(np.abs(dq_dt - rhs)) / (V * 0.11)
+
+
+def test_travelling_wave_satisfies_pde_5(damped):
+    p = sticky(damped.model)
+    res = [pde_residual(p, 0.15, 0.8, dt) for dt in (4e-4, 2e-4, 1e-4)]
+    assert res[0] < 0.05 and res[-1] < res[0] / 3.0, res  # → 0 under refinement (second order)
+
+
+def test_sticking_tip_keeps_its_ground_position(damped):
+    """Re-anchoring a sticking tip anywhere on its path changes nothing (the seed's printed
+    eqs. 6-7 fail this: their q0 sin Δ and +Vτ cos ψ terms)."""
+    rng = np.random.default_rng(1)
+    l = 0.15
+    x0, q0, psi0 = rng.uniform(-0.05, 0.05, 20), rng.uniform(-2e-3, 2e-3, 20), rng.uniform(-0.3, 0.3, 20)
+    s1, s2, psi1, psi2 = 0.01, 0.02, rng.uniform(-0.3, 0.3, 20), rng.uniform(-0.3, 0.3, 20)
+    x1, q1 = contact.roll(l, x0, q0, psi0, s1, psi1)
+    direct = contact.roll(l, x0, q0, psi0, s1 + s2, psi2)
+    via = contact.roll(l, x1, q1, psi1, s2, psi2)
+    np.testing.assert_allclose(direct, via, atol=1e-15)
+
+    # ground position r = A + R(ψ)(x - l, q) stays put: A moves by s along X
+    def ground(x, q, psi, s):
+        return np.array([s + np.cos(psi) * (x - l) - np.sin(psi) * q, np.sin(psi) * (x - l) + np.cos(psi) * q])
+
+    np.testing.assert_allclose(ground(x0, q0, psi0, 0.0), ground(*direct, psi2, s1 + s2), atol=1e-15)
+
+
+def test_small_constant_yaw_gives_a_minus_x_times_psi(damped):
+    p, l, V, psi = damped.model, 0.15, 1.0, 2e-4
+    _, x, q, sliding = follow(p, l, V, lambda t: psi, 1e-4, 0.2)[-1]
+    inside = (x >= -p.a) & ~sliding
+    assert inside.sum() > 900
+    np.testing.assert_allclose(q[inside], (p.a - x[inside]) * np.tan(psi), rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(q[inside], (p.a - x[inside]) * psi, rtol=1e-7)
+
+
+def test_small_yaw_history_gives_the_linearised_deformation(damped):
+    p, l, V, r = damped.model, 0.12, 0.7, 1e-5
+
+    def psi(t):
+        return r * (np.sin(35 * t) + 0.5 * np.cos(61 * t))
+
+    t, x, q, sliding = follow(p, l, V, psi, 2e-4, 0.4)[-1]
+    inside = (x >= -p.a) & ~sliding
+    expected = (l - x[inside]) * psi(t) + (p.a - l) * psi(t - (p.a - x[inside]) / V)
+    assert np.max(np.abs(q[inside] - expected)) < 1e-4 * np.max(np.abs(expected))
+
+
+def test_fully_sliding_patch_carries_mu_Fz(damped):
+    """Rolling at a steady yaw of 0.3 rad: tan ψ > 2 N a, so every tip slides."""
+    p, l, V, dt = damped.model, 0.15, 1.0, 2e-5
+    _, x, q, sliding = follow(p, l, V, lambda t: 0.3, dt, 0.15)[-1]
+    inside = (x > -p.a) & (x < p.a)
+    assert sliding[inside].all()
+    tips = contact.TipState.straight_rolling(p, V * dt)
+    for _ in range(int(0.15 / dt)):
+        tips.advance(p, l, 0.3, V * dt)
+    torque, force = contact.patch_integrals(p, l, *tips.trial(l, 0.3))
+    assert force == pytest.approx(p.mu * p.Fz, rel=1e-6)  # k ∫ N (a² - x²) dx = μ F_z
+    assert torque == pytest.approx(-l * p.mu * p.Fz, rel=1e-5)  # acting at the patch centre x = 0
+
+
+def test_mirror_symmetry(damped):
+    p, l, V = damped.model, 0.15, 0.7
+
+    def psi(t):
+        return 0.05 * np.sin(40 * t) + 0.01
+
+    plus = follow(p, l, V, psi, 5e-4, 0.3)
+    minus = follow(p, l, V, lambda t: -psi(t), 5e-4, 0.3)
+    for (_, x1, q1, s1), (_, x2, q2, s2) in zip(plus[-5:], minus[-5:], strict=True):
+        np.testing.assert_allclose(x1, x2, atol=1e-15)
+        np.testing.assert_allclose(q1, -q2, atol=1e-15)
+        assert (s1 == s2).all() and s1.any()  # some tips slide: the clamp is symmetric too
+
+
+def test_tips_enter_at_the_leading_edge_undeformed(damped):
+    p = damped.model
+    _, x, q, sliding = follow(p, 0.15, 0.7, lambda t: 0.05 * np.sin(40 * t), 5e-4, 0.2)[-1]
+    assert x[-1] == p.a and q[-1] == 0.0 and not sliding[-1]
+    assert np.all(np.diff(x) > 0)  # ordered oldest (rear) first
+
+
+@pytest.mark.parametrize("periods_per_delay", [0.3, 2.5])  # 2a/V < T and 2a/V > T
+def test_periodic_caller_matches_the_step_by_step_caller(damped, periods_per_delay):
+    """One period of a periodic history: the collocation's wrap-around equals following the
+    tips through a long enough stretch of the same history."""
+    p, l, V, n = damped.model, 0.15, 0.7, 200
+    T = 2 * p.a / V / periods_per_delay
+    w = 2 * np.pi / T
+
+    def psi(t):
+        return 0.03 * np.sin(w * t) + 0.01 * np.cos(2 * w * t)
+
+    field = contact.periodic_contact(p, V, l, psi(np.arange(n) * T / n), T)
+    periods = int(np.ceil(periods_per_delay)) + 2  # long enough for the start-up tips to leave
+    snaps = follow(p, l, V, psi, T / n, periods * T)
+    torque, force = field.integrals(p, l)
+    torques = follow_integrals(p, l, V, psi, T / n, periods * T)
+    for i in (0, 57, 133):
+        _, x, q, sliding = snaps[(periods - 1) * n + i - 1]
+        fx = field.x[:, i]
+        inside = fx >= -p.a
+        np.testing.assert_allclose(fx[inside], x[x >= -p.a], atol=1e-14)
+        np.testing.assert_allclose(field.q[inside, i], q[x >= -p.a], atol=1e-14)
+        assert field.sliding[:, i].any() == sliding.any()
+        tips_torque, tips_force = torques[(periods - 1) * n + i - 1]
+        assert torque[i] == pytest.approx(tips_torque, rel=1e-12)
+        assert force[i] == pytest.approx(tips_force, rel=1e-12)
+    assert field.sliding.any()
