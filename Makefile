@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 CONFIGS := paper-undamped paper-damped
 
-.PHONY: setup test study chart benchmark lint clean
+.PHONY: setup test study chart bistability treadmill docs benchmark lint clean
 
 $(BIN)/shimmy: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,11 +17,32 @@ setup: $(BIN)/shimmy
 test: setup
 	$(BIN)/pytest -q
 
-# The default study: everything the pipeline can do so far, for both paper configurations.
-study: chart
+SHIMMY := $(BIN)/shimmy
+DAMPED := --config configs/paper-damped.toml
+
+# The default study: everything the pipeline can do so far (about 2 minutes on 2 cores).
+study: chart bistability treadmill
 
 chart: setup
-	for c in $(CONFIGS); do $(BIN)/shimmy chart --config configs/$$c.toml || exit 1; done
+	for c in $(CONFIGS); do $(SHIMMY) chart --config configs/$$c.toml || exit 1; done
+
+# Same speed, two kicks: rest after a small one, shimmy after a large one (paper-damped).
+bistability: setup
+	$(SHIMMY) simulate $(DAMPED) --speed 0.62 --caster-length 0.15 --psi0 0.003 --t-end 30 \
+	  --out data/results/paper-damped/bistable_small_kick.parquet
+	$(SHIMMY) simulate $(DAMPED) --speed 0.62 --caster-length 0.15 --psi0 0.05 --t-end 30 \
+	  --out data/results/paper-damped/bistable_large_kick.parquet
+
+treadmill: setup
+	$(SHIMMY) treadmill $(DAMPED) --caster-length 0.15 --caster-length 0.25 --v-start 0.5 --v-stop 1.2
+
+# Figures shown in the README, copied from the study's outputs.
+docs: study
+	cp data/results/paper-undamped/chart.png docs/chart-paper-undamped.png
+	cp data/results/paper-damped/chart.png docs/chart-paper-damped.png
+	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
+	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
+	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
 
 benchmark: setup
 	$(BIN)/python benchmarks/bench_chart.py

@@ -79,10 +79,10 @@ def simulation_figure(series, patch, params, settings, summary):
 def treadmill_figure(steps, summary, settings):
     """Late amplitude against belt speed, up and down sweeps, one line per caster length."""
     fig, ax = plt.subplots(figsize=(7, 4))
-    for l, part in steps.groupby("l"):
+    for i, (l, part) in enumerate(steps.groupby("l")):
         for sweep, style in (("up", "-o"), ("down", "--s")):
             sw = part[part["sweep"] == sweep]
-            ax.plot(sw["V"], sw["amplitude"], style, ms=3, lw=1, label=f"l = {l:g} m, {sweep}")
+            ax.plot(sw["V"], sw["amplitude"], style, color=f"C{i}", ms=3, lw=1, label=f"l = {l:g} m, speed {sweep}")
     ax.axhline(settings.threshold, color="0.5", lw=0.8, ls=":", label="shimmy threshold")
     ax.set_yscale("log")
     ax.set_xlabel("belt speed V [m/s]")

@@ -67,13 +67,17 @@ def read_table(path) -> tuple[pd.DataFrame, dict]:
 
 
 def save_figure(fig, path, formats=("png", "pdf")) -> list[Path]:
-    """Save a matplotlib figure atomically in each format (path without suffix)."""
+    """Save a matplotlib figure atomically in each format: `path` plus ".png", ".pdf"."""
     out = []
     for fmt in formats:
-        target = Path(path).with_suffix(f".{fmt}")
+        target = Path(path).parent / f"{Path(path).name}.{fmt}"
         with atomic_path(target) as tmp:
             fig.savefig(tmp, format=fmt, dpi=150, bbox_inches="tight")
         out.append(target)
+    fig.clf()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
     return out
 
 

@@ -70,5 +70,5 @@ def run_simulation(config: Config, s: SimulationSettings, out_file=None, use_cac
     meta = store.run_metadata("simulate", config, s.as_dict()) | {"summary": summary}
     paths = [store.write_table(series, out_file, meta)]
     fig = simulation_figure(series, patch, config.model, s, summary)
-    paths += store.save_figure(fig, out_file.with_suffix(""), formats=("png",))
+    paths += store.save_figure(fig, out_file.parent / out_file.stem, formats=("png",))
     return SimulationRun(series, summary, patch, paths)
