@@ -57,27 +57,28 @@ class _Scalar:
     sqrt = staticmethod(math.sqrt)
 
 
-def _rear_edge(p: ModelParameters, caster_length, x_out, g_out, x_in, g_in, xp=np):
-    """Exact ∫_{-a}^{x_in} (x - l) q dx and ∫ q dx on the segment that crosses the rear edge.
+def _rear_edge(p: ModelParameters, caster_length, x_prev, sigma_run, x1, q1, x2, q2, xp=np):
+    """Exact ∫ (x - l) q dx and ∫ q dx over the rear sliding zone, [-a, x1].
 
-    g is the straight line through the trial (rolled, unclamped) deformations of the tip just
-    outside and the tip just inside; q = clamp(g) = σ min(σ g, N (a² - x²)) with σ the sign of
-    g at x = -a. The sliding limit vanishes at the rear edge, so for small amplitudes the
-    sliding zone is far narrower than the tip spacing; the trapezoid rule would make an error
-    of first order in the spacing here, this integral makes none. Works on arrays (xp = numpy)
-    and on floats (xp = _Scalar).
+    The sliding limit vanishes at the rear edge, so a sliding zone always runs from x = -a to
+    a front where the sticking deformation meets the limit; at small amplitude it is far
+    narrower than the tip spacing, and the trapezoid rule would make an error of first order
+    in the spacing there. Tip 1 is the rearmost sticking tip, x_prev the tip behind it (or -a):
+    on [-a, x_prev] the tips slide, q = σ_run N (a² - x²); on [x_prev, x1] the sticking
+    deformation g is the line through tips 2 and 1 and q = σ min(σ g, N (a² - x²)), σ the sign
+    of g at x_prev. Works on arrays (xp = numpy) and on floats (xp = _Scalar).
     """
     a, N, l = p.a, p.sliding_coefficient, caster_length
-    slope = (g_in - g_out) / xp.maximum(x_in - x_out, 1e-300)
-    g_edge = g_out + slope * (-a - x_out)
-    sigma = xp.sign(g_edge) + (g_edge == 0) * xp.sign(g_in)
-    m, c = sigma * slope, sigma * (g_edge + slope * a)  # σ g(x) = m x + c
+    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-300)
+    g_prev = q1 + slope * (x_prev - x1)
+    sigma = xp.sign(g_prev) + (g_prev == 0) * xp.sign(q1)
+    m, c = sigma * slope, sigma * (q1 - slope * x1)  # σ g(x) = m x + c
     # L - σg = -N x² - m x + C is positive between its roots: there σ g < L, the tips stick
     C = N * a**2 - c
     half = xp.sqrt(xp.maximum(m * m + 4 * N * C, 0.0)) / (2 * N)
     centre = -m / (2 * N)
-    lo = xp.minimum(xp.maximum(centre - half, -a), x_in)
-    hi = xp.minimum(xp.maximum(centre + half, -a), x_in)
+    lo = xp.minimum(xp.maximum(centre - half, x_prev), x1)
+    hi = xp.minimum(xp.maximum(centre + half, x_prev), x1)
 
     def limit_part(x):  # antiderivatives of (x - l) L and of L, L = N (a² - x²)
         return x * x * (N * (a * a / 2 + l * x / 3) - N * x * x / 4) - N * l * a * a * x, N * x * (a * a - x * x / 3)
@@ -86,46 +87,73 @@ def _rear_edge(p: ModelParameters, caster_length, x_out, g_out, x_in, g_in, xp=n
         moment = x * (-l * C + x * ((C + l * m) / 2 + x * ((l * N - m) / 3 - N * x / 4)))
         return moment, x * (C + x * (-m / 2 - N * x / 3))
 
-    (m1, f1), (m0, f0) = limit_part(x_in), limit_part(-a)
+    (m1, f1), (mp, fp), (m0, f0) = limit_part(x1), limit_part(x_prev), limit_part(-a)
     (mh, fh), (ml, fl) = gap_part(hi), gap_part(lo)
-    return sigma * (m1 - m0 - (mh - ml)), sigma * (f1 - f0 - (fh - fl))
+    moment = sigma_run * (mp - m0) + sigma * (m1 - mp - (mh - ml))
+    force = sigma_run * (fp - f0) + sigma * (f1 - fp - (fh - fl))
+    return moment, force
 
 
-def patch_integrals(p: ModelParameters, caster_length, x, q_trial):
+def _rear_edge_no_sliding(p: ModelParameters, caster_length, x_prev, sigma_run, x1, q1, x2, q2, xp=np):
+    """Exact ∫_{-a}^{x1} (x - l) g dx and ∫ g dx, g the line through tips 2 and 1 (no clamp;
+    x_prev and sigma_run are unused: without sliding tip 1 is the rearmost inside)."""
+    a, l = p.a, caster_length
+    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-300)
+    g_edge = q1 + slope * (-a - x1)
+    w = x1 + a
+    force = w * (g_edge + q1) / 2
+    mid = -a + w / 2  # (x - l) g is quadratic: Simpson's rule is exact
+    moment = w / 6 * ((-a - l) * g_edge + 4 * (mid - l) * (g_edge + q1) / 2 + (x1 - l) * q1)
+    return moment, force
+
+
+def patch_integrals(p: ModelParameters, caster_length, x, q_trial, sliding=True):
     """(torque k ∫ (x - l) q dx [N m], lateral force k ∫ q dx [N]) over the patch.
 
     x, q_trial: tips (trial deformations, before the clamp) ordered oldest first along axis 0,
-    x increasing, any trailing shape; at least one tip at or beyond x = -a. The trapezoid rule
-    on the clamped deformation runs from the rearmost tip inside to the leading edge (a, 0);
-    the segment that crosses x = -a is integrated exactly (`_rear_edge`).
+    x increasing, any trailing shape. The trapezoid rule on the clamped deformation runs from
+    the rearmost sticking tip to the leading edge (a, 0); behind that tip, over the rear
+    sliding zone, the integral is exact (`_rear_edge`). sliding=False gives the same integrals without the clamp (the linear
+    contact on the same tips).
     """
     a = p.a
     lead_shape = (1,) + x.shape[1:]
     x = np.concatenate([x, np.full(lead_shape, a)], axis=0)
     qt = np.concatenate([q_trial, np.zeros(lead_shape)], axis=0)
-    q, _ = clamp(p, x, qt)
-    interior = x[:-1] >= -a
-    dx = np.where(interior, x[1:] - x[:-1], 0.0)
-    f = (x - caster_length) * q
-    torque = np.sum(0.5 * dx * (f[:-1] + f[1:]), axis=0)
-    force = np.sum(0.5 * dx * (q[:-1] + q[1:]), axis=0)
-    # the one segment that crosses x = -a: from the youngest tip outside to the next one
-    n_out = np.sum(x < -a, axis=0)
+    q = clamp(p, x, qt)[0] if sliding else qt
+    rear_edge = _rear_edge if sliding else _rear_edge_no_sliding
+    inside = x >= -a
+    # tip 1: the rearmost sticking tip inside (the leading edge (a, 0) sticks, so there is one)
+    sticking = inside & (q == qt) if sliding else inside
     if x.ndim == 1:  # one instant (the simulator): plain floats are much faster
-        if n_out == 0:
-            return p.k * torque, p.k * force
-        i = int(n_out) - 1
-        args = (float(x[i]), float(qt[i]), float(x[i + 1]), float(qt[i + 1]))
-        rear_m, rear_f = _rear_edge(p, caster_length, *args, xp=_Scalar)
-        return p.k * (torque + rear_m), p.k * (force + rear_f)
-    i_out = np.maximum(n_out - 1, 0)
-    cols = np.arange(i_out.size)
-    x2, q2 = x.reshape(x.shape[0], -1), qt.reshape(x.shape[0], -1)
-    i2 = i_out.reshape(-1)
-    rear_m, rear_f = _rear_edge(p, caster_length, x2[i2, cols], q2[i2, cols], x2[i2 + 1, cols], q2[i2 + 1, cols])
-    has_rear = n_out > 0
-    torque = torque + np.where(has_rear, rear_m.reshape(n_out.shape), 0.0)
-    force = force + np.where(has_rear, rear_f.reshape(n_out.shape), 0.0)
+        i1 = int(np.argmax(sticking))
+        i2 = min(i1 + 1, x.size - 1)
+        behind = i1 > 0 and inside[i1 - 1]
+        x_prev, sigma_run = (float(x[i1 - 1]), math.copysign(1.0, q[i1 - 1])) if behind else (-a, 0.0)
+        args = (x_prev, sigma_run, float(x[i1]), float(q[i1]), float(x[i2]), float(q[i2]))
+        rear_m, rear_f = rear_edge(p, caster_length, *args, xp=_Scalar)
+        seg = slice(i1, None)
+        xs, qs = x[seg], q[seg]
+        f = (xs - caster_length) * qs
+        dx = np.diff(xs)
+        torque = rear_m + float(np.dot(dx, f[:-1] + f[1:])) / 2
+        force = rear_f + float(np.dot(dx, qs[:-1] + qs[1:])) / 2
+        return p.k * torque, p.k * force
+    shape = x.shape[1:]
+    x2d, q2d, s2d, in2d = (v.reshape(x.shape[0], -1) for v in (x, q, sticking, inside))
+    cols = np.arange(x2d.shape[1])
+    i1 = np.argmax(s2d, axis=0)
+    i2 = np.minimum(i1 + 1, x2d.shape[0] - 1)
+    ib = np.maximum(i1 - 1, 0)
+    behind = (i1 > 0) & in2d[ib, cols]
+    x_prev = np.where(behind, x2d[ib, cols], -a)
+    sigma_run = np.where(behind, np.sign(q2d[ib, cols]), 0.0)
+    rear_m, rear_f = rear_edge(p, caster_length, x_prev, sigma_run, x2d[i1, cols], q2d[i1, cols], x2d[i2, cols], q2d[i2, cols])
+    front = np.arange(x2d.shape[0] - 1)[:, None] >= i1[None, :]  # segments ahead of tip 1
+    dx = np.where(front, np.diff(x2d, axis=0), 0.0)
+    f = (x2d - caster_length) * q2d
+    torque = (rear_m + 0.5 * np.sum(dx * (f[:-1] + f[1:]), axis=0)).reshape(shape)
+    force = (rear_f + 0.5 * np.sum(dx * (q2d[:-1] + q2d[1:]), axis=0)).reshape(shape)
     return p.k * torque, p.k * force
 
 
@@ -186,17 +214,19 @@ class PeriodicContact:
     q_trial: np.ndarray
     sliding: np.ndarray
 
+    sliding_allowed: bool = True
+
     def integrals(self, p: ModelParameters, caster_length):
         """(torque [N m], lateral force [N]) at each mesh time."""
-        return patch_integrals(p, caster_length, self.x, self.q_trial)
+        return patch_integrals(p, caster_length, self.x, self.q_trial, self.sliding_allowed)
 
 
-def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, period) -> PeriodicContact:
+def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, period, sliding=True) -> PeriodicContact:
     """Deformation over one period of a periodic yaw history on a uniform mesh.
 
     psi: ψ at t_i = i T / n, i = 0..n-1 (periodic, ψ_n = ψ_0). A tip enters at every mesh time
     and is followed step by step (rolling, then the clamp with re-anchoring) until it has left;
-    delays wrap around the period, also when 2a/V > T.
+    delays wrap around the period, also when 2a/V > T. sliding=False: no clamp (linear contact).
     """
     psi = np.asarray(psi, dtype=float)
     n = psi.size
@@ -209,10 +239,13 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     for j in range(1, 10 * int(np.ceil(2 * p.a / ds)) + 10):
         psi_now = psi[(k + j) % n]
         x, qt = roll(caster_length, x0, q0, psi0, s + ds, psi_now)
-        qc, sliding = clamp(p, x, qt)
-        sliding &= x >= -p.a
-        s = np.where(sliding, 0.0, s + ds)
-        x0, q0, psi0 = np.where(sliding, x, x0), np.where(sliding, qc, q0), np.where(sliding, psi_now, psi0)
+        if sliding:
+            qc, slides = clamp(p, x, qt)
+            slides &= x >= -p.a
+            s = np.where(slides, 0.0, s + ds)
+            x0, q0, psi0 = np.where(slides, x, x0), np.where(slides, qc, q0), np.where(slides, psi_now, psi0)
+        else:
+            s = s + ds
         xs.append(x)
         qts.append(qt)
         if np.all(x < -p.a):
@@ -223,5 +256,5 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     j = np.arange(ages)[::-1, None]
     entry = (np.arange(n)[None, :] - j) % n
     x, qt = xs[j, entry], qts[j, entry]
-    q, sliding = clamp(p, x, qt)
-    return PeriodicContact(x=x, q=q, q_trial=qt, sliding=sliding & (x >= -p.a))
+    q, slides = clamp(p, x, qt) if sliding else (qt, np.zeros(qt.shape, dtype=bool))
+    return PeriodicContact(x=x, q=q, q_trial=qt, sliding=slides & (x >= -p.a), sliding_allowed=sliding)

@@ -1,0 +1,59 @@
+"""Non-smooth Hopf bifurcation of rectilinear rolling: the coefficient δ by first-harmonic balance.
+
+Near a Hopf point (V_cr, ω) the amplitude r of ψ follows the non-smooth normal form
+ṙ = μ(V) r + δ r² (seed eq. 47-48): the sliding zone at the rear edge is O(r) wide, so the
+sliding correction to the torque is O(r²). Put the critical mode ψ = r cos ωt into the
+nonlinear contact model, take the first harmonic ΔM̂ of the torque minus its linear part, and
+balance it against the characteristic function: D(iω + Δλ) r = ΔM̂ gives Δλ = ΔM̂ / (r D_λ), so
+
+    δ = Re(ΔM̂ / (r² D_λ))   [1/(s rad)].
+
+δ > 0: subcritical (unstable cycles on the stable side, bistability); δ < 0: supercritical.
+Cycles are born on the cone r0 = -μ'(V_cr) (V - V_cr) / δ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .contact import periodic_contact
+from .linear import characteristic_derivatives, characteristic_function
+from .parameters import ModelParameters
+
+
+def harmonic_mesh(p: ModelParameters, towing_speed, omega, tips_per_patch=200, min_points=128):
+    """Mesh points per period: at least min_points and tips_per_patch tips in the patch."""
+    period = 2 * np.pi / omega
+    return int(max(min_points, np.ceil(tips_per_patch * towing_speed * period / (2 * p.a))))
+
+
+def torque_first_harmonic(p: ModelParameters, towing_speed, caster_length, omega, amplitude, n=None, sliding=True):
+    """First harmonic M̂ = (2/T) ∫ M(t) e^{-iωt} dt of the contact torque for ψ = r cos ωt."""
+    n = n or harmonic_mesh(p, towing_speed, omega)
+    period = 2 * np.pi / omega
+    t = np.arange(n) * period / n
+    field = periodic_contact(p, towing_speed, caster_length, amplitude * np.cos(omega * t), period, sliding)
+    torque, _ = field.integrals(p, caster_length)
+    return 2.0 / n * np.sum(torque * np.exp(-1j * omega * t))
+
+
+def linear_torque_amplitude(p: ModelParameters, towing_speed, caster_length, omega):
+    """Complex torque per unit ψ̂ of the linearised contact at λ = iω: -(D - J λ² - b λ)."""
+    lam = 1j * omega
+    D = complex(characteristic_function(p, lam, towing_speed, caster_length))
+    return -(D - p.inertia(caster_length) * lam**2 - p.b_t * lam)
+
+
+def hopf_coefficient(p: ModelParameters, towing_speed, caster_length, omega, amplitude=1e-4, n=None):
+    """δ [1/(s rad)] at the Hopf point (V_cr, ω) from an evaluation amplitude r [rad].
+
+    ΔM̂ is the torque harmonic with sliding minus the same without sliding, on the same mesh:
+    the O(r²) sliding correction is far smaller than the O(r) torque, and this difference
+    cancels the discretisation error of the O(r) part.
+    """
+    n = n or harmonic_mesh(p, towing_speed, omega)
+    m_hat = torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, n)
+    m_lin = torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, n, sliding=False)
+    delta_m = m_hat - m_lin
+    d_lam, _ = characteristic_derivatives(p, 1j * omega, towing_speed, caster_length)
+    return float((delta_m / (amplitude**2 * complex(d_lam))).real)
