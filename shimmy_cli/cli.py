@@ -9,7 +9,7 @@ from typing import Optional
 
 import typer
 
-from .config import chart_settings, load_config, simulation_settings, treadmill_settings
+from .config import chart_settings, hopf_settings, load_config, simulation_settings, treadmill_settings
 from .errors import ShimmyInputError
 
 app = typer.Typer(
@@ -87,6 +87,43 @@ def chart(
         f"chart {cfg.name}: {len(run.chart)} grid points, {stable:.0%} stable; {len(b)} boundary points "
         f"on {b['curve_id'].nunique()} curves, max |V - V_exact| / V_exact = {b['rel_error'].abs().max():.2e}"
         + (" (served from cache)" if run.from_cache else "")
+    )
+    for path in run.paths:
+        typer.echo(f"  wrote {path}")
+
+
+@app.command()
+@user_errors
+def hopf(
+    config: Path = ConfigOpt,
+    amplitude: Optional[float] = typer.Option(None, help="Amplitude [rad] of the critical mode used to evaluate δ."),
+    neutral_tol: Optional[float] = typer.Option(None, help="|δ| [1/(s rad)] below which a point counts as neutral."),
+    out: Optional[Path] = OutOpt,
+    jobs: int = JobsOpt,
+    no_cache: bool = NoCacheOpt,
+    quiet: bool = QuietOpt,
+):
+    """Criticality (δ, cone slope) of the Hopf bifurcation along every boundary of the chart.
+
+    Reads boundaries.parquet in the output folder; runs the chart first if it is missing.
+    """
+    from .stages.chart import run_chart
+    from .stages.hopf import run_hopf
+
+    cfg = load_config(config)
+    settings = hopf_settings(cfg, amplitude=amplitude, neutral_tol=neutral_tol)
+    out_dir = _out_dir(out, cfg)
+    if not (out_dir / "boundaries.parquet").is_file():
+        typer.echo(f"no chart in {out_dir}: computing it first", err=True)
+        run_chart(cfg, chart_settings(cfg), out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    run = run_hopf(cfg, settings, out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    counts = run.hopf["criticality"].value_counts()
+    typer.echo(
+        f"hopf {cfg.name}: {len(run.hopf)} points, "
+        + ", ".join(
+            f"{counts.get(k, 0)} {k}critical" if k != "neutral" else f"{counts.get(k, 0)} neutral"
+            for k in ("sub", "super", "neutral")
+        )
     )
     for path in run.paths:
         typer.echo(f"  wrote {path}")

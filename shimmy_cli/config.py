@@ -208,3 +208,24 @@ def treadmill_settings(config: Config | None = None, **overrides) -> TreadmillSe
     _require(0 <= s.disturbance < 1, f"[treadmill] disturbance = {s.disturbance!r} must be in [0, 1) rad")
     _require(s.threshold > 0, f"[treadmill] threshold = {s.threshold!r} must be positive")
     return s
+
+
+@dataclass(frozen=True)
+class HopfSettings:
+    """δ by first-harmonic balance: evaluation amplitude [rad] of ψ = r cos ωt, tips in the
+    patch per mesh, and |δ| [1/(s rad)] below which a boundary point counts as neutral."""
+
+    amplitude: float = 1e-4
+    tips_per_patch: int = 200
+    neutral_tol: float = 1.0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def hopf_settings(config: Config | None = None, **overrides) -> HopfSettings:
+    s = _settings(HopfSettings, "hopf", config, overrides)
+    _require(0 < s.amplitude < 0.01, f"[hopf] amplitude = {s.amplitude!r} must be in (0, 0.01) rad (a small cycle)")
+    _require(s.tips_per_patch >= 20, f"[hopf] tips_per_patch = {s.tips_per_patch!r} must be at least 20")
+    _require(s.neutral_tol >= 0, f"[hopf] neutral_tol = {s.neutral_tol!r} must not be negative")
+    return s

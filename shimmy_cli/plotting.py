@@ -90,3 +90,34 @@ def treadmill_figure(steps, summary, settings):
     ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
+
+
+CRITICALITY_STYLE = {
+    "sub": ("#d73027", "subcritical (δ > 0): bistable side"),
+    "super": ("#4575b4", "supercritical (δ < 0)"),
+    "neutral": ("0.4", "neutral"),
+}
+
+
+def hopf_figure(chart, hopf, params, title=""):
+    """The linear chart with its boundary points coloured by the criticality of the Hopf bifurcation."""
+    V = np.sort(chart["V"].unique())
+    ls = np.sort(chart["l"].unique())
+    grid = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy()
+    fig, ax = plt.subplots(figsize=(7, 4.8))
+    cmap = ListedColormap([STABLE_COLOUR, UNSTABLE_COLOUR])
+    ax.pcolormesh(V, ls, (~grid).astype(float), cmap=cmap, shading="nearest", vmin=0, vmax=1, alpha=0.6)
+    handles = []
+    for kind, (colour, label) in CRITICALITY_STYLE.items():
+        part = hopf[hopf["criticality"] == kind]
+        ax.plot(part["V"], part["l"], "o", color=colour, ms=2.2, ls="none")
+        handles.append(Line2D([], [], marker="o", color=colour, ls="none", label=f"{label}: {len(part)}"))
+    ax.axhline(params.a, color="k", ls="--", lw=0.8)
+    ax.set_xlabel("towing speed V [m/s]")
+    ax.set_ylabel("caster length l [m]")
+    ax.set_xlim(V[0], V[-1])
+    ax.set_ylim(ls[0], ls[-1])
+    ax.set_title(title)
+    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
+    fig.tight_layout()
+    return fig
