@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 CONFIGS := paper-undamped paper-damped
 
-.PHONY: setup test study chart bistability treadmill docs benchmark lint clean
+.PHONY: setup test study chart hopf bistability treadmill docs benchmark lint clean
 
 $(BIN)/shimmy: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,11 +20,14 @@ test: setup
 SHIMMY := $(BIN)/shimmy
 DAMPED := --config configs/paper-damped.toml
 
-# The default study: everything the pipeline can do so far (about 2 minutes on 2 cores).
-study: chart bistability treadmill
+# The default study: everything the pipeline can do so far (about 3 minutes on 2 cores).
+study: chart hopf bistability treadmill
 
 chart: setup
 	for c in $(CONFIGS); do $(SHIMMY) chart --config configs/$$c.toml || exit 1; done
+
+hopf: chart
+	for c in $(CONFIGS); do $(SHIMMY) hopf --config configs/$$c.toml || exit 1; done
 
 # Same speed, two kicks: rest after a small one, shimmy after a large one (paper-damped).
 bistability: setup
@@ -40,6 +43,8 @@ treadmill: setup
 docs: study
 	cp data/results/paper-undamped/chart.png docs/chart-paper-undamped.png
 	cp data/results/paper-damped/chart.png docs/chart-paper-damped.png
+	cp data/results/paper-undamped/hopf.png docs/hopf-paper-undamped.png
+	cp data/results/paper-damped/hopf.png docs/hopf-paper-damped.png
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
