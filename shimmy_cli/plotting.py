@@ -14,14 +14,26 @@ from matplotlib.patches import Patch  # noqa: E402
 STABLE_COLOUR, UNSTABLE_COLOUR = "#ffffff", "#e8908a"
 
 
-def chart_figure(chart, boundaries, params, title=""):
-    """Stable/unstable regions over (V, l), the refined boundary points and the line l = a."""
+def _chart_axes(chart, params, title, alpha=1.0):
+    """A (V, l) figure with the linear chart's stable/unstable regions and the line l = a."""
     V = np.sort(chart["V"].unique())
     ls = np.sort(chart["l"].unique())
     grid = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy()
     fig, ax = plt.subplots(figsize=(7, 4.8))
     cmap = ListedColormap([STABLE_COLOUR, UNSTABLE_COLOUR])
-    ax.pcolormesh(V, ls, (~grid).astype(float), cmap=cmap, shading="nearest", vmin=0, vmax=1)
+    ax.pcolormesh(V, ls, (~grid).astype(float), cmap=cmap, shading="nearest", vmin=0, vmax=1, alpha=alpha)
+    ax.axhline(params.a, color="k", ls="--", lw=0.8)
+    ax.set_xlabel("towing speed V [m/s]")
+    ax.set_ylabel("caster length l [m]")
+    ax.set_xlim(V[0], V[-1])
+    ax.set_ylim(ls[0], ls[-1])
+    ax.set_title(title)
+    return fig, ax
+
+
+def chart_figure(chart, boundaries, params, title=""):
+    """Stable/unstable regions over (V, l), the refined boundary points and the line l = a."""
+    fig, ax = _chart_axes(chart, params, title)
     colours = {1: "#b2182b", -1: "#2166ac"}
     for _, curve in boundaries.groupby("curve_id"):
         colour = colours[1 if curve["crossing"].mean() >= 0 else -1]
@@ -29,12 +41,6 @@ def chart_figure(chart, boundaries, params, title=""):
             ax.plot(curve["V"], curve["l"], color=colour, lw=1.2)
         else:
             ax.plot(curve["V"], curve["l"], "o", color=colour, ms=2.5)
-    ax.axhline(params.a, color="k", ls="--", lw=0.8)
-    ax.set_xlabel("towing speed V [m/s]")
-    ax.set_ylabel("caster length l [m]")
-    ax.set_xlim(V[0], V[-1])
-    ax.set_ylim(ls[0], ls[-1])
-    ax.set_title(title)
     handles = [
         Patch(facecolor=STABLE_COLOUR, edgecolor="0.5", label="stable"),
         Patch(facecolor=UNSTABLE_COLOUR, edgecolor="0.5", label="unstable"),
@@ -101,23 +107,12 @@ CRITICALITY_STYLE = {
 
 def hopf_figure(chart, hopf, params, title=""):
     """The linear chart with its boundary points coloured by the criticality of the Hopf bifurcation."""
-    V = np.sort(chart["V"].unique())
-    ls = np.sort(chart["l"].unique())
-    grid = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy()
-    fig, ax = plt.subplots(figsize=(7, 4.8))
-    cmap = ListedColormap([STABLE_COLOUR, UNSTABLE_COLOUR])
-    ax.pcolormesh(V, ls, (~grid).astype(float), cmap=cmap, shading="nearest", vmin=0, vmax=1, alpha=0.6)
+    fig, ax = _chart_axes(chart, params, title, alpha=0.6)
     handles = []
     for kind, (colour, label) in CRITICALITY_STYLE.items():
         part = hopf[hopf["criticality"] == kind]
         ax.plot(part["V"], part["l"], "o", color=colour, ms=2.2, ls="none")
         handles.append(Line2D([], [], marker="o", color=colour, ls="none", label=f"{label}: {len(part)}"))
-    ax.axhline(params.a, color="k", ls="--", lw=0.8)
-    ax.set_xlabel("towing speed V [m/s]")
-    ax.set_ylabel("caster length l [m]")
-    ax.set_xlim(V[0], V[-1])
-    ax.set_ylim(ls[0], ls[-1])
-    ax.set_title(title)
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
     fig.tight_layout()
     return fig
