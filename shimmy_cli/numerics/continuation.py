@@ -1,0 +1,138 @@
+"""Pseudo-arclength continuation of F(x, λ) = 0, F: R^{n+1} → R^n. Knows nothing of tyres.
+
+COCO-like: the problem is a zero function (and optionally its Jacobian); the algorithm
+predicts along the secant (the tangent at the first step), corrects by Newton on F together
+with the arclength condition, adapts the step, and records events: a fold (turning point in
+λ), leaving the parameter window, a user's stop condition (e.g. the amplitude dropping to zero
+at a Hopf point), or the end of the branch after repeated Newton failures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class ContinuationOptions:
+    step: float = 0.01  # initial arclength step (in the scaled variables)
+    step_min: float = 1e-5
+    step_max: float = 0.1
+    max_points: int = 200
+    newton_tol: float = 1e-9  # on the max-norm of F
+    newton_max_iter: int = 12
+    lam_min: float = -np.inf
+    lam_max: float = np.inf
+    grow: float = 1.5  # step growth after an easy correction
+    easy_iterations: int = 4
+
+
+@dataclass
+class BranchPoint:
+    u: np.ndarray  # (x, λ)
+    kind: str  # start, regular, fold, stop, boundary, end
+    newton_iterations: int
+    residual: float
+
+
+@dataclass
+class Branch:
+    points: list[BranchPoint] = field(default_factory=list)
+    message: str = ""
+
+    @property
+    def u(self) -> np.ndarray:
+        return np.array([pt.u for pt in self.points])
+
+
+def fd_jacobian(F, u, rel_step=1e-7):
+    """Dense forward-difference Jacobian of F at u (the reference method)."""
+    f0 = F(u)
+    J = np.empty((f0.size, u.size))
+    for k in range(u.size):
+        h = rel_step * max(1.0, abs(u[k]))
+        du = np.zeros_like(u)
+        du[k] = h
+        J[:, k] = (F(u + du) - f0) / h
+    return J
+
+
+def newton(F, jac, u, tangent=None, u_pred=None, tol=1e-9, max_iter=12):
+    """Newton on F(u) = 0, plus tangent·(u - u_pred) = 0 when a tangent is given.
+
+    Returns (u, iterations, residual, converged).
+    """
+    u = np.array(u, dtype=float)
+    for it in range(1, max_iter + 1):
+        f = F(u)
+        J = jac(u)
+        if tangent is not None:
+            f = np.append(f, tangent @ (u - u_pred))
+            J = np.vstack([J, tangent])
+        try:
+            du = np.linalg.solve(J, -f) if J.shape[0] == J.shape[1] else np.linalg.lstsq(J, -f, rcond=None)[0]
+        except np.linalg.LinAlgError:
+            return u, it, np.inf, False
+        u = u + du
+        if not np.all(np.isfinite(u)):
+            return u, it, np.inf, False
+        res = np.max(np.abs(F(u)))
+        if res < tol and np.max(np.abs(du)) < 1e3 * tol * max(1.0, np.max(np.abs(u))):
+            return u, it, float(res), True
+    return u, max_iter, float(np.max(np.abs(F(u)))), False
+
+
+def tangent_at(jac_u: np.ndarray, previous=None) -> np.ndarray:
+    """Unit null vector of the n × (n+1) Jacobian, oriented along `previous`."""
+    _, _, vt = np.linalg.svd(jac_u)
+    t = vt[-1]
+    if previous is not None and t @ previous < 0:
+        t = -t
+    return t / np.linalg.norm(t)
+
+
+def continue_branch(F, u0, direction, jac=None, options: ContinuationOptions | None = None, stop=None) -> Branch:
+    """Follow the solution curve of F(u) = 0 through u0 (u = (x, λ), λ last).
+
+    direction: a vector roughly along the branch (its λ-sign picks the way to go).
+    stop(u) -> bool ends the branch with kind 'stop' (e.g. amplitude back to zero).
+    """
+    o = options or ContinuationOptions()
+    jac = jac or (lambda u: fd_jacobian(F, u))
+    u, its, res, ok = newton(F, jac, u0, tol=o.newton_tol, max_iter=o.newton_max_iter)
+    if not ok:
+        return Branch([BranchPoint(u, "end", its, res)], message="the start point did not converge")
+    branch = Branch([BranchPoint(u, "start", its, res)])
+    t = tangent_at(jac(u), np.asarray(direction, float))
+    h = o.step
+    for _ in range(o.max_points - 1):
+        while True:
+            u_pred = u + h * t
+            u_new, its, res, ok = newton(F, jac, u_pred, tangent=t, u_pred=u_pred, tol=o.newton_tol, max_iter=o.newton_max_iter)
+            if ok:
+                break
+            h /= 2.0
+            if h < o.step_min:
+                branch.points[-1].kind = "end"
+                branch.message = f"Newton failed below the smallest step at λ = {u[-1]:.6g}"
+                return branch
+        t_new = tangent_at(jac(u_new), u_new - u)
+        kind = "regular"
+        if t_new[-1] * t[-1] < 0:
+            kind = "fold"
+        lam = u_new[-1]
+        if not (o.lam_min <= lam <= o.lam_max):
+            branch.points.append(BranchPoint(u_new, "boundary", its, res))
+            branch.message = f"left the window at λ = {lam:.6g}"
+            return branch
+        if stop is not None and stop(u_new):
+            branch.points.append(BranchPoint(u_new, "stop", its, res))
+            branch.message = "stop condition met"
+            return branch
+        branch.points.append(BranchPoint(u_new, kind, its, res))
+        u, t = u_new, t_new
+        if its <= o.easy_iterations:
+            h = min(h * o.grow, o.step_max)
+    branch.message = "reached max_points"
+    return branch

@@ -1,0 +1,79 @@
+"""Generic numerics against closed forms: collocation and pseudo-arclength continuation."""
+
+import numpy as np
+import pytest
+
+from shimmy_cli.numerics import continuation as cont
+from shimmy_cli.numerics.collocation import PeriodicMesh, lagrange_derivative_matrix
+
+
+def test_lagrange_derivative_is_exact_for_polynomials():
+    nodes = np.linspace(0, 1, 5)
+    D = lagrange_derivative_matrix(nodes)
+    np.testing.assert_allclose(D @ nodes**4, 4 * nodes**3, atol=1e-11)
+
+
+@pytest.mark.parametrize("degree", [2, 3, 4])
+def test_periodic_differentiation_converges_at_the_degree(degree):
+    errors = []
+    for m in (16, 32, 64):
+        mesh = PeriodicMesh(m, degree)
+        th = mesh.points
+        u = np.sin(2 * np.pi * th) + 0.3 * np.cos(6 * np.pi * th)
+        du = 2 * np.pi * np.cos(2 * np.pi * th) - 0.3 * 6 * np.pi * np.sin(6 * np.pi * th)
+        errors.append(np.max(np.abs(mesh.differentiation_matrix() @ u - du)))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders > degree - 0.4), orders
+
+
+def test_block_structure_of_the_differentiation_matrix():
+    D = PeriodicMesh(4, 3).differentiation_matrix()
+    assert D.shape == (12, 12)
+    np.testing.assert_allclose(D.sum(axis=1), 0.0, atol=1e-12)  # constants have no derivative
+    assert D[1, 5] == 0.0 and D[1, 0] != 0.0 and D[0, 11] != 0.0  # blocks, wrapping at the period
+
+
+def test_evaluate_interpolates_between_mesh_points():
+    mesh = PeriodicMesh(10, 4)
+    u = np.cos(2 * np.pi * mesh.points)
+    theta = np.array([0.0123, 0.5, 0.987, 1.25])
+    np.testing.assert_allclose(mesh.evaluate(u, theta), np.cos(2 * np.pi * theta), atol=1e-6)
+    np.testing.assert_allclose(mesh.evaluate(u, mesh.points), u, atol=1e-14)
+
+
+def test_continuation_follows_a_circle_through_both_folds():
+    """x² + λ² = 1 from (0, -1): folds at λ = ±1 ... here λ = x-axis turning points at (±1, 0)."""
+
+    def F(u):
+        return np.array([u[0] ** 2 + u[1] ** 2 - 1.0])
+
+    opts = cont.ContinuationOptions(step=0.05, step_max=0.2, max_points=60, lam_min=-2, lam_max=2)
+    branch = cont.continue_branch(F, np.array([-1.0, 0.0]), direction=[0.0, 1.0], options=opts)
+    u = branch.u
+    np.testing.assert_allclose(np.hypot(u[:, 0], u[:, 1]), 1.0, atol=1e-8)
+    folds = [pt.u for pt in branch.points if pt.kind == "fold"]
+    assert len(folds) >= 1 and min(abs(abs(f[1]) - 1.0) for f in folds) < 0.2  # λ turns near ±1
+
+
+def test_continuation_records_leaving_the_window_and_stops():
+    def F(u):  # x = λ³ - λ: a cubic with folds at λ = ±1/√3 in x, none in λ
+        return np.array([u[0] - u[1] ** 3 + u[1]])
+
+    opts = cont.ContinuationOptions(step=0.05, lam_min=-1.5, lam_max=1.5, max_points=500)
+    branch = cont.continue_branch(F, np.array([0.0, 0.0]), direction=[-1.0, 1.0], options=opts)
+    assert branch.points[-1].kind == "boundary" and branch.u[-1, 1] > 1.5
+    assert not any(pt.kind == "fold" for pt in branch.points)
+    stopped = cont.continue_branch(F, np.array([0.0, 0.0]), direction=[-1.0, 1.0], options=opts, stop=lambda u: u[0] > 0.2)
+    assert stopped.points[-1].kind == "stop" and stopped.u[-1, 0] > 0.2
+
+
+def test_newton_failure_ends_the_branch_without_crashing():
+    def F(u):  # no solutions beyond λ = 1: x² = 1 - λ, the branch turns back at λ = 1 (a fold)
+        return np.array([u[0] ** 2 + u[1] - 1.0]) if u[1] < 1.2 else np.array([np.nan])
+
+    opts = cont.ContinuationOptions(step=0.1, max_points=40)
+    branch = cont.continue_branch(F, np.array([1.0, 0.0]), direction=[-1.0, 1.0], options=opts)
+    kinds = [pt.kind for pt in branch.points]
+    assert "fold" in kinds
+    fold = branch.points[kinds.index("fold")].u
+    assert fold[1] == pytest.approx(1.0, abs=0.05)
