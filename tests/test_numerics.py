@@ -52,7 +52,7 @@ def test_continuation_follows_a_circle_through_both_folds():
     u = branch.u
     np.testing.assert_allclose(np.hypot(u[:, 0], u[:, 1]), 1.0, atol=1e-8)
     folds = [pt.u for pt in branch.points if pt.kind == "fold"]
-    assert len(folds) >= 1 and min(abs(abs(f[1]) - 1.0) for f in folds) < 0.2  # λ turns near ±1
+    assert len(folds) >= 1 and min(abs(abs(f[1]) - 1.0) for f in folds) < 1e-6  # λ turns at ±1
 
 
 def test_continuation_records_leaving_the_window_and_stops():
@@ -76,4 +76,17 @@ def test_newton_failure_ends_the_branch_without_crashing():
     kinds = [pt.kind for pt in branch.points]
     assert "fold" in kinds
     fold = branch.points[kinds.index("fold")].u
-    assert fold[1] == pytest.approx(1.0, abs=0.05)
+    assert fold[1] == pytest.approx(1.0, abs=1e-6)  # located, not just detected
+
+
+def test_scaled_continuation_gives_the_same_curve():
+    def F(u):  # ellipse with very different axes: x = 1e-3 cos, λ = sin
+        return np.array([(u[0] / 1e-3) ** 2 + u[1] ** 2 - 1.0])
+
+    opts = cont.ContinuationOptions(step=0.05, step_max=0.1, max_points=40, scale=np.array([1e-3, 1.0]))
+    branch = cont.continue_branch(F, np.array([1e-3, 0.0]), direction=[0.0, 1.0], options=opts)
+    u = branch.u
+    np.testing.assert_allclose((u[:, 0] / 1e-3) ** 2 + u[:, 1] ** 2, 1.0, atol=1e-8)
+    steps = np.hypot(np.diff(u[:, 0]) / 1e-3, np.diff(u[:, 1]))
+    assert steps.max() < 0.11  # the step is measured in the scaled metric
+    assert any(pt.kind == "fold" for pt in branch.points)

@@ -81,14 +81,14 @@ def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period
 
     k = np.arange(n)
     ages = rows
-    jac = np.zeros((n, n))
+    by_delay = np.zeros((n, ages))  # by_delay[i, d] = ∂M_i/∂ψ_{i-d}
     dM_ds = np.zeros(n)
     x0, q0, s_count = np.full(n, p.a), np.zeros(n), np.zeros(n)
     anchor = np.zeros(n, dtype=int)  # offset of ψ0 from the entry
     dx0, dq0 = np.zeros((n, ages)), np.zeros((n, ages))
     dx0_ds, dq0_ds = np.zeros(n), np.zeros(n)
     psi0 = psi.copy()
-    offsets = np.arange(ages)
+    rows_n = np.arange(n)
     for j in range(1, ages):
         psi_now = psi[(k + j) % n]
         S = (s_count + 1) * ds
@@ -97,29 +97,33 @@ def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period
         cd, sd = np.cos(d), np.sin(d)
         A = qt - S * np.sin(psi_now)  # -rel sin d + q0 cos d
         B = x - l + S * np.cos(psi_now)  # rel cos d + q0 sin d
-        now, anc = offsets[None, :] == j, offsets[None, :] == anchor[:, None]
-        dx = cd[:, None] * dx0 + sd[:, None] * dq0 + now * (S * np.sin(psi_now) + A)[:, None] - anc * A[:, None]
-        dq = -sd[:, None] * dx0 + cd[:, None] * dq0 + now * (S * np.cos(psi_now) - B)[:, None] + anc * B[:, None]
+        w = j + 1  # offsets 0..j can be non-zero
+        dx = cd[:, None] * dx0[:, :w] + sd[:, None] * dq0[:, :w]
+        dq = -sd[:, None] * dx0[:, :w] + cd[:, None] * dq0[:, :w]
+        dx[:, j] += S * np.sin(psi_now) + A
+        dq[:, j] += S * np.cos(psi_now) - B
+        dx[rows_n, anchor] -= A
+        dq[rows_n, anchor] += B
         dx_ds = cd * dx0_ds + sd * dq0_ds - np.cos(psi_now) * (s_count + 1)
         dq_ds = -sd * dx0_ds + cd * dq0_ds + np.sin(psi_now) * (s_count + 1)
         qc, slides = clamp(p, x, qt)
         slides &= x >= -p.a
-        slope = np.where(slides, np.sign(qc) * (-2 * p.sliding_coefficient * x), 0.0)
-        dq = np.where(slides[:, None], slope[:, None] * dx, dq)
-        dq_ds = np.where(slides, slope * dx_ds, dq_ds)
-        # torque at mesh time i = k + j gets this tip's share
+        sl = np.flatnonzero(slides)
+        slope = np.sign(qc[sl]) * (-2 * p.sliding_coefficient * x[sl])
+        dq[sl] = slope[:, None] * dx[sl]
+        dq_ds[sl] = slope * dx_ds[sl]
+        # this tip's share of the torque at mesh time i = k + j (a permutation of k)
         i = (k + j) % n
         cx, cq = gx[j, i], gq[j, i]
-        contrib = cx[:, None] * dx + cq[:, None] * dq
-        np.add.at(jac, (i[:, None], (k[:, None] + offsets[None, : j + 1]) % n), contrib[:, : j + 1])
-        np.add.at(dM_ds, i, cx * dx_ds + cq * dq_ds)
+        by_delay[i, :w] += (cx[:, None] * dx + cq[:, None] * dq)[:, ::-1]  # delay j - offset
+        dM_ds[i] += cx * dx_ds + cq * dq_ds
         # re-anchor the tips that slide
-        x0, q0 = np.where(slides, x, x0), np.where(slides, qc, q0)
-        psi0 = np.where(slides, psi_now, psi0)
-        anchor = np.where(slides, j, anchor)
-        s_count = np.where(slides, 0, s_count + 1)
-        dx0 = np.where(slides[:, None], dx, dx0)
-        dq0 = np.where(slides[:, None], dq, dq0)
-        dx0_ds, dq0_ds = np.where(slides, dx_ds, dx0_ds), np.where(slides, dq_ds, dq0_ds)
+        s_count += 1
+        x0[sl], q0[sl], psi0[sl], anchor[sl], s_count[sl] = x[sl], qc[sl], psi_now[sl], j, 0
+        dx0[sl, :w], dq0[sl, :w] = dx[sl], dq[sl]
+        dx0_ds[sl], dq0_ds[sl] = dx_ds[sl], dq_ds[sl]
     # age 0 (the tip entering at t_i sits at x = a, q = 0 whatever ψ): no contribution
+    jac = np.zeros((n, n))
+    delays = np.arange(ages)
+    np.add.at(jac, (np.repeat(rows_n, ages), ((rows_n[:, None] - delays[None, :]) % n).ravel()), by_delay.ravel())
     return torque, jac, dM_ds

@@ -26,6 +26,7 @@ class ContinuationOptions:
     lam_max: float = np.inf
     grow: float = 1.5  # step growth after an easy correction
     easy_iterations: int = 4
+    scale: np.ndarray | None = None  # typical size of each component of u (arclength metric)
 
 
 @dataclass
@@ -58,29 +59,36 @@ def fd_jacobian(F, u, rel_step=1e-7):
     return J
 
 
-def newton(F, jac, u, tangent=None, u_pred=None, tol=1e-9, max_iter=12):
+def newton(F, jac, u, tangent=None, u_pred=None, tol=1e-9, max_iter=12, return_jacobian=False):
     """Newton on F(u) = 0, plus tangent·(u - u_pred) = 0 when a tangent is given.
 
-    Returns (u, iterations, residual, converged).
+    Returns (u, iterations, residual, converged) and, if asked, the last Jacobian of F (taken
+    one step before the returned u: good enough for a tangent).
     """
+    out = _newton(F, jac, u, tangent, u_pred, tol, max_iter)
+    return out if return_jacobian else out[:4]
+
+
+def _newton(F, jac, u, tangent, u_pred, tol, max_iter):
     u = np.array(u, dtype=float)
+    J_F = None
     for it in range(1, max_iter + 1):
         f = F(u)
-        J = jac(u)
+        J = J_F = jac(u)
         if tangent is not None:
             f = np.append(f, tangent @ (u - u_pred))
             J = np.vstack([J, tangent])
         try:
             du = np.linalg.solve(J, -f) if J.shape[0] == J.shape[1] else np.linalg.lstsq(J, -f, rcond=None)[0]
         except np.linalg.LinAlgError:
-            return u, it, np.inf, False
+            return u, it, np.inf, False, J_F
         u = u + du
         if not np.all(np.isfinite(u)):
-            return u, it, np.inf, False
+            return u, it, np.inf, False, J_F
         res = np.max(np.abs(F(u)))
         if res < tol and np.max(np.abs(du)) < 1e3 * tol * max(1.0, np.max(np.abs(u))):
-            return u, it, float(res), True
-    return u, max_iter, float(np.max(np.abs(F(u)))), False
+            return u, it, float(res), True, J_F
+    return u, max_iter, float(np.max(np.abs(F(u)))), False, J_F
 
 
 def tangent_at(jac_u: np.ndarray, previous=None) -> np.ndarray:
@@ -92,6 +100,33 @@ def tangent_at(jac_u: np.ndarray, previous=None) -> np.ndarray:
     return t / np.linalg.norm(t)
 
 
+def _corrector(F, jac, u, t, h, o):
+    u_pred = u + h * t
+    return newton(F, jac, u_pred, tangent=t, u_pred=u_pred, tol=o.newton_tol, max_iter=o.newton_max_iter, return_jacobian=True)
+
+
+def _locate_fold(F, jac, u, t, h, t_lam_end, o, iterations=8):
+    """The point between u (tangent t) and the step h where the λ-component of the tangent
+    vanishes, by the secant method on the step length. None if a correction fails."""
+    h0, g0, h1, g1 = 0.0, t[-1], h, t_lam_end
+    best = None
+    for _ in range(iterations):
+        hm = h1 - g1 * (h1 - h0) / (g1 - g0) if g1 != g0 else 0.5 * (h0 + h1)
+        hm = min(max(hm, 0.05 * h), 0.95 * h)
+        um, its, res, ok, Jm = _corrector(F, jac, u, t, hm, o)
+        if not ok:
+            return best
+        gm = tangent_at(Jm, t)[-1]
+        best = BranchPoint(um, "fold", its, res)
+        if abs(gm) < 1e-8:
+            break
+        if gm * g0 > 0:
+            h0, g0 = hm, gm
+        else:
+            h1, g1 = hm, gm
+    return best
+
+
 def continue_branch(F, u0, direction, jac=None, options: ContinuationOptions | None = None, stop=None) -> Branch:
     """Follow the solution curve of F(u) = 0 through u0 (u = (x, λ), λ last).
 
@@ -99,6 +134,24 @@ def continue_branch(F, u0, direction, jac=None, options: ContinuationOptions | N
     stop(u) -> bool ends the branch with kind 'stop' (e.g. amplitude back to zero).
     """
     o = options or ContinuationOptions()
+    if o.scale is not None:  # continue in scaled variables v = u / scale
+        sc = np.asarray(o.scale, dtype=float)
+        F_u, jac_u = F, jac or (lambda u: fd_jacobian(F, u))
+        lam_scale = sc[-1]
+        scaled = ContinuationOptions(
+            **{**o.__dict__, "scale": None, "lam_min": o.lam_min / lam_scale, "lam_max": o.lam_max / lam_scale}
+        )
+        branch = continue_branch(
+            lambda v: F_u(v * sc),
+            np.asarray(u0) / sc,
+            np.asarray(direction) / sc,
+            jac=lambda v: jac_u(v * sc) * sc[None, :],
+            options=scaled,
+            stop=(lambda v: stop(v * sc)) if stop else None,
+        )
+        for pt in branch.points:
+            pt.u = pt.u * sc
+        return branch
     jac = jac or (lambda u: fd_jacobian(F, u))
     u, its, res, ok = newton(F, jac, u0, tol=o.newton_tol, max_iter=o.newton_max_iter)
     if not ok:
@@ -108,8 +161,7 @@ def continue_branch(F, u0, direction, jac=None, options: ContinuationOptions | N
     h = o.step
     for _ in range(o.max_points - 1):
         while True:
-            u_pred = u + h * t
-            u_new, its, res, ok = newton(F, jac, u_pred, tangent=t, u_pred=u_pred, tol=o.newton_tol, max_iter=o.newton_max_iter)
+            u_new, its, res, ok, J_new = _corrector(F, jac, u, t, h, o)
             if ok:
                 break
             h /= 2.0
@@ -117,10 +169,12 @@ def continue_branch(F, u0, direction, jac=None, options: ContinuationOptions | N
                 branch.points[-1].kind = "end"
                 branch.message = f"Newton failed below the smallest step at λ = {u[-1]:.6g}"
                 return branch
-        t_new = tangent_at(jac(u_new), u_new - u)
+        t_new = tangent_at(J_new, u_new - u)
         kind = "regular"
-        if t_new[-1] * t[-1] < 0:
-            kind = "fold"
+        if t_new[-1] * t[-1] < 0:  # λ turned: locate the fold between u and u_new
+            fold = _locate_fold(F, jac, u, t, h, t_new[-1], o)
+            if fold is not None:
+                branch.points.append(fold)
         lam = u_new[-1]
         if not (o.lam_min <= lam <= o.lam_max):
             branch.points.append(BranchPoint(u_new, "boundary", its, res))
