@@ -9,7 +9,14 @@ from typing import Optional
 
 import typer
 
-from .config import chart_settings, hopf_settings, load_config, simulation_settings, treadmill_settings
+from .config import (
+    chart_settings,
+    continuation_settings,
+    hopf_settings,
+    load_config,
+    simulation_settings,
+    treadmill_settings,
+)
 from .errors import ShimmyInputError
 
 app = typer.Typer(
@@ -124,6 +131,68 @@ def hopf(
             f"{counts.get(k, 0)} {k}critical" if k != "neutral" else f"{counts.get(k, 0)} neutral"
             for k in ("sub", "super", "neutral")
         )
+    )
+    for path in run.paths:
+        typer.echo(f"  wrote {path}")
+
+
+@app.command(name="continue")
+@user_errors
+def continue_(
+    config: Path = ConfigOpt,
+    caster_length: Optional[list[float]] = typer.Option(None, "--caster-length", help="Section caster length [m]; repeat."),
+    n_sections: Optional[int] = typer.Option(None, help="Number of sections in [l-min, l-max] (without --caster-length)."),
+    l_min: Optional[float] = typer.Option(None, help="Shortest section caster length [m]."),
+    l_max: Optional[float] = typer.Option(None, help="Longest section caster length [m]."),
+    v_min: Optional[float] = typer.Option(None, help="Lowest speed of the window [m/s]."),
+    v_max: Optional[float] = typer.Option(None, help="Highest speed of the window [m/s]."),
+    jacobian: Optional[str] = typer.Option(None, help="analytic (default) or dense-fd (the reference)."),
+    backend: str = typer.Option("loky", help="loky (local processes) or dask (a dask.distributed cluster)."),
+    scheduler: Optional[str] = typer.Option(None, help="Dask scheduler address, with --backend dask."),
+    out: Optional[Path] = OutOpt,
+    jobs: int = JobsOpt,
+    no_cache: bool = NoCacheOpt,
+    quiet: bool = QuietOpt,
+):
+    """Limit cycles by collocation and pseudo-arclength continuation in V along sections of fixed l.
+
+    Reads hopf.parquet in the output folder; runs the chart and hopf stages first if missing.
+    """
+    from .stages.chart import run_chart
+    from .stages.continuation import run_continuation
+    from .stages.hopf import run_hopf
+
+    cfg = load_config(config)
+    settings = continuation_settings(
+        cfg, n_sections=n_sections, l_min=l_min, l_max=l_max, v_min=v_min, v_max=v_max, jacobian=jacobian
+    )
+    if backend not in ("loky", "dask"):
+        raise ShimmyInputError(f"--backend {backend!r} must be 'loky' or 'dask'")
+    for l in caster_length or []:
+        if not l >= 0:
+            raise ShimmyInputError(f"--caster-length {l!r} must not be negative")
+    out_dir = _out_dir(out, cfg)
+    if not (out_dir / "boundaries.parquet").is_file():
+        typer.echo(f"no chart in {out_dir}: computing it first", err=True)
+        run_chart(cfg, chart_settings(cfg), out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    if not (out_dir / "hopf.parquet").is_file():
+        typer.echo(f"no Hopf data in {out_dir}: computing it first", err=True)
+        run_hopf(cfg, hopf_settings(cfg), out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    run = run_continuation(
+        cfg,
+        settings,
+        out_dir,
+        caster_lengths=caster_length,
+        jobs=jobs,
+        use_cache=not no_cache,
+        progress=not quiet,
+        backend=backend,
+        scheduler=scheduler,
+    )
+    b = run.branches
+    typer.echo(
+        f"continue {cfg.name}: {b['l'].nunique()} sections, {len(b.groupby(['l', 'branch_id']))} branches, "
+        f"{len(b)} points, {len(run.folds)} folds"
     )
     for path in run.paths:
         typer.echo(f"  wrote {path}")

@@ -124,6 +124,11 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
     table.update({k: v for k, v in overrides.items() if v is not None})
     values = {}
     for key, value in table.items():
+        if allowed[key] == "str":
+            if not isinstance(value, str):
+                raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be a string")
+            values[key] = value
+            continue
         number = _number(table_name, key, value)
         if allowed[key] == "int":
             if number != int(number):
@@ -228,4 +233,48 @@ def hopf_settings(config: Config | None = None, **overrides) -> HopfSettings:
     _require(0 < s.amplitude < 0.01, f"[hopf] amplitude = {s.amplitude!r} must be in (0, 0.01) rad (a small cycle)")
     _require(s.tips_per_patch >= 20, f"[hopf] tips_per_patch = {s.tips_per_patch!r} must be at least 20")
     _require(s.neutral_tol >= 0, f"[hopf] neutral_tol = {s.neutral_tol!r} must not be negative")
+    return s
+
+
+@dataclass(frozen=True)
+class ContinuationSettings:
+    """Limit-cycle continuation in V along sections of fixed caster length.
+
+    Sections: n_sections caster lengths evenly in [l_min, l_max] [m] (or an explicit list).
+    Speed window [v_min, v_max] m/s. Collocation: `intervals` Lagrange pieces of `degree`.
+    Each branch starts at a Hopf point on its cone with amplitude start_amplitude [rad];
+    step, step_max: arclength steps in the scaled metric; jacobian: analytic or dense-fd.
+    """
+
+    n_sections: int = 5
+    l_min: float = 0.1
+    l_max: float = 0.3
+    v_min: float = 0.3
+    v_max: float = 1.6
+    intervals: int = 40
+    degree: int = 3
+    start_amplitude: float = 2e-3
+    step: float = 0.5
+    step_max: float = 3.0
+    max_points: int = 200
+    jacobian: str = "analytic"
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def continuation_settings(config: Config | None = None, **overrides) -> ContinuationSettings:
+    s = _settings(ContinuationSettings, "continuation", config, overrides)
+    _require(s.jacobian in ("analytic", "dense-fd"), f"jacobian = {s.jacobian!r} must be 'analytic' or 'dense-fd'")
+    _require(s.v_min > 0, f"[continuation] v_min = {s.v_min!r}: towing speed V must be positive")
+    _require(s.v_max > s.v_min, f"[continuation] v_max = {s.v_max!r} must be greater than v_min = {s.v_min!r}")
+    _require(s.l_min >= 0, f"[continuation] l_min = {s.l_min!r}: caster length must not be negative")
+    _require(s.l_max >= s.l_min, f"[continuation] l_max = {s.l_max!r} must not be below l_min = {s.l_min!r}")
+    _require(s.n_sections >= 1, f"[continuation] n_sections = {s.n_sections!r} must be at least 1")
+    _require(
+        s.intervals >= 4 and 1 <= s.degree <= 8,
+        f"[continuation] intervals = {s.intervals!r}, degree = {s.degree!r}: need at least 4 intervals of degree 1 to 8",
+    )
+    _require(0 < s.start_amplitude < 0.05, f"[continuation] start_amplitude = {s.start_amplitude!r} must be in (0, 0.05) rad")
+    _require(s.max_points >= 2, f"[continuation] max_points = {s.max_points!r} must be at least 2")
     return s

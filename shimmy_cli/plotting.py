@@ -116,3 +116,42 @@ def hopf_figure(chart, hopf, params, title=""):
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
     fig.tight_layout()
     return fig
+
+
+def surface_figure(branches, title=""):
+    """ψ_max of the limit cycles over (V, l), one line per branch (seed Fig. 7)."""
+    fig = plt.figure(figsize=(7.5, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    for (l, _), b in branches.groupby(["l", "branch_id"]):
+        ax.plot(b["V"], np.full(len(b), l), b["psi_max"], color="k", lw=0.8)
+        folds = b[b["kind"] == "fold"]
+        ax.plot(folds["V"], folds["l"], folds["psi_max"], "o", color="#d73027", ms=3)
+    ax.set_xlabel("towing speed V [m/s]")
+    ax.set_ylabel("caster length l [m]")
+    ax.set_zlabel("ψ_max [rad]")
+    ax.set_title(f"Limit cycles: {title} (red: folds)")
+    fig.tight_layout()
+    return fig
+
+
+def bifurcation_figure(branches, hopf, title=""):
+    """One-parameter diagrams ψ_max(V) for every section, with Hopf points and folds."""
+    ls = np.sort(branches["l"].unique())
+    ncol = min(3, max(1, len(ls)))
+    nrow = int(np.ceil(len(ls) / ncol)) if len(ls) else 1
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3 * nrow), squeeze=False)
+    for ax, l in zip(axes.ravel(), ls, strict=False):
+        for _, b in branches[branches["l"] == l].groupby("branch_id"):
+            ax.plot(b["V"], b["psi_max"], color="k", lw=1)
+            folds = b[b["kind"] == "fold"]
+            ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4, label="fold")
+        h = hopf[np.isclose(hopf["l"], l, rtol=0, atol=1e-12)]
+        ax.plot(h["V"], np.zeros(len(h)), "s", color="#4575b4", ms=4, label="Hopf")
+        ax.set_title(f"l = {l:.3g} m", fontsize=9)
+        ax.set_xlabel("V [m/s]")
+        ax.set_ylabel("ψ_max [rad]")
+    for ax in axes.ravel()[len(ls) :]:
+        ax.set_visible(False)
+    fig.suptitle(f"Sections: {title}")
+    fig.tight_layout()
+    return fig

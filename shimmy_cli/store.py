@@ -92,9 +92,15 @@ def memory(use_cache: bool = True, location=None) -> Memory:
     return Memory(location=str(location or default_cache_dir()), verbose=0)
 
 
-def parallel_map(func, items, jobs: int = 2, description: str = "", progress: bool = True):
-    """[func(item) for item in items] over `jobs` processes, in order, with a progress bar."""
+def parallel_map(func, items, jobs: int = 2, description: str = "", progress: bool = True, backend="loky", scheduler=None):
+    """[func(item) for item in items] over `jobs` processes, in order, with a progress bar.
+
+    backend="dask" sends the work to the dask.distributed scheduler at `scheduler` (an
+    address such as tcp://127.0.0.1:8786) through joblib's dask backend.
+    """
     items = list(items)
+    if backend == "dask":
+        return _dask_map(func, items, scheduler)
     if jobs == 1 or len(items) <= 1:
         iterator = map(func, items)
     else:
@@ -111,3 +117,22 @@ def parallel_map(func, items, jobs: int = 2, description: str = "", progress: bo
             results.append(res)
             bar.advance(task)
     return results
+
+
+def _dask_map(func, items, scheduler):
+    from .errors import ShimmyInputError
+
+    if not scheduler:
+        raise ShimmyInputError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - a declared dependency
+        raise ShimmyInputError("--backend dask needs the package 'distributed'") from None
+    from joblib import parallel_config
+
+    try:
+        client = Client(scheduler, timeout=10)
+    except OSError as exc:
+        raise ShimmyInputError(f"cannot reach the dask scheduler at {scheduler!r} ({exc})") from None
+    with client, parallel_config(backend="dask"):
+        return Parallel()(delayed(func)(it) for it in items)

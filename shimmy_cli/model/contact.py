@@ -69,7 +69,7 @@ def _rear_edge(p: ModelParameters, caster_length, x_prev, sigma_run, x1, q1, x2,
     of g at x_prev. Works on arrays (xp = numpy) and on floats (xp = _Scalar).
     """
     a, N, l = p.a, p.sliding_coefficient, caster_length
-    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-300)
+    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-12)
     g_prev = q1 + slope * (x_prev - x1)
     sigma = xp.sign(g_prev) + (g_prev == 0) * xp.sign(q1)
     m, c = sigma * slope, sigma * (q1 - slope * x1)  # σ g(x) = m x + c
@@ -98,7 +98,7 @@ def _rear_edge_no_sliding(p: ModelParameters, caster_length, x_prev, sigma_run, 
     """Exact ∫_{-a}^{x1} (x - l) g dx and ∫ g dx, g the line through tips 2 and 1 (no clamp;
     x_prev and sigma_run are unused: without sliding tip 1 is the rearmost inside)."""
     a, l = p.a, caster_length
-    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-300)
+    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-12)
     g_edge = q1 + slope * (-a - x1)
     w = x1 + a
     force = w * (g_edge + q1) / 2
