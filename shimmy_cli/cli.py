@@ -168,6 +168,8 @@ def continue_(
     )
     if backend not in ("loky", "dask"):
         raise ShimmyInputError(f"--backend {backend!r} must be 'loky' or 'dask'")
+    if backend == "dask" and not scheduler:
+        raise ShimmyInputError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
     for l in caster_length or []:
         if not l >= 0:
             raise ShimmyInputError(f"--caster-length {l!r} must not be negative")

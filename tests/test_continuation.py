@@ -1,0 +1,182 @@
+"""Limit cycles by collocation and continuation, judged by the simulator and the Hopf stage."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from shimmy_cli import store
+from shimmy_cli.cli import app
+from shimmy_cli.config import continuation_settings, hopf_settings
+from shimmy_cli.model import linear
+from shimmy_cli.model import simulate as sim
+from shimmy_cli.model.orbit import OrbitProblem
+from shimmy_cli.numerics import continuation as cont
+from shimmy_cli.numerics.collocation import PeriodicMesh
+from shimmy_cli.stages import continuation as cstage
+from shimmy_cli.stages import hopf as hopf_stage
+
+L = 0.15
+
+
+@pytest.fixture(scope="module")
+def section(damped):
+    """The damped section at l = 0.15 m: one branch from the subcritical Hopf point at
+    0.645 m/s through a fold to the supercritical one at 0.834 m/s."""
+    s = continuation_settings(damped)
+    points = cstage.hopf_points_at(damped.model, L, None, s, hopf_settings())
+    rows, orbits = cstage.continue_section((damped.model, L, points, s))
+    return pd.DataFrame(rows, columns=cstage.BRANCH_COLUMNS), points, pd.concat(orbits, ignore_index=True)
+
+
+def orbit_at(p, V, amplitude_guess, omega_guess, mesh=(40, 3)):
+    problem = OrbitProblem(p, L, PeriodicMesh(*mesh))
+    u, _, _, ok = cont.newton(
+        lambda x: problem.residual(x, V),
+        lambda x: problem.jacobian(x, V)[:, :-1],
+        problem.guess(amplitude_guess, omega_guess),
+        tol=1e-10,
+        max_iter=20,
+    )
+    assert ok
+    return problem, u
+
+
+def simulated_cycle(p, V, kick=0.05, t_end=40.0):
+    run = sim.simulate(p, V, L, t_end, psi0=kick)
+    late = run.t > 0.7 * t_end
+    t, psi = run.t[late], run.psi[late]
+    up = np.flatnonzero((psi[:-1] < 0) & (psi[1:] >= 0))
+    crossings = t[up] - psi[up] * (t[up + 1] - t[up]) / (psi[up + 1] - psi[up])
+    return sim.late_amplitude(run.t, run.psi), float(np.mean(np.diff(crossings)))
+
+
+def test_stable_branch_point_matches_the_simulated_limit_cycle(damped, section):
+    """The point of the upper (stable) part of the branch nearest 0.62 m/s, against the cycle
+    the simulator settles on after a large kick at that point's speed."""
+    branches, _, orbits = section
+    fold_point = branches.loc[branches["kind"] == "fold", "point"].iloc[0]
+    upper = branches[branches["point"] > fold_point]
+    pt = upper.iloc[np.argmin(np.abs(upper["V"] - 0.62))]
+    amp_sim, period_sim = simulated_cycle(damped.model, pt["V"])
+    assert pt["psi_max"] == pytest.approx(amp_sim, rel=0.02)
+    assert pt["T"] == pytest.approx(period_sim, rel=0.01)
+    orbit = orbits[orbits["point"] == pt["point"]]
+    assert orbit["psi"].abs().max() == pytest.approx(pt["psi_max"])
+
+
+def test_refining_the_mesh_changes_psi_max_by_less_than_half_a_percent(damped):
+    p, V = damped.model, 0.62
+    ref = [orbit_at(p, V, 0.013, 42.2, mesh) for mesh in ((40, 3), (60, 3), (40, 4))]
+    amps = [problem.amplitude(u) for problem, u in ref]
+    assert max(abs(a / amps[0] - 1) for a in amps[1:]) < 0.005
+
+
+def test_dense_fd_jacobian_agrees_with_the_analytic_one(damped):
+    problem, u = orbit_at(damped.model, 0.62, 0.013, 42.2)
+    fd = OrbitProblem(damped.model, L, problem.mesh, jacobian_method="dense-fd")
+    Ja, Jf = problem.jacobian(u, 0.62), fd.jacobian(u, 0.62)
+    assert np.max(np.abs(Ja - Jf)) < 1e-4 * np.max(np.abs(Ja))
+
+
+def test_branch_connects_the_hopf_points_and_leaves_on_the_cone(damped, section):
+    branches, points, _ = section
+    assert branches["branch_id"].nunique() == 1  # the second Hopf point is reached, not restarted
+    b = branches.sort_values("point")
+    assert b["kind"].iloc[0] == "hopf" and b["kind"].iloc[-1] == "hopf" and b["converged"].all()
+    (V1, w1, slope1), (V2, w2, slope2) = points
+    assert b["V"].iloc[-1] == pytest.approx(V2, abs=0.02)
+    first = b.iloc[:4]
+    measured = np.polyfit(first["V"], first["psi_max"], 1)[0]
+    assert measured == pytest.approx(slope1, rel=0.1)  # the cone of the Hopf stage
+
+
+def test_fold_below_the_lower_critical_speed_matches_the_simulated_decay_speed(damped, section):
+    branches, points, _ = section
+    folds = branches[branches["kind"] == "fold"]
+    assert len(folds) == 1
+    V_fold = folds["V"].iloc[0]
+    assert V_fold < points[0][0] - 0.02  # a bistable band below the linear boundary
+    p = damped.model
+    above = sim.simulate(p, V_fold * 1.01, L, 40.0, psi0=0.05)
+    below = sim.simulate(p, V_fold * 0.99, L, 40.0, psi0=0.05)
+    assert sim.classify(above.t, above.psi, 0.05) == "cycle"  # the stable cycle still exists
+    assert sim.classify(below.t, below.psi, 0.05) == "rest"  # and is gone 1 % lower
+
+
+def quick(damped, **kw):
+    s = continuation_settings(damped, max_points=6, **kw)
+    return s, [0.15, 0.25]
+
+
+def test_jobs_and_dask_give_identical_results(damped):
+    from distributed import LocalCluster
+
+    s, sections = quick(damped)
+    hs = hopf_settings()
+    one = cstage.compute_continuation(damped.model, sections, None, s, hs, jobs=1, progress=False)
+    two = cstage.compute_continuation(damped.model, sections, None, s, hs, jobs=2, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True) as cluster:
+        dask = cstage.compute_continuation(
+            damped.model, sections, None, s, hs, progress=False, backend="dask", scheduler=cluster.scheduler_address
+        )
+    for a, b, c in zip(one, two, dask, strict=True):
+        pd.testing.assert_frame_equal(a, b)
+        pd.testing.assert_frame_equal(a, c)
+    assert len(one[0]) > 6
+
+
+def test_continue_command_writes_tables_and_is_cached(tmp_path, damped, monkeypatch):
+    out = tmp_path / "out"
+    base = ["--config", str(damped.path), "--out", str(out), "--quiet"]
+    grid = ["--v-min", "0.5", "--v-max", "1.0", "--n-v", "30", "--l-min", "0.15", "--l-max", "0.25", "--n-l", "2"]
+    assert CliRunner().invoke(app, ["chart", *base, *grid]).exit_code == 0
+    assert CliRunner().invoke(app, ["hopf", *base]).exit_code == 0
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(damped.path.read_text() + "\n[continuation]\nmax_points = 5\n")
+    args = ["continue", "--config", str(cfg), "--out", str(out), "--quiet", "--caster-length", "0.15"]
+    # the hopf table was made with the paper config: same model, so the hash matches
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    branches, meta = store.read_table(out / "branches.parquet")
+    orbits, _ = store.read_table(out / "orbits.parquet")
+    folds, _ = store.read_table(out / "folds.parquet")
+    assert list(branches.columns) == cstage.BRANCH_COLUMNS
+    assert {"l", "branch_id", "point", "t", "psi", "Omega"} <= set(orbits.columns)
+    assert {"l", "V", "psi_max", "fold_id"} <= set(folds.columns)
+    assert len(orbits) == len(branches) * 120 and meta["settings"]["max_points"] == 5
+    assert (out / "surface.png").is_file() and (out / "sections.png").is_file()
+
+    def must_not_run(*a, **k):
+        raise AssertionError("recomputed despite the cache")
+
+    monkeypatch.setattr(cstage, "continue_section", must_not_run)
+    assert CliRunner().invoke(app, args).exit_code == 0
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--jacobian", "magic"], "jacobian = 'magic' must be 'analytic' or 'dense-fd'"),
+        (["--v-min", "0"], "towing speed V must be positive"),
+        (["--backend", "mpi"], "--backend 'mpi' must be 'loky' or 'dask'"),
+        (["--backend", "dask"], "--backend dask needs --scheduler"),
+    ],
+)
+def test_continue_bad_input(tmp_path, damped, args, message):
+    out = tmp_path / "o"
+    result = CliRunner().invoke(
+        app, ["continue", "--config", str(damped.path), "--out", str(out), "--quiet", "--caster-length", "0.15", *args]
+    )
+    assert result.exit_code == 2, result.output
+    assert message in result.output
+
+
+def test_hopf_points_from_the_table_when_the_section_is_on_the_chart_grid(damped):
+    p = damped.model
+    s = continuation_settings(damped)
+    V, w = linear.exact_boundaries(p, L, s.v_min, s.v_max)[0]
+    row = hopf_stage.hopf_point(p, L, V, w, hopf_settings()) | {"curve_id": 0}
+    table = pd.DataFrame([row], columns=hopf_stage.COLUMNS)
+    assert cstage.hopf_points_at(p, L, table, s, hopf_settings()) == [(row["V"], row["omega"], row["cone_slope"])]
+    assert len(cstage.hopf_points_at(p, L + 0.01, table, s, hopf_settings())) == 2  # off the grid: evaluated
