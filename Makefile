@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 CONFIGS := paper-undamped paper-damped
 
-.PHONY: setup test study chart hopf bistability treadmill docs benchmark lint clean
+.PHONY: setup test study chart hopf continuation bistability treadmill docs benchmark lint clean
 
 $(BIN)/shimmy: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,14 +20,17 @@ test: setup
 SHIMMY := $(BIN)/shimmy
 DAMPED := --config configs/paper-damped.toml
 
-# The default study: everything the pipeline can do so far (about 3 minutes on 2 cores).
-study: chart hopf bistability treadmill
+# The default study: everything the pipeline can do so far (about 5 minutes on 2 cores).
+study: chart hopf continuation bistability treadmill
 
 chart: setup
 	for c in $(CONFIGS); do $(SHIMMY) chart --config configs/$$c.toml || exit 1; done
 
 hopf: chart
 	for c in $(CONFIGS); do $(SHIMMY) hopf --config configs/$$c.toml || exit 1; done
+
+continuation: hopf
+	for c in $(CONFIGS); do $(SHIMMY) continue --config configs/$$c.toml || exit 1; done
 
 # Same speed, two kicks: rest after a small one, shimmy after a large one (paper-damped).
 bistability: setup
@@ -48,10 +51,13 @@ docs: study
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
+	cp data/results/paper-damped/sections.png docs/sections-paper-damped.png
+	cp data/results/paper-undamped/surface.png docs/surface-paper-undamped.png
 
 benchmark: setup
 	$(BIN)/python benchmarks/bench_chart.py
 	$(BIN)/python benchmarks/bench_simulate.py
+	$(BIN)/python benchmarks/bench_continuation.py
 
 lint: setup
 	$(BIN)/ruff check shimmy_cli tests benchmarks

@@ -21,7 +21,7 @@ class ContinuationOptions:
     step_max: float = 0.1
     max_points: int = 200
     newton_tol: float = 1e-9  # on the max-norm of F
-    newton_max_iter: int = 12
+    newton_max_iter: int = 8
     lam_min: float = -np.inf
     lam_max: float = np.inf
     grow: float = 1.5  # step growth after an easy correction
@@ -72,27 +72,43 @@ def newton(F, jac, u, tangent=None, u_pred=None, tol=1e-9, max_iter=12, return_j
 def _newton(F, jac, u, tangent, u_pred, tol, max_iter):
     u = np.array(u, dtype=float)
     J_F = None
+    f = F(u)
     for it in range(1, max_iter + 1):
-        f = F(u)
         J = J_F = jac(u)
+        rhs = f
         if tangent is not None:
-            f = np.append(f, tangent @ (u - u_pred))
+            rhs = np.append(f, tangent @ (u - u_pred))
             J = np.vstack([J, tangent])
         try:
-            du = np.linalg.solve(J, -f) if J.shape[0] == J.shape[1] else np.linalg.lstsq(J, -f, rcond=None)[0]
+            du = np.linalg.solve(J, -rhs) if J.shape[0] == J.shape[1] else np.linalg.lstsq(J, -rhs, rcond=None)[0]
         except np.linalg.LinAlgError:
             return u, it, np.inf, False, J_F
         u = u + du
         if not np.all(np.isfinite(u)):
             return u, it, np.inf, False, J_F
-        res = np.max(np.abs(F(u)))
+        f = F(u)
+        res = np.max(np.abs(f))
         if res < tol and np.max(np.abs(du)) < 1e3 * tol * max(1.0, np.max(np.abs(u))):
             return u, it, float(res), True, J_F
-    return u, max_iter, float(np.max(np.abs(F(u)))), False, J_F
+    return u, max_iter, float(np.max(np.abs(f))), False, J_F
 
 
 def tangent_at(jac_u: np.ndarray, previous=None) -> np.ndarray:
-    """Unit null vector of the n × (n+1) Jacobian, oriented along `previous`."""
+    """Unit null vector of the n × (n+1) Jacobian, oriented along `previous`.
+
+    With a previous direction: the bordered solve [J; previousᵀ] t = e_{n+1} (one LU);
+    without, or if that is singular: the SVD.
+    """
+    if previous is not None:
+        prev = np.asarray(previous, dtype=float)
+        rhs = np.zeros(jac_u.shape[0] + 1)
+        rhs[-1] = 1.0
+        try:
+            t = np.linalg.solve(np.vstack([jac_u, prev]), rhs)
+            if np.all(np.isfinite(t)) and np.linalg.norm(t) > 0:
+                return t / np.linalg.norm(t)
+        except np.linalg.LinAlgError:
+            pass
     _, _, vt = np.linalg.svd(jac_u)
     t = vt[-1]
     if previous is not None and t @ previous < 0:
@@ -101,8 +117,16 @@ def tangent_at(jac_u: np.ndarray, previous=None) -> np.ndarray:
 
 
 def _corrector(F, jac, u, t, h, o):
+    """Newton from the predictor u + h t on the hyperplane normal to t. A correction that
+    lands further from the predictor than the step itself has jumped to another branch:
+    it counts as a failure (and the step is halved)."""
     u_pred = u + h * t
-    return newton(F, jac, u_pred, tangent=t, u_pred=u_pred, tol=o.newton_tol, max_iter=o.newton_max_iter, return_jacobian=True)
+    u_new, its, res, ok, J = newton(
+        F, jac, u_pred, tangent=t, u_pred=u_pred, tol=o.newton_tol, max_iter=o.newton_max_iter, return_jacobian=True
+    )
+    if ok and np.linalg.norm(u_new - u_pred) > h:
+        ok = False
+    return u_new, its, res, ok, J
 
 
 def _locate_fold(F, jac, u, t, h, t_lam_end, o, iterations=8):

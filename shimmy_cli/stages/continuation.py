@@ -80,12 +80,9 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
         scale=scale,
         newton_tol=1e-9,
     )
-    grown = {"yes": False}
 
-    def back_at_hopf(U):
-        amp = problem.amplitude(U[:-1])
-        grown["yes"] |= amp > 2 * r0
-        return grown["yes"] and amp < 0.5 * r0
+    def back_at_hopf(U):  # the branch starts at r0 and moves to larger amplitudes first
+        return problem.amplitude(U[:-1]) < 0.5 * r0
 
     return cont.continue_branch(
         lambda U: problem.residual(U[:-1], U[-1]),

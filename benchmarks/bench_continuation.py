@@ -1,0 +1,64 @@
+"""Benchmark: limit-cycle continuation on paper-damped.
+
+1. Time per continuation point at default resolution on one core, analytic Jacobian against
+   the dense column-by-column finite-difference reference (--jacobian dense-fd), on the same
+   stretch of the l = 0.15 m branch, and the largest difference of psi_max between the two.
+2. Wall time of 30 sections (l in [0.1, 0.3] m) on 2 cores.
+
+Run with `make benchmark`; results go to benchmarks/results/continuation.json (and stdout).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shimmy_cli.config import continuation_settings, hopf_settings, load_config
+from shimmy_cli.stages import continuation as cstage
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def per_point(p, s, points):
+    t0 = time.perf_counter()
+    rows, _ = cstage.continue_section((p, 0.15, points, s))
+    wall = time.perf_counter() - t0
+    return wall / len(rows), np.array([r["psi_max"] for r in rows]), len(rows)
+
+
+def main():
+    cfg = load_config(ROOT / "configs" / "paper-damped.toml")
+    p, hs = cfg.model, hopf_settings(cfg)
+    base = continuation_settings(cfg, max_points=20)
+    points = cstage.hopf_points_at(p, 0.15, None, base, hs)[:1]
+    analytic_s, psi_a, n = per_point(p, base, points)
+    fd_s, psi_f, _ = per_point(p, continuation_settings(cfg, max_points=20, jacobian="dense-fd"), points)
+    m = min(len(psi_a), len(psi_f))
+    full = continuation_settings(cfg, n_sections=30, l_min=0.1, l_max=0.3)
+    t0 = time.perf_counter()
+    branches, _, folds = cstage.compute_continuation(p, cstage.section_lengths(full), None, full, hs, jobs=2, progress=False)
+    wall30 = time.perf_counter() - t0
+    row = dict(
+        config="paper-damped",
+        mesh=f"{base.intervals} x {base.degree}",
+        points_timed=n,
+        s_per_point_analytic_1core=round(analytic_s, 4),
+        s_per_point_dense_fd_1core=round(fd_s, 4),
+        speedup=round(fd_s / analytic_s, 1),
+        max_rel_psi_max_difference=float(np.max(np.abs(psi_a[:m] / psi_f[:m] - 1))),
+        sections=30,
+        wall_s_30_sections_2cores=round(wall30, 1),
+        branch_points_30_sections=len(branches),
+        folds_30_sections=len(folds),
+    )
+    print(json.dumps(row))
+    out = ROOT / "benchmarks" / "results" / "continuation.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(row, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
