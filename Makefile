@@ -30,7 +30,8 @@ hopf: chart
 	for c in $(CONFIGS); do $(SHIMMY) hopf --config configs/$$c.toml || exit 1; done
 
 continuation: hopf
-	for c in $(CONFIGS); do $(SHIMMY) continue --config configs/$$c.toml || exit 1; done
+	$(SHIMMY) continue $(DAMPED)
+	$(SHIMMY) continue --config configs/paper-undamped.toml --caster-length 0.15 --caster-length 0.25
 
 # Same speed, two kicks: rest after a small one, shimmy after a large one (paper-damped).
 bistability: setup
