@@ -11,7 +11,6 @@ from shimmy_cli.config import continuation_settings, hopf_settings
 from shimmy_cli.model import linear
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.orbit import OrbitProblem
-from shimmy_cli.numerics import continuation as cont
 from shimmy_cli.numerics.collocation import PeriodicMesh
 from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import hopf as hopf_stage
@@ -31,13 +30,7 @@ def section(damped):
 
 def orbit_at(p, V, amplitude_guess, omega_guess, mesh=(40, 3)):
     problem = OrbitProblem(p, L, PeriodicMesh(*mesh))
-    u, _, _, ok = cont.newton(
-        lambda x: problem.residual(x, V),
-        lambda x: problem.jacobian(x, V)[:, :-1],
-        problem.guess(amplitude_guess, omega_guess),
-        tol=1e-10,
-        max_iter=20,
-    )
+    u, ok = problem.solve(V, problem.guess(amplitude_guess, omega_guess))
     assert ok
     return problem, u
 

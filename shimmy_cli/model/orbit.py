@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
+from ..numerics.continuation import newton
 from .contact import periodic_contact
 from .contact_jacobian import torque_jacobian
 from .parameters import ModelParameters
@@ -92,6 +93,17 @@ class OrbitProblem:
         Jac[:N, 2 * N] += -dM_dT / self.J
         Jac[:N, 2 * N + 1] = -dM_dV / self.J
         return Jac
+
+    def solve(self, towing_speed, u0, tol=1e-10, max_iter=20):
+        """Newton at fixed V from u0: (u, converged)."""
+        u, _, _, ok = newton(
+            lambda x: self.residual(x, towing_speed),
+            lambda x: self.jacobian(x, towing_speed)[:, :-1],
+            u0,
+            tol=tol,
+            max_iter=max_iter,
+        )
+        return u, ok
 
     def guess(self, amplitude, omega):
         """u for ψ = r sin(ωt) (ψ_0 = 0), Ω = ψ', T = 2π/ω."""

@@ -54,16 +54,10 @@ def hopf_points_at(p: ModelParameters, l: float, table: pd.DataFrame | None, s: 
 
 
 def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: ContinuationSettings):
-    """One branch from a Hopf point: (cont.Branch, start converged?)."""
+    """The branch from one Hopf point (a cont.Branch), or None if its first cycle fails."""
     N, r0 = problem.N, s.start_amplitude
     V0 = V_cr + r0 / cone_slope
-    u0, its, res, ok = cont.newton(
-        lambda x: problem.residual(x, V0),
-        lambda x: problem.jacobian(x, V0)[:, :-1],
-        problem.guess(r0, omega),
-        tol=1e-10,
-        max_iter=15,
-    )
+    u0, ok = problem.solve(V0, problem.guess(r0, omega), max_iter=15)
     if not ok:
         return None
     U0 = np.append(u0, V0)
