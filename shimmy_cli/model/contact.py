@@ -168,7 +168,7 @@ class TipState:
 
     @classmethod
     def straight_rolling(cls, p: ModelParameters, spacing: float) -> TipState:
-        """Tips of straight rolling (ψ ≡ 0, q ≡ 0) every `spacing` metres, one beyond x = -a."""
+        """Tips of straight rolling (ψ ≡ 0, q ≡ 0) every `spacing` metres across the patch."""
         n = int(np.ceil(2 * p.a / spacing)) + 1
         x = p.a - spacing * np.arange(n)[::-1]
         zeros = np.zeros(n)
@@ -180,8 +180,7 @@ class TipState:
 
     def advance(self, p: ModelParameters, caster_length, psi, ds):
         """Move on by ds at yaw ψ: re-anchor sliding tips, add a tip at the leading edge and
-        drop tips that left (all but the youngest beyond x = -a, which keeps rolling: the
-        rear-edge integral needs its trial deformation). Returns (x, q clamped, sliding)."""
+        drop the tips that have left the patch. Returns (x, q clamped, sliding)."""
         x, qt = self.trial(caster_length, psi, ds)
         q, sliding = clamp(p, x, qt)
         sliding &= x >= -p.a
@@ -190,8 +189,7 @@ class TipState:
         q0 = np.where(sliding, q, self.q0)
         psi0 = np.where(sliding, psi, self.psi0)
         out = np.flatnonzero(x < -p.a)
-        first = out[-1] if out.size else 0  # keep the youngest tip that has left, for the rear edge
-        keep = slice(first, None)
+        keep = slice(out[-1] + 1 if out.size else 0, None)
         self.x0 = np.append(x0[keep], p.a)
         self.q0 = np.append(q0[keep], 0.0)
         self.psi0 = np.append(psi0[keep], psi)
@@ -234,8 +232,8 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     k = np.arange(n)  # entry index of each tip followed
     x0, q0, psi0, s = np.full(n, p.a), np.zeros(n), psi.copy(), np.zeros(n)
     xs, qts = [np.full(n, p.a)], [np.zeros(n)]
-    # Follow until every tip has left: then each mesh time has one tip beyond x = -a. Yawing
-    # about the joint moves tips along x too, so the number of steps is not simply 2a/ds.
+    # Follow until every tip has left. Yawing about the joint moves tips along x too, so the
+    # number of steps is not simply 2a/ds.
     for j in range(1, 10 * int(np.ceil(2 * p.a / ds)) + 10):
         psi_now = psi[(k + j) % n]
         x, qt = roll(caster_length, x0, q0, psi0, s + ds, psi_now)

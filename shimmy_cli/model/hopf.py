@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .contact import periodic_contact
-from .linear import characteristic_derivatives, characteristic_function
+from .linear import characteristic_derivatives, characteristic_function, speed_sensitivity
 from .parameters import ModelParameters
 
 
@@ -57,3 +57,12 @@ def hopf_coefficient(p: ModelParameters, towing_speed, caster_length, omega, amp
     delta_m = m_hat - m_lin
     d_lam, _ = characteristic_derivatives(p, 1j * omega, towing_speed, caster_length)
     return float((delta_m / (amplitude**2 * complex(d_lam))).real)
+
+
+def hopf_quantities(p: ModelParameters, towing_speed, caster_length, omega, amplitude=1e-4, tips_per_patch=200):
+    """(μ'(V_cr) = d Re λ/dV [1/m], δ [1/(s rad)], cone slope -μ'/δ [rad per m/s]) at a Hopf point."""
+    V, l = towing_speed, caster_length
+    dmu = float(speed_sensitivity(p, 1j * omega, V, l).real)
+    n = harmonic_mesh(p, V, omega, tips_per_patch=tips_per_patch)
+    delta = hopf_coefficient(p, V, l, omega, amplitude=amplitude, n=n)
+    return dmu, delta, (-dmu / delta if delta != 0 else np.nan)

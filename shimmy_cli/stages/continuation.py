@@ -44,12 +44,9 @@ def hopf_points_at(p: ModelParameters, l: float, table: pd.DataFrame | None, s: 
             return [(r.V, r.omega, r.cone_slope) for r in rows.itertuples() if np.isfinite(r.cone_slope)]
     out = []
     for V, w in linear.exact_boundaries(p, l, s.v_min, s.v_max):
-        delta = hopf.hopf_coefficient(
-            p, V, l, w, amplitude=hs.amplitude, n=hopf.harmonic_mesh(p, V, w, tips_per_patch=hs.tips_per_patch)
-        )
-        dmu = linear.speed_sensitivity(p, 1j * w, V, l).real
+        _, delta, cone = hopf.hopf_quantities(p, V, l, w, hs.amplitude, hs.tips_per_patch)
         if delta != 0:
-            out.append((V, w, -dmu / delta))
+            out.append((V, w, cone))
     return out
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from .. import __version__, store
@@ -36,9 +35,7 @@ def hopf_point(p: ModelParameters, l, V, omega, s: HopfSettings):
     if polished is None:
         return None
     V, omega = polished
-    dmu = float(linear.speed_sensitivity(p, 1j * omega, V, l).real)
-    n = hopf.harmonic_mesh(p, V, omega, tips_per_patch=s.tips_per_patch)
-    delta = hopf.hopf_coefficient(p, V, l, omega, amplitude=s.amplitude, n=n)
+    dmu, delta, cone = hopf.hopf_quantities(p, V, l, omega, s.amplitude, s.tips_per_patch)
     return dict(
         l=l,
         V=V,
@@ -46,7 +43,7 @@ def hopf_point(p: ModelParameters, l, V, omega, s: HopfSettings):
         dmu_dV=dmu,
         delta=delta,
         criticality=criticality(delta, s.neutral_tol),
-        cone_slope=-dmu / delta if delta != 0 else np.nan,
+        cone_slope=cone,
     )
 
 
