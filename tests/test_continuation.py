@@ -173,3 +173,15 @@ def test_hopf_points_from_the_table_when_the_section_is_on_the_chart_grid(damped
     table = pd.DataFrame([row], columns=hopf_stage.COLUMNS)
     assert cstage.hopf_points_at(p, L, table, s, hopf_settings()) == [(row["V"], row["omega"], row["cone_slope"])]
     assert len(cstage.hopf_points_at(p, L + 0.01, table, s, hopf_settings())) == 2  # off the grid: evaluated
+
+
+def test_wild_newton_iterates_fail_cleanly_instead_of_hanging(damped):
+    """A Newton step to T <= 0 or to a mesh step so short that the patch takes thousands of
+    steps to cross (which once made one section take minutes) is a failed step, not a crash."""
+    problem = OrbitProblem(damped.model, L, PeriodicMesh(40, 3))
+    u = problem.guess(2e-3, 50.0)
+    for T in (-0.1, 1e-6):
+        bad = u.copy()
+        bad[-1] = T
+        _, ok = problem.solve(0.7, bad, max_iter=3)
+        assert not ok

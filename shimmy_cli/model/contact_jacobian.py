@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contact import _rear_edge, clamp, periodic_contact, roll
+from .contact import _rear_edge, _rear_edge_no_sliding, clamp, periodic_contact, roll
 from .parameters import ModelParameters
 
 
@@ -49,13 +49,16 @@ def _integral_gradients(p: ModelParameters, l, x, q, qt):
         x[i2, cols],
         q[i2, cols],
     ]
+    # On the rectilinear motion (q ≡ 0) the sliding zone has zero width and the derivative is
+    # the limit of small amplitude: the rear edge without sliding.
+    edge = _rear_edge if np.any(q) else _rear_edge_no_sliding
     rows = [ib, None, i1, i1, i2, i2]
     kinds = [gx, None, gx, gq, gx, gq]
     for k in (0, 2, 3, 4, 5):
         h = 1e-7 * max(p.a, 1e-12) if k in (0, 2, 4) else 1e-7 * max(np.max(np.abs(q)), 1e-12)
         up, down = list(args), list(args)
         up[k], down[k] = args[k] + h, args[k] - h
-        d = (_rear_edge(p, l, *up)[0] - _rear_edge(p, l, *down)[0]) / (2 * h)
+        d = (edge(p, l, *up)[0] - edge(p, l, *down)[0]) / (2 * h)
         if k == 0:
             d = np.where(behind, d, 0.0)
         np.add.at(kinds[k], (rows[k], cols), d)
@@ -64,7 +67,19 @@ def _integral_gradients(p: ModelParameters, l, x, q, qt):
 
 
 def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period):
-    """(M [N m], ∂M/∂ψ [N m/rad], ∂M/∂ds [N]) for the periodic history ψ on N mesh points."""
+    """(M [N m], ∂M/∂ψ [N m/rad], ∂M/∂ds [N]) for the periodic history ψ on N mesh points:
+    the delays of `torque_delay_jacobian` wrapped around the period."""
+    torque, by_delay, dM_ds = torque_delay_jacobian(p, towing_speed, caster_length, psi, period)
+    n, ages = by_delay.shape
+    rows, delays = np.arange(n), np.arange(ages)
+    jac = np.zeros((n, n))
+    np.add.at(jac, (np.repeat(rows, ages), ((rows[:, None] - delays[None, :]) % n).ravel()), by_delay.ravel())
+    return torque, jac, dM_ds
+
+
+def torque_delay_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period):
+    """(M [N m], G [N m/rad], ∂M/∂ds [N]) with G[i, d] = ∂M_i/∂ψ(t_i - d T/N), d = 0..ages-1:
+    the derivative by delay, not wrapped (what the monodromy matrix needs)."""
     l = caster_length
     psi = np.asarray(psi, dtype=float)
     n = psi.size
@@ -123,7 +138,4 @@ def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period
         dx0[sl, :w], dq0[sl, :w] = dx[sl], dq[sl]
         dx0_ds[sl], dq0_ds[sl] = dx_ds[sl], dq_ds[sl]
     # age 0 (the tip entering at t_i sits at x = a, q = 0 whatever ψ): no contribution
-    jac = np.zeros((n, n))
-    delays = np.arange(ages)
-    np.add.at(jac, (np.repeat(rows_n, ages), ((rows_n[:, None] - delays[None, :]) % n).ravel()), by_delay.ravel())
-    return torque, jac, dM_ds
+    return torque, by_delay, dM_ds

@@ -19,12 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.continuation import newton
+from ..numerics.continuation import Inadmissible, newton
 from .contact import periodic_contact
-from .contact_jacobian import torque_jacobian
+from .contact_jacobian import torque_delay_jacobian, torque_jacobian
 from .parameters import ModelParameters
 
 JACOBIANS = ("analytic", "dense-fd")
+MAX_PSI = 1.2  # rad: beyond ~70° of yaw the brush model means nothing (and tips barely move)
+MAX_STEPS_PER_PATCH = 4000  # mesh steps for a tip to cross the patch: a wild iterate beyond
 
 
 @dataclass
@@ -46,7 +48,16 @@ class OrbitProblem:
         N = self.N
         return u[:N], u[N : 2 * N], u[2 * N]
 
+    def admissible(self, psi, period, towing_speed):
+        """Raise Inadmissible for iterates outside the model's domain (T <= 0, V <= 0, huge yaw,
+        or a mesh step so short that the patch would take thousands of steps to cross)."""
+        if not (period > 0 and towing_speed > 0 and np.max(np.abs(psi)) < MAX_PSI):
+            raise Inadmissible(f"T = {period:.3g} s, V = {towing_speed:.3g} m/s, max|ψ| = {np.max(np.abs(psi)):.3g} rad")
+        if 2 * self.params.a * self.N / (towing_speed * period) > MAX_STEPS_PER_PATCH:
+            raise Inadmissible(f"mesh step too short: T = {period:.3g} s at V = {towing_speed:.3g} m/s")
+
     def torque(self, psi, period, towing_speed):
+        self.admissible(psi, period, towing_speed)
         field = periodic_contact(self.params, towing_speed, self.caster_length, psi, period)
         return field.integrals(self.params, self.caster_length)[0]
 
@@ -61,6 +72,7 @@ class OrbitProblem:
 
     def contact_block(self, psi, T, towing_speed, rel_step=1e-7):
         """(∂M/∂ψ, ∂M/∂T, ∂M/∂V) by the chosen method."""
+        self.admissible(psi, T, towing_speed)
         if self.jacobian_method == "analytic":
             _, dM_dpsi, dM_dds = torque_jacobian(self.params, towing_speed, self.caster_length, psi, T)
             return dM_dpsi, dM_dds * towing_speed / self.N, dM_dds * T / self.N
@@ -93,6 +105,18 @@ class OrbitProblem:
         Jac[:N, 2 * N] += -dM_dT / self.J
         Jac[:N, 2 * N + 1] = -dM_dV / self.J
         return Jac
+
+    def variational_blocks(self, u, towing_speed):
+        """B[i, k] (N, R + 1, 2, 2) of the variational equation v' = Σ_k B[i, k] v(t_i - k T/N),
+        v = (δΩ, δψ), for `numerics.floquet.monodromy` (analytic contact derivative, by delay)."""
+        _, psi, T = self.split(u)
+        self.admissible(psi, T, towing_speed)
+        _, G, _ = torque_delay_jacobian(self.params, towing_speed, self.caster_length, psi, T)
+        B = np.zeros((self.N, G.shape[1], 2, 2))
+        B[:, :, 0, 1] = G / self.J
+        B[:, 0, 0, 0] = -self.params.b_t / self.J
+        B[:, 0, 1, 0] = 1.0
+        return B
 
     def solve(self, towing_speed, u0, tol=1e-10, max_iter=20):
         """Newton at fixed V from u0: (u, converged)."""

@@ -67,6 +67,19 @@ class PeriodicMesh:
         D[shared] /= 2.0  # two intervals contributed to each shared node
         return D
 
+    def open_differentiation_matrix(self) -> np.ndarray:
+        """(N + 1) × (N + 1) matrix on the nodes θ_0..θ_N of [0, 1] without periodicity (for
+        initial-value problems such as the variational equation): shared interior nodes
+        averaged as above, the two ends one-sided."""
+        n, N = self.degree, self.size
+        local = lagrange_derivative_matrix(np.arange(n + 1) / N)
+        D = np.zeros((N + 1, N + 1))
+        for i in range(self.intervals):
+            idx = i * n + np.arange(n + 1)
+            D[np.ix_(idx, idx)] += local
+        D[n:N:n] /= 2.0
+        return D
+
     def evaluate(self, values, theta) -> np.ndarray:
         """u(θ) for any θ (taken modulo 1) from the values on the mesh: the interval's polynomial."""
         values = np.asarray(values, dtype=float)

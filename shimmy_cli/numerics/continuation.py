@@ -59,6 +59,11 @@ def fd_jacobian(F, u, rel_step=1e-7):
     return J
 
 
+class Inadmissible(ValueError):
+    """Raised by a zero problem evaluated outside its domain (a wild Newton iterate): the
+    Newton step counts as failed and continuation halves its step."""
+
+
 def newton(F, jac, u, tangent=None, u_pred=None, tol=1e-9, max_iter=12, return_jacobian=False):
     """Newton on F(u) = 0, plus tangent·(u - u_pred) = 0 when a tangent is given.
 
@@ -70,7 +75,13 @@ def newton(F, jac, u, tangent=None, u_pred=None, tol=1e-9, max_iter=12, return_j
 
 
 def _newton(F, jac, u, tangent, u_pred, tol, max_iter):
-    u = np.array(u, dtype=float)
+    try:
+        return _newton_iterations(F, jac, np.array(u, dtype=float), tangent, u_pred, tol, max_iter)
+    except Inadmissible:
+        return u, max_iter, np.inf, False, None
+
+
+def _newton_iterations(F, jac, u, tangent, u_pred, tol, max_iter):
     J_F = None
     f = F(u)
     for it in range(1, max_iter + 1):

@@ -1,0 +1,72 @@
+"""Floquet multipliers of a periodic orbit of a delay equation from the extended Jacobian of
+its discretised variational equation (seed eqs. 32-45, Figs. 5-6). Generic.
+
+The orbit lives on the uniform mesh θ_i = i/N of a `PeriodicMesh` (period T). Its variational
+equation, in physical time, is
+
+    v'(t_i) = Σ_{k=0..R} B[i, k] v(t_i - k T/N),      B[i, k] a d × d matrix,
+
+with R T/N the largest delay τ_max. On the open mesh θ_{-R}..θ_N the collocation equations at
+θ_1..θ_N, (1/T) (D v)_i = Σ_k B[i mod N, k] v_{i-k}, are the rows of the extended Jacobian J
+(the modulo operation of the periodic problem dropped). Solving them for v_1..v_N given the
+initial segment w0 = v_{-R}..v_0 maps w0 to the final segment w1 = v_{N-R}..v_N: w1 = M w0, M
+the monodromy matrix. When τ_max > T the two segments overlap and those rows of M are copies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .collocation import PeriodicMesh
+
+
+def monodromy(mesh: PeriodicMesh, period: float, blocks: np.ndarray) -> np.ndarray:
+    """M, ((R + 1) d) × ((R + 1) d), state ordered component-major (all nodes of component 0,
+    then component 1, ...), nodes oldest first. blocks: B, shape (N, R + 1, d, d)."""
+    N = mesh.size
+    _, K, d, _ = blocks.shape
+    R = K - 1
+    E = N + R + 1  # extended nodes -R..N, column e + R
+    Dm = mesh.open_differentiation_matrix()[1:] / period  # rows θ_1..θ_N, columns θ_0..θ_N
+    J = np.zeros((d * N, d * E))
+    i = np.arange(1, N + 1)
+    for a in range(d):
+        J[a * N : (a + 1) * N, a * E + R : a * E + R + N + 1] += Dm
+        for b in range(d):
+            rows = np.broadcast_to((a * N + i - 1)[:, None], (N, K))
+            cols = b * E + (i[:, None] - np.arange(K)[None, :]) + R
+            J[rows, cols] -= blocks[i % N, :, a, b]
+    cols = np.arange(d * E).reshape(d, E)
+    known, unknown = cols[:, : R + 1].ravel(), cols[:, R + 1 :].ravel()
+    full = np.zeros((d * E, d * (R + 1)))
+    full[known] = np.eye(d * (R + 1))
+    full[unknown] = -np.linalg.solve(J[:, unknown], J[:, known])
+    return full[cols[:, N:].ravel()]  # nodes N-R..N
+
+
+@dataclass
+class Multipliers:
+    values: np.ndarray  # all multipliers, by decreasing modulus
+    trivial_error: float  # |μ - 1| of the multiplier closest to 1
+    mu_max: float  # largest modulus among the others
+
+    @property
+    def stable(self) -> bool:
+        return bool(self.mu_max < 1.0)
+
+
+def multipliers(M: np.ndarray, trivial=True) -> Multipliers:
+    """Non-zero eigenvalues of M; with trivial=True the one closest to 1 is set aside as the trivial
+    multiplier of an autonomous orbit (phase shift)."""
+    # State components that nothing depends on (zero columns, e.g. the history of Ω when only
+    # its present value enters) add zero multipliers only: leave them out of the eigenproblem.
+    used = np.flatnonzero(np.any(M != 0, axis=0))
+    mu = np.linalg.eigvals(M[np.ix_(used, used)])
+    mu = mu[np.argsort(-np.abs(mu))]
+    if not trivial:
+        return Multipliers(mu, np.nan, float(np.abs(mu[0])))
+    k = int(np.argmin(np.abs(mu - 1.0)))
+    rest = np.delete(mu, k)
+    return Multipliers(mu, float(abs(mu[k] - 1.0)), float(np.abs(rest).max()) if rest.size else 0.0)
