@@ -13,6 +13,7 @@ from .config import (
     chart_settings,
     continuation_settings,
     hopf_settings,
+    label_settings,
     load_config,
     simulation_settings,
     treadmill_settings,
@@ -198,6 +199,88 @@ def continue_(
     )
     for path in run.paths:
         typer.echo(f"  wrote {path}")
+
+
+@app.command()
+@user_errors
+def floquet(
+    config: Path = ConfigOpt,
+    out: Optional[Path] = OutOpt,
+    jobs: int = JobsOpt,
+    no_cache: bool = NoCacheOpt,
+    quiet: bool = QuietOpt,
+):
+    """Floquet multipliers of every limit cycle of the continuation (monodromy matrix from the
+    extended Jacobian of the collocated variational equation). Reads branches/orbits.parquet."""
+    from .stages.floquet import TRIVIAL_WARN, run_floquet
+
+    cfg = load_config(config)
+    run = run_floquet(cfg, _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    t = run.table
+    typer.echo(f"floquet {cfg.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable")
+    if len(run.inaccurate):
+        worst = run.inaccurate.sort_values("trivial_error", ascending=False).iloc[0]
+        typer.echo(
+            f"warning: {len(run.inaccurate)} points have their trivial multiplier further than {TRIVIAL_WARN:g} from 1 "
+            f"(worst {worst['trivial_error']:.3g} at l = {worst['l']:.4g} m, branch {int(worst['branch_id'])}, "
+            f"point {int(worst['point'])}): their stability is uncertain",
+            err=True,
+        )
+    for path in run.paths:
+        typer.echo(f"  wrote {path}")
+
+
+@app.command()
+@user_errors
+def label(
+    config: Path = ConfigOpt,
+    sample: Optional[int] = typer.Option(None, help="Simulated points per stretch of equal topology label."),
+    out: Optional[Path] = OutOpt,
+    jobs: int = JobsOpt,
+    no_cache: bool = NoCacheOpt,
+    quiet: bool = QuietOpt,
+):
+    """Stability of the limit cycles (topology, Floquet, simulation) and the nonlinear chart.
+
+    Reads branches/orbits.parquet (and floquet.parquet, computed first if missing or stale)."""
+    from .stages.labels import run_labels
+
+    cfg = load_config(config)
+    run = run_labels(
+        cfg, label_settings(cfg, sample=sample), _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet
+    )
+    _print_label_summary(cfg.name, run)
+    for path in run.paths:
+        typer.echo(f"  wrote {path}")
+
+
+def _print_label_summary(name, run):
+    from rich.console import Console
+    from rich.table import Table
+
+    s = run.summary
+    table = Table(title=f"label {name}: {s['points']} limit-cycle points")
+    table.add_column("indicator")
+    table.add_column("points labelled", justify="right")
+    table.add_column("note")
+    table.add_row(
+        "topology",
+        str(s["topology"]),
+        f"branch ends on a Hopf point consistent: {s['branch_ends_consistent']}/{s['branch_ends_checked']}",
+    )
+    table.add_row("Floquet", str(s["floquet"]), f"disagrees with topology at {s['disagreements']} points")
+    table.add_row(
+        "simulation",
+        str(s["simulated_decided"]),
+        f"agrees with topology {s['simulation_vs_topology']}, with the verdict {s['simulation_vs_verdict']}",
+    )
+    Console().print(table)
+    if s["disagreement_places"]:
+        places = ", ".join(f"(l = {l:.3g} m, V = {V:.3g} m/s)" for l, V in s["disagreement_places"][:8])
+        more = len(s["disagreement_places"]) - 8
+        typer.echo(f"Floquet vs topology disagree at {places}" + (f" and {more} more" if more > 0 else ""))
+    typer.echo("verdicts from: " + ", ".join(f"{k} {v}" for k, v in s["verdict_sources"].items()))
+    typer.echo("domain areas [m/s · m]: " + ", ".join(f"{k} {v:.4g}" for k, v in run.areas.items()))
 
 
 @app.command()

@@ -278,3 +278,36 @@ def continuation_settings(config: Config | None = None, **overrides) -> Continua
     _require(0 < s.start_amplitude < 0.05, f"[continuation] start_amplitude = {s.start_amplitude!r} must be in (0, 0.05) rad")
     _require(s.max_points >= 2, f"[continuation] max_points = {s.max_points!r} must be at least 2")
     return s
+
+
+@dataclass(frozen=True)
+class LabelSettings:
+    """Stability labels and the nonlinear chart.
+
+    Simulation judge: `periods` periods from the orbit with Ω(0) raised by `kick` (relative),
+    time step T / (N substeps); a growth factor per period below 1 - margin is stable, above
+    1 + margin unstable, in between undecided. sample: simulated points per stretch of equal
+    topology label (besides every Floquet/topology disagreement). n_v: speeds per section of
+    the nonlinear chart.
+    """
+
+    sample: int = 1
+    periods: int = 25
+    substeps: int = 2
+    kick: float = 2e-3
+    margin: float = 5e-3
+    n_v: int = 261
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def label_settings(config: Config | None = None, **overrides) -> LabelSettings:
+    s = _settings(LabelSettings, "labels", config, overrides)
+    _require(s.sample >= 0, f"[labels] sample = {s.sample!r} must not be negative")
+    _require(s.periods >= 8, f"[labels] periods = {s.periods!r} must be at least 8")
+    _require(s.substeps >= 1, f"[labels] substeps = {s.substeps!r} must be at least 1")
+    _require(0 < s.kick < 0.1, f"[labels] kick = {s.kick!r} must be in (0, 0.1)")
+    _require(0 < s.margin < 0.5, f"[labels] margin = {s.margin!r} must be in (0, 0.5)")
+    _require(s.n_v >= 2, f"[labels] n_v = {s.n_v!r} must be at least 2")
+    return s

@@ -155,3 +155,76 @@ def bifurcation_figure(branches, hopf, title=""):
     fig.suptitle(f"Sections: {title}")
     fig.tight_layout()
     return fig
+
+
+def _section_grid(n):
+    ncol = min(3, max(1, n))
+    nrow = int(np.ceil(n / ncol)) if n else 1
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3 * nrow), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    return fig, axes.ravel()
+
+
+def labelled_sections_figure(branches, labels, title="", max_sections=9):
+    """ψ_max(V) per section with stable cycles solid and unstable dashed (seed Fig. 8a-b)."""
+    data = branches.merge(labels[["l", "branch_id", "point", "stable"]], on=["l", "branch_id", "point"])
+    ls = np.sort(data["l"].unique())
+    if len(ls) > max_sections:
+        ls = ls[np.unique(np.linspace(0, len(ls) - 1, max_sections).round().astype(int))]
+    fig, axes = _section_grid(len(ls))
+    for ax, l in zip(axes, ls, strict=False):
+        for _, b in data[data["l"] == l].groupby("branch_id"):
+            V, psi, st = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["stable"].to_numpy()
+            for i in range(len(b) - 1):
+                solid = st[i] and st[i + 1]
+                ax.plot(V[i : i + 2], psi[i : i + 2], color="k", lw=1.2 if solid else 0.9, ls="-" if solid else "--")
+            folds = b[b["kind"] == "fold"]
+            ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4)
+        ax.set_title(f"l = {l:.3g} m", fontsize=9)
+        ax.set_xlabel("V [m/s]")
+        ax.set_ylabel("ψ_max [rad]")
+    axes[0].legend(
+        handles=[
+            Line2D([], [], color="k", label="stable cycle"),
+            Line2D([], [], color="k", ls="--", label="unstable cycle"),
+            Line2D([], [], marker="o", color="#d73027", ls="none", label="fold"),
+        ],
+        fontsize=7,
+    )
+    fig.suptitle(f"Limit cycles and their stability: {title}")
+    fig.tight_layout()
+    return fig
+
+
+DOMAIN_STYLE = {
+    "stable": ("#ffffff", "stable: straight rolling only"),
+    "bistable": ("#fdd49e", "bistable: straight rolling and shimmy"),
+    "unstable": ("#e8908a", "unstable: shimmy"),
+    "two_stable_cycles": ("#8c6bb1", "unstable, two stable cycles"),
+}
+
+
+def nonlinear_chart_figure(chart, folds, params, title=""):
+    """The four domains over (V, l) (seed Figs. 8c, 9c), with the fold curves if given."""
+    names = list(DOMAIN_STYLE)
+    V = np.sort(chart["V"].unique())
+    ls = np.sort(chart["l"].unique())
+    codes = chart.assign(code=chart["domain"].map(names.index)).pivot(index="l", columns="V", values="code")
+    fig, ax = plt.subplots(figsize=(7, 4.8))
+    cmap = ListedColormap([DOMAIN_STYLE[n][0] for n in names])
+    ax.pcolormesh(V, ls, codes.loc[ls, V].to_numpy(float), cmap=cmap, shading="nearest", vmin=-0.5, vmax=len(names) - 0.5)
+    if folds is not None and len(folds):
+        for _, f in folds.groupby("fold_id"):
+            f = f.sort_values("l")
+            ax.plot(f["V"], f["l"], "-o", color="#b2182b", ms=2, lw=0.8)
+    if ls[0] <= params.a <= ls[-1]:
+        ax.axhline(params.a, color="k", ls="--", lw=0.8)
+    handles = [Patch(facecolor=DOMAIN_STYLE[n][0], edgecolor="0.5", label=DOMAIN_STYLE[n][1]) for n in names]
+    handles.append(Line2D([], [], color="#b2182b", marker="o", ms=2, label="folds of the limit cycles"))
+    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
+    ax.set_xlabel("towing speed V [m/s]")
+    ax.set_ylabel("caster length l [m]")
+    ax.set_title(f"Nonlinear stability chart: {title}")
+    fig.tight_layout()
+    return fig

@@ -171,7 +171,9 @@ def test_hopf_points_from_the_table_when_the_section_is_on_the_chart_grid(damped
     V, w = linear.exact_boundaries(p, L, s.v_min, s.v_max)[0]
     row = hopf_stage.hopf_point(p, L, V, w, hopf_settings()) | {"curve_id": 0}
     table = pd.DataFrame([row], columns=hopf_stage.COLUMNS)
-    assert cstage.hopf_points_at(p, L, table, s, hopf_settings()) == [(row["V"], row["omega"], row["cone_slope"])]
+    assert cstage.hopf_points_at(p, L, table, s, hopf_settings()) == [
+        (row["V"], row["omega"], row["cone_slope"], row["criticality"])
+    ]
     assert len(cstage.hopf_points_at(p, L + 0.01, table, s, hopf_settings())) == 2  # off the grid: evaluated
 
 

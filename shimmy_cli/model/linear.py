@@ -191,6 +191,18 @@ def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2
     return sorted(out)
 
 
+def unstable_pair_counts(p: ModelParameters, caster_length, speeds) -> np.ndarray:
+    """Number of roots of D with Re λ > 0 and Im λ ≥ 0 (pairs) at each towing speed [m/s]:
+    counted at the lowest speed by `characteristic_roots`, then changed by ±1 at every exact
+    boundary crossing above it, by the sign of d Re λ / dV there. 0 = rectilinear motion stable."""
+    speeds = np.asarray(speeds, dtype=float)
+    l, v0, v1 = caster_length, float(speeds.min()), float(speeds.max())
+    counts = np.full(speeds.shape, sum(1 for r in characteristic_roots(p, v0, l) if r.real > 0))
+    for V, omega in exact_boundaries(p, l, v0, v1) if v1 > v0 else []:
+        counts[speeds > V] += int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))
+    return counts
+
+
 def reference_frequency(p: ModelParameters, caster_length):
     """√(k I2 / J_A) [rad/s]: the undelayed natural frequency, used to size time steps."""
     return np.sqrt(p.k * second_moment(p, caster_length) / p.inertia(caster_length))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact import TipState
+from .contact import TipState, periodic_contact
 from .linear import reference_frequency
 from .parameters import ModelParameters
 
@@ -123,3 +123,52 @@ def classify(t, psi, kick_scale, rest_ratio=0.01, cycle_tol=0.05):
     if prev > 0 and abs(last / prev - 1.0) < cycle_tol:
         return "cycle"
     return "growing" if last > prev else "decaying"
+
+
+def state_on_orbit(p: ModelParameters, towing_speed, caster_length, psi, Omega, period) -> CasterState:
+    """The simulator's state at t = 0 on a periodic orbit given on a uniform mesh (ψ, Ω at
+    t_i = i T/N): the tips of the periodic contact at t_0, each anchored where it is now."""
+    f = periodic_contact(p, towing_speed, caster_length, psi, period)
+    inside = f.x[:, 0] >= -p.a
+    x, q = f.x[inside, 0].copy(), f.q[inside, 0].copy()
+    tips = TipState(x0=x, q0=q, psi0=np.full(x.size, float(psi[0])), s=np.zeros(x.size))
+    return CasterState(t=0.0, psi=float(psi[0]), Omega=float(Omega[0]), tips=tips)
+
+
+def period_peaks(t, psi, period, periods) -> np.ndarray:
+    """max |ψ| over each period [kT, (k+1)T), k = 0..periods-1 [rad]."""
+    k = np.minimum((t / period).astype(int), periods - 1)
+    out = np.zeros(periods)
+    np.maximum.at(out, k, np.abs(psi))
+    return out
+
+
+def perturbation_factor(p: ModelParameters, towing_speed, caster_length, psi, Omega, period, periods=25, substeps=2, kick=2e-3):
+    """Growth factor per period of a perturbation of a periodic orbit, measured by simulation.
+
+    Two runs start on the orbit with Ω(0) raised by kick and by kick/2 (relative); the
+    difference of their peak amplitudes per period cancels the small offset between the
+    simulator's and the collocation's cycle and decays (or grows) like μ^k, μ the leading
+    non-trivial multiplier. The time step is T / (N substeps), so that the initial tips sit on
+    the simulator's grid. Returns the factor (inf if the perturbation left the orbit's
+    neighbourhood, nan if it was lost in round-off).
+    """
+    V, l, T = float(towing_speed), float(caster_length), float(period)
+    dt = T / (len(psi) * substeps)
+    amp = float(np.max(np.abs(psi)))
+    peaks = []
+    for eps in (kick, kick / 2):
+        st = state_on_orbit(p, V, l, psi, Omega, T)
+        st.Omega *= 1.0 + eps
+        run = simulate(p, V, l, periods * T, dt=dt, state=st)
+        peaks.append(period_peaks(run.t[:-1], run.psi[:-1], T, periods))
+    if np.any(np.abs(peaks[0] - amp) > 0.25 * amp):
+        return np.inf
+    k = np.arange(periods)
+    diff = np.abs(peaks[0] - peaks[1])
+    # skip the first periods (faster multipliers) and stop three decades down (round-off)
+    use = (k >= 2) & (diff > max(1e-3 * diff[0], 1e-9 * amp))
+    use &= np.cumprod(use | (k < 2)).astype(bool)
+    if use.sum() < 4:
+        return np.nan
+    return float(np.exp(np.polyfit(k[use], np.log(diff[use]), 1)[0]))

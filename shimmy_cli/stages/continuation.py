@@ -23,9 +23,23 @@ from ..model.orbit import OrbitProblem
 from ..model.parameters import ModelParameters
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
+from .hopf import criticality
 
 KIND = {"start": "hopf", "regular": "regular", "fold": "fold", "stop": "hopf", "boundary": "end", "end": "end"}
-BRANCH_COLUMNS = ["l", "branch_id", "point", "V", "T", "psi_max", "kind", "newton_iterations", "residual", "converged"]
+BRANCH_COLUMNS = [
+    "l",
+    "branch_id",
+    "point",
+    "V",
+    "T",
+    "psi_max",
+    "kind",
+    "newton_iterations",
+    "residual",
+    "converged",
+    "hopf_start",  # criticality (sub, super) of the Hopf point the branch started from
+    "hopf_end",  # that of the Hopf point it returned to, or "" if it did not
+]
 
 
 def section_lengths(s: ContinuationSettings, caster_lengths=None) -> list[float]:
@@ -35,18 +49,18 @@ def section_lengths(s: ContinuationSettings, caster_lengths=None) -> list[float]
 
 
 def hopf_points_at(p: ModelParameters, l: float, table: pd.DataFrame | None, s: ContinuationSettings, hs: HopfSettings):
-    """Hopf points (V, ω, cone_slope) at caster length l in the window: the Hopf stage's rows
-    where it has that l, else evaluated here with the same Hopf settings."""
+    """Hopf points (V, ω, cone_slope, criticality) at caster length l in the window: the Hopf
+    stage's rows where it has that l, else evaluated here with the same Hopf settings."""
     if table is not None:
         rows = table[np.isclose(table["l"], l, rtol=0, atol=1e-12)]
         if len(rows):
             rows = rows[(rows["V"] >= s.v_min) & (rows["V"] <= s.v_max)]
-            return [(r.V, r.omega, r.cone_slope) for r in rows.itertuples() if np.isfinite(r.cone_slope)]
+            return [(r.V, r.omega, r.cone_slope, r.criticality) for r in rows.itertuples() if np.isfinite(r.cone_slope)]
     out = []
     for V, w in linear.exact_boundaries(p, l, s.v_min, s.v_max):
         _, delta, cone = hopf.hopf_quantities(p, V, l, w, hs.amplitude, hs.tips_per_patch)
         if delta != 0:
-            out.append((V, w, cone))
+            out.append((V, w, cone, criticality(delta, hs.neutral_tol)))
     return out
 
 
@@ -92,7 +106,7 @@ def continue_section(task):
     branch_rows, orbit_rows = [], []
     covered = np.zeros(len(points), dtype=bool)
     theta = problem.mesh.points
-    for h, (V_cr, omega, slope) in enumerate(points):
+    for h, (V_cr, omega, slope, crit) in enumerate(points):
         if covered[h]:
             continue
         covered[h] = True
@@ -100,6 +114,14 @@ def continue_section(task):
         if branch is None:
             continue
         bid = len({r["branch_id"] for r in branch_rows})
+        end = ""
+        if branch.points[-1].kind == "stop":  # returned to a Hopf point: do not start there again
+            V_end = branch.points[-1].u[-1]
+            nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - V_end))
+            end = points[nearest][3]
+            others = [i for i in range(len(points)) if not covered[i]]
+            if others:
+                covered[min(others, key=lambda i: abs(points[i][0] - V_end))] = True
         for k, pt in enumerate(branch.points):
             Om, psi, T = problem.split(pt.u[:-1])
             branch_rows.append(
@@ -114,14 +136,11 @@ def continue_section(task):
                     newton_iterations=pt.newton_iterations,
                     residual=pt.residual,
                     converged=bool(np.isfinite(pt.residual) and pt.residual < 1e-6),
+                    hopf_start=crit,
+                    hopf_end=end,
                 )
             )
             orbit_rows.append(pd.DataFrame(dict(l=l, branch_id=bid, point=k, t=theta * T, psi=psi, Omega=Om)))
-        if branch.points[-1].kind == "stop":  # returned to a Hopf point: do not start there again
-            V_end = branch.points[-1].u[-1]
-            others = [i for i in range(len(points)) if not covered[i]]
-            if others:
-                covered[min(others, key=lambda i: abs(points[i][0] - V_end))] = True
     return branch_rows, orbit_rows
 
 

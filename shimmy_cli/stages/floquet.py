@@ -96,7 +96,8 @@ def run_floquet(config: Config, out_dir, jobs=2, use_cache=True, progress=True) 
     s = meta_c["settings"]
     cached = store.memory(use_cache).cache(compute_floquet, ignore=["jobs", "progress"])
     table = cached(config.model, branches, orbits, s["intervals"], s["degree"], jobs=jobs, progress=progress)
-    meta = store.run_metadata("floquet", config, {"intervals": s["intervals"], "degree": s["degree"]})
+    settings = {"intervals": s["intervals"], "degree": s["degree"], "continuation_created": meta_c.get("created")}
+    meta = store.run_metadata("floquet", config, settings)
     paths = [store.write_table(table, out / "floquet.parquet", meta)]
     inaccurate = table[~(table["trivial_error"] <= TRIVIAL_WARN)]
     return FloquetRun(table, inaccurate, paths)

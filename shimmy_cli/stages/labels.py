@@ -1,0 +1,264 @@
+"""Stage `label`: stability of every limit cycle, and the nonlinear stability chart.
+
+Three indicators per branch point:
+- topology: a branch born at a supercritical Hopf point is stable there, at a subcritical one
+  unstable (and unstable anyway if the rectilinear motion has another unstable mode there: the
+  cycle inherits it); stability flips at every fold. Where a branch ends on another Hopf point
+  the label it arrives with is checked against that point's criticality.
+- Floquet: the largest non-trivial multiplier (floquet.parquet).
+- simulation: the simulator started on the orbit with a small kick
+  (`simulate.perturbation_factor`), on every point where topology and Floquet disagree and on
+  a sample of the others. It decides disagreements; it is undecided near 1 (folds).
+
+Writes labels.parquet, nonlinear_chart.parquet (V, l, domain: stable, unstable, bistable,
+two_stable_cycles) and figures: the sections with stable solid and unstable dashed, and the
+chart with the four domains.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__, store
+from ..config import Config, LabelSettings
+from ..model import linear
+from ..model import simulate as sim
+from ..model.parameters import ModelParameters
+from .floquet import read_continuation, run_floquet
+
+COLUMNS = [
+    "l",
+    "branch_id",
+    "point",
+    "stable_topology",
+    "stable_floquet",
+    "stable_simulation",
+    "stable",
+    "verdict_source",
+]
+CHART_COLUMNS = ["V", "l", "domain", "stable_cycles", "unstable_pairs"]
+DOMAINS = ("stable", "unstable", "bistable", "two_stable_cycles")
+
+
+def topology_labels(kinds, hopf_start: str, other_unstable: int) -> np.ndarray:
+    """Stable flags along one branch (points in order): the start from the Hopf criticality,
+    a flip after every fold point."""
+    kinds = np.asarray(kinds)
+    start = hopf_start == "super" and other_unstable == 0
+    folds_before = np.concatenate([[0], np.cumsum(kinds[:-1] == "fold")])
+    return np.where(folds_before % 2 == 1, not start, start)
+
+
+def other_unstable_pairs(pairs_at_point: int, criticality: str) -> int:
+    """Unstable pairs of the rectilinear motion at a speed on the cycles' side of a Hopf point,
+    the crossing pair left out (it is unstable there when the bifurcation is supercritical)."""
+    return max(pairs_at_point - (criticality == "super"), 0)
+
+
+def simulated_stable(p, V, l, psi, Omega, T, s: LabelSettings):
+    """(verdict True/False/None, growth factor per period)."""
+    f = sim.perturbation_factor(p, V, l, psi, Omega, T, periods=s.periods, substeps=s.substeps, kick=s.kick)
+    if not np.isfinite(f) and not np.isinf(f):
+        return None, f
+    if f < 1 - s.margin:
+        return True, f
+    if f > 1 + s.margin:
+        return False, f
+    return None, f
+
+
+def sample_points(labels: np.ndarray, per_stretch: int) -> list[int]:
+    """Indices spread inside every stretch of equal labels (per_stretch of them)."""
+    out, start = [], 0
+    for k in range(1, len(labels) + 1):
+        if k == len(labels) or labels[k] != labels[start]:
+            n = k - start
+            out += sorted({start + int((j + 1) * n / (per_stretch + 1)) for j in range(per_stretch)} & set(range(start, k)))
+            start = k
+    return out
+
+
+def stable_cycle_count(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.ndarray) -> np.ndarray:
+    """Number of stable limit cycles at each speed of V_grid, one section: every segment between
+    consecutive branch points counts where both ends are stable, or one is stable and the
+    other a fold (the end of the stable stretch)."""
+    count = np.zeros(V_grid.size, dtype=int)
+    for _, b in branches.assign(_stable=stable).groupby("branch_id"):
+        V, st, fold = b["V"].to_numpy(), b["_stable"].to_numpy(), b["kind"].to_numpy() == "fold"
+        for i in range(len(b) - 1):
+            if (st[i] and st[i + 1]) or (st[i] and fold[i + 1]) or (fold[i] and st[i + 1]):
+                lo, hi = sorted((V[i], V[i + 1]))
+                count += (V_grid >= lo) & (V_grid < hi)
+    return count
+
+
+def domain_of(unstable_pairs, stable_cycles):
+    """The nonlinear chart's domain names from the linear and the cycle counts."""
+    lin_stable = np.asarray(unstable_pairs) == 0
+    cycles = np.asarray(stable_cycles)
+    return np.where(
+        lin_stable, np.where(cycles > 0, "bistable", "stable"), np.where(cycles >= 2, "two_stable_cycles", "unstable")
+    )
+
+
+def label_section(task):
+    """(label rows, chart rows, branch-end checks) for one caster length."""
+    p, l, branches, orbits, floquet, s, v_window = task
+    branches = branches.sort_values(["branch_id", "point"], ignore_index=True)
+    V_grid = np.linspace(*v_window, s.n_v)
+    ends = branches.groupby("branch_id")["V"].agg(["first", "last"])
+    pairs = linear.unstable_pair_counts(p, l, np.concatenate([V_grid, ends["first"], ends["last"]]))
+    pairs_grid = pairs[: s.n_v]
+    pairs_start = dict(zip(ends.index, pairs[s.n_v : s.n_v + len(ends)], strict=True))
+    pairs_end = dict(zip(ends.index, pairs[s.n_v + len(ends) :], strict=True))
+    fl = branches[["branch_id", "point"]].merge(floquet, on=["branch_id", "point"], how="left")
+    rows, checks = [], []
+    orbit_groups = orbits.groupby(["branch_id", "point"], sort=False)
+    for bid, b in branches.groupby("branch_id"):
+        crit = b["hopf_start"].iat[0]
+        topo = topology_labels(b["kind"], crit, other_unstable_pairs(pairs_start[bid], crit))
+        end = b["hopf_end"].iat[0]
+        if end:
+            expected = end == "super" and other_unstable_pairs(pairs_end[bid], end) == 0
+            checks.append(dict(l=l, branch_id=bid, end_criticality=end, consistent=bool(topo[-1] == expected)))
+        mu = fl.loc[b.index, "mu_max"].to_numpy()
+        floq = np.where(np.isfinite(mu), mu < 1.0, np.nan)
+        disagree = np.isfinite(mu) & (floq != topo)
+        judged = set(np.flatnonzero(disagree)) | set(sample_points(topo, s.sample))
+        for k, r in enumerate(b.itertuples()):
+            verdict_sim = None
+            if k in judged:
+                o = orbit_groups.get_group((bid, r.point))
+                verdict_sim, _ = simulated_stable(p, r.V, l, o["psi"].to_numpy(), o["Omega"].to_numpy(), r.T, s)
+            f = None if not np.isfinite(mu[k]) else bool(floq[k])
+            if f is not None and f == bool(topo[k]):
+                verdict, source = bool(topo[k]), "topology+floquet"
+                if verdict_sim is not None and verdict_sim != verdict:
+                    verdict, source = verdict_sim, "simulation"
+            elif verdict_sim is not None:
+                verdict, source = verdict_sim, "simulation"
+            else:
+                verdict, source = bool(topo[k]), "topology"
+            rows.append(
+                dict(
+                    l=l,
+                    branch_id=bid,
+                    point=r.point,
+                    stable_topology=bool(topo[k]),
+                    stable_floquet=f,
+                    stable_simulation=verdict_sim,
+                    stable=verdict,
+                    verdict_source=source,
+                )
+            )
+    labels = pd.DataFrame(rows, columns=COLUMNS)
+    cycles = stable_cycle_count(branches, labels["stable"].to_numpy(dtype=bool), V_grid) if len(labels) else np.zeros(s.n_v, int)
+    chart = pd.DataFrame(
+        dict(V=V_grid, l=l, domain=domain_of(pairs_grid, cycles), stable_cycles=cycles, unstable_pairs=pairs_grid)
+    )
+    return labels, chart, checks
+
+
+def compute_labels(
+    p: ModelParameters,
+    sections,
+    branches,
+    orbits,
+    floquet,
+    s: LabelSettings,
+    v_window,
+    jobs=2,
+    progress=True,
+    version=__version__,
+):
+    """(labels, nonlinear_chart, branch_checks) DataFrames. Pure: no files. sections: the
+    continuation's caster lengths (a section without branches is still charted)."""
+
+    def at(df, l):
+        return df[np.isclose(df["l"], l, rtol=0, atol=1e-12)]
+
+    tasks = [(p, float(l), at(branches, l), at(orbits, l), at(floquet, l), s, tuple(v_window)) for l in sections]
+    parts = store.parallel_map(label_section, tasks, jobs, "labels", progress)
+    labels = pd.concat([part[0] for part in parts], ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
+    labels = labels.astype({"stable_topology": bool, "stable": bool})
+    for col in ("stable_floquet", "stable_simulation"):
+        labels[col] = labels[col].astype("boolean")
+    chart = pd.concat([part[1] for part in parts], ignore_index=True)
+    checks = pd.DataFrame([c for part in parts for c in part[2]], columns=["l", "branch_id", "end_criticality", "consistent"])
+    return labels, chart, checks
+
+
+def domain_areas(chart: pd.DataFrame) -> dict:
+    """Area [m/s · m] of each domain: its speed width per section, trapezoid over l."""
+    ls = np.sort(chart["l"].unique())
+    out = {}
+    for d in DOMAINS:
+        widths = []
+        for l in ls:
+            sec = chart[chart["l"] == l].sort_values("V")
+            dv = np.diff(sec["V"]).mean() if len(sec) > 1 else 0.0
+            widths.append(float((sec["domain"] == d).sum() * dv))
+        out[d] = float(np.trapezoid(widths, ls)) if len(ls) > 1 else 0.0
+    return out
+
+
+def summary(labels: pd.DataFrame, checks: pd.DataFrame, branches: pd.DataFrame) -> dict:
+    """What each indicator labelled and where topology and Floquet disagreed."""
+    f = labels["stable_floquet"]
+    both = f.notna()
+    dis = labels[both & (f != labels["stable_topology"])]
+    where = dis.merge(branches[["l", "branch_id", "point", "V", "kind"]], on=["l", "branch_id", "point"])
+    simulated = labels["stable_simulation"].notna()
+    return dict(
+        points=len(labels),
+        topology=len(labels),
+        floquet=int(both.sum()),
+        simulated_decided=int(simulated.sum()),
+        disagreements=len(dis),
+        disagreement_places=[(float(r.l), float(r.V)) for r in where.itertuples()],
+        simulation_vs_topology=int((labels["stable_simulation"][simulated] == labels["stable_topology"][simulated]).sum()),
+        simulation_vs_verdict=int((labels["stable_simulation"][simulated] == labels["stable"][simulated]).sum()),
+        verdict_sources=labels["verdict_source"].value_counts().to_dict(),
+        branch_ends_checked=len(checks),
+        branch_ends_consistent=int(checks["consistent"].sum()) if len(checks) else 0,
+    )
+
+
+@dataclass
+class LabelRun:
+    labels: pd.DataFrame
+    chart: pd.DataFrame
+    checks: pd.DataFrame
+    summary: dict
+    areas: dict
+    paths: list[Path]
+
+
+def run_labels(config: Config, s: LabelSettings, out_dir, jobs=2, use_cache=True, progress=True) -> LabelRun:
+    from ..plotting import labelled_sections_figure, nonlinear_chart_figure
+
+    out = Path(out_dir)
+    branches, orbits, meta_c = read_continuation(config, out)
+    floquet_file = out / "floquet.parquet"
+    meta_f = store.read_table(floquet_file)[1] if floquet_file.is_file() else {}
+    if meta_f.get("settings", {}).get("continuation_created") != meta_c.get("created"):
+        run_floquet(config, out, jobs=jobs, use_cache=use_cache, progress=progress)  # missing or stale
+    floquet, _ = store.read_table(floquet_file)
+    cs = meta_c["settings"]
+    sections = cs["sections"]
+    v_window = (cs["v_min"], cs["v_max"])
+    cached = store.memory(use_cache).cache(compute_labels, ignore=["jobs", "progress"])
+    labels, chart, checks = cached(config.model, sections, branches, orbits, floquet, s, v_window, jobs=jobs, progress=progress)
+    meta = store.run_metadata("label", config, s.as_dict() | {"sections": sections, "v_window": list(v_window)})
+    paths = [
+        store.write_table(labels, out / "labels.parquet", meta),
+        store.write_table(chart, out / "nonlinear_chart.parquet", meta),
+    ]
+    folds = store.read_table(out / "folds.parquet")[0] if (out / "folds.parquet").is_file() else None
+    paths += store.save_figure(labelled_sections_figure(branches, labels, config.name), out / "sections_labelled")
+    paths += store.save_figure(nonlinear_chart_figure(chart, folds, config.model, config.name), out / "nonlinear_chart")
+    return LabelRun(labels, chart, checks, summary(labels, checks, branches), domain_areas(chart), paths)
