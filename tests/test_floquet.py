@@ -1,0 +1,95 @@
+"""Floquet multipliers against exact oracles and against the simulator."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.special import lambertw
+
+from shimmy_cli.config import continuation_settings, hopf_settings
+from shimmy_cli.model import linear
+from shimmy_cli.model import simulate as sim
+from shimmy_cli.model.orbit import OrbitProblem
+from shimmy_cli.numerics.collocation import PeriodicMesh
+from shimmy_cli.numerics.floquet import monodromy, multipliers
+from shimmy_cli.stages import continuation as cstage
+from shimmy_cli.stages import floquet as fstage
+
+
+def leading(values, k):
+    return values[np.argsort(-np.abs(values))][:k]
+
+
+def assert_matches(computed, exact, tol):
+    """Every exact multiplier has a computed one within tol (relative to its modulus)."""
+    for mu in exact:
+        assert np.min(np.abs(computed - mu)) < tol * max(abs(mu), 0.05), (mu, computed[:8])
+
+
+@pytest.mark.parametrize("delay_over_period", [0.4, 2.5])
+def test_delay_equation_multipliers_are_exp_of_the_lambert_w_roots(delay_over_period):
+    """x' = -x(t - τ): roots λ = W_k(-τ)/τ; on an orbit of any period T, μ = exp(λ T)."""
+    mesh = PeriodicMesh(20, 4)
+    N, T = mesh.size, 1.3
+    K = int(round(delay_over_period * N))
+    tau = K * T / N
+    B = np.zeros((N, K + 1, 1, 1))
+    B[:, K, 0, 0] = -1.0
+    mu = multipliers(monodromy(mesh, T, B), trivial=False).values
+    roots = [lambertw(-tau, k) / tau for k in (0, -1, 1, 2, -2)]
+    assert_matches(mu, leading(np.exp(np.array(roots) * T), 3), 1e-5)
+
+
+@pytest.mark.parametrize("speed, caster_length", [(0.7, 0.15), (0.3, 0.2)])
+@pytest.mark.parametrize("period_over_delay", [0.5, 2.0])
+@pytest.mark.parametrize("mesh, tol", [((40, 3), 2e-2), ((80, 3), 5e-3)])
+def test_rectilinear_motion_as_an_orbit_has_the_multipliers_exp_lambda_T(
+    damped, speed, caster_length, period_over_delay, mesh, tol
+):
+    """ψ ≡ 0 taken as a periodic orbit of arbitrary period T (below and above τ = 2a/V): its
+    multipliers are exp(λ_k T), λ_k the roots of the closed-form D (found independently).
+    The default mesh is within 2 %, twice as many points within 0.5 % (the worst case is the
+    long period at low speed)."""
+    p = damped.model
+    T = period_over_delay * 2 * p.a / speed
+    problem = OrbitProblem(p, caster_length, PeriodicMesh(*mesh))
+    u = np.zeros(2 * problem.N + 1)
+    u[-1] = T
+    mu = multipliers(monodromy(problem.mesh, T, problem.variational_blocks(u, speed)), trivial=False).values
+    roots = np.array(linear.characteristic_roots(p, speed, caster_length))
+    exact = np.exp(np.concatenate([roots, roots.conj()]) * T)
+    assert_matches(mu, leading(exact, 4), tol)
+
+
+@pytest.fixture(scope="module")
+def section_with_multipliers(damped):
+    p = damped.model
+    s = continuation_settings(damped)
+    points = cstage.hopf_points_at(p, 0.15, None, s, hopf_settings())
+    rows, orbits = cstage.continue_section((p, 0.15, points, s))
+    branches, orbits = pd.DataFrame(rows, columns=cstage.BRANCH_COLUMNS), pd.concat(orbits, ignore_index=True)
+    table = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, jobs=1, progress=False)
+    return branches, orbits, table
+
+
+def test_largest_multiplier_matches_the_simulated_decay_of_a_perturbation(damped, section_with_multipliers):
+    """On the stable part of the l = 0.15 m branch, at the point with μ_max nearest 0.95:
+    the decay rate -ln μ / T against a perturbation followed by the simulator (fine step)."""
+    branches, orbits, table = section_with_multipliers
+    row = table.iloc[np.argmin(np.abs(table["mu_max"] - 0.95))]
+    b = branches[branches["point"] == row["point"]].iloc[0]
+    o = orbits[orbits["point"] == row["point"]]
+    assert row["trivial_error"] < 1e-2 and row["stable"]
+    factor = sim.perturbation_factor(
+        damped.model, b["V"], 0.15, o["psi"].to_numpy(), o["Omega"].to_numpy(), b["T"], periods=30, substeps=3
+    )
+    assert -np.log(row["mu_max"]) == pytest.approx(-np.log(factor), rel=0.05)
+
+
+def test_multipliers_change_stability_at_the_fold_only(section_with_multipliers):
+    """Unstable from the subcritical Hopf point up to the fold, stable after it; the trivial
+    multiplier stays near 1 everywhere."""
+    branches, _, table = section_with_multipliers
+    fold = branches.loc[branches["kind"] == "fold", "point"].iloc[0]
+    assert not table.loc[table["point"] <= fold, "stable"].any()
+    assert table.loc[table["point"] > fold, "stable"].all()
+    assert table["trivial_error"].max() < 1e-2
