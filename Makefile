@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 CONFIGS := paper-undamped paper-damped
 
-.PHONY: setup test study chart hopf continuation bistability treadmill docs benchmark lint clean
+.PHONY: setup test study chart hopf continuation labels bistability treadmill docs benchmark lint clean
 
 $(BIN)/shimmy: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,7 +21,7 @@ SHIMMY := $(BIN)/shimmy
 DAMPED := --config configs/paper-damped.toml
 
 # The default study: everything the pipeline can do so far (about 5 minutes on 2 cores).
-study: chart hopf continuation bistability treadmill
+study: chart hopf continuation labels bistability treadmill
 
 chart: setup
 	for c in $(CONFIGS); do $(SHIMMY) chart --config configs/$$c.toml || exit 1; done
@@ -32,6 +32,10 @@ hopf: chart
 continuation: hopf
 	$(SHIMMY) continue $(DAMPED)
 	$(SHIMMY) continue --config configs/paper-undamped.toml --caster-length 0.15 --caster-length 0.25
+
+# Floquet multipliers, then stability labels and the nonlinear chart, for both configs.
+labels: continuation
+	for c in $(CONFIGS); do $(SHIMMY) floquet --config configs/$$c.toml && $(SHIMMY) label --config configs/$$c.toml || exit 1; done
 
 # Same speed, two kicks: rest after a small one, shimmy after a large one (paper-damped).
 bistability: setup
@@ -59,6 +63,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/bench_chart.py
 	$(BIN)/python benchmarks/bench_simulate.py
 	$(BIN)/python benchmarks/bench_continuation.py
+	$(BIN)/python benchmarks/bench_nonlinear_chart.py
 
 lint: setup
 	$(BIN)/ruff check shimmy_cli tests benchmarks

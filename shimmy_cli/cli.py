@@ -268,7 +268,11 @@ def _print_label_summary(name, run):
         str(s["topology"]),
         f"branch ends on a Hopf point consistent: {s['branch_ends_consistent']}/{s['branch_ends_checked']}",
     )
-    table.add_row("Floquet", str(s["floquet"]), f"disagrees with topology at {s['disagreements']} points")
+    table.add_row(
+        "Floquet",
+        str(s["floquet"]),
+        f"disagrees with topology at {s['disagreements']} points ({s['disagreements_at_folds']} of them fold points, neutral there)",
+    )
     table.add_row(
         "simulation",
         str(s["simulated_decided"]),
@@ -276,7 +280,7 @@ def _print_label_summary(name, run):
     )
     Console().print(table)
     if s["disagreement_places"]:
-        places = ", ".join(f"(l = {l:.3g} m, V = {V:.3g} m/s)" for l, V in s["disagreement_places"][:8])
+        places = ", ".join(f"(l = {l:.3g} m, V = {V:.3g} m/s, {kind})" for l, V, kind in s["disagreement_places"][:8])
         more = len(s["disagreement_places"]) - 8
         typer.echo(f"Floquet vs topology disagree at {places}" + (f" and {more} more" if more > 0 else ""))
     typer.echo("verdicts from: " + ", ".join(f"{k} {v}" for k, v in s["verdict_sources"].items()))
