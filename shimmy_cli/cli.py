@@ -271,7 +271,7 @@ def _print_label_summary(name, run):
     table.add_row(
         "Floquet",
         str(s["floquet"]),
-        f"disagrees with topology at {s['disagreements']} points ({s['disagreements_at_folds']} of them fold points, neutral there)",
+        f"disagrees with topology at {s['disagreements']} points ({s['disagreements_at_folds']} at folds, neutral there)",
     )
     table.add_row(
         "simulation",
