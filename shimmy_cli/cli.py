@@ -287,6 +287,37 @@ def _print_label_summary(name, run):
     typer.echo("domain areas [m/s · m]: " + ", ".join(f"{k} {v:.4g}" for k, v in run.areas.items()))
 
 
+@app.command(name="compare-measurements")
+@user_errors
+def compare_measurements(
+    config: Path = ConfigOpt,
+    measurements: Path = typer.Option(..., "--measurements", help="Measurement file (.csv or .parquet): l, V_onset, V_decay."),
+    speed_unit: str = typer.Option("ms", "--speed-unit", help="Unit of the file's speeds: ms (m/s) or kmh (km/h)."),
+    out: Optional[Path] = OutOpt,
+    jobs: int = JobsOpt,
+    no_cache: bool = NoCacheOpt,
+    quiet: bool = QuietOpt,
+):
+    """Measured onset and decay speeds against the model's (linear boundary and fold).
+
+    Uses the label stage's sections in the output folder where they match the measured caster
+    lengths and computes the others (continuation, Floquet, labels; cached)."""
+    from .stages.compare import run_compare
+
+    cfg = load_config(config)
+    run = run_compare(cfg, measurements, _out_dir(out, cfg), speed_unit, jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    s = run.summary
+    typer.echo(f"compare-measurements {cfg.name}: {s['points']} measurements at {run.model['l'].nunique()} caster lengths")
+    for name in ("onset", "decay"):
+        d = s[name]
+        typer.echo(
+            f"  {name:5s}: bias {d['bias']:+.4f} m/s, RMS {d['rms']:.4f} m/s, max |err| {d['max_abs']:.4f} m/s, {d['points']} pts"
+        )
+    typer.echo(f"  measured decay inside the model's bistable band: {100 * s['inside_band']:.0f} %")
+    for path in run.paths:
+        typer.echo(f"  wrote {path}")
+
+
 @app.command()
 @user_errors
 def simulate(
@@ -327,6 +358,11 @@ def treadmill(
     disturbance: Optional[float] = typer.Option(None, help="Largest random yaw kick per step [rad]."),
     threshold: Optional[float] = typer.Option(None, help="Late amplitude that counts as shimmy [rad]."),
     seed: Optional[int] = typer.Option(None, help="Seed of the random kicks."),
+    runs: int = typer.Option(1, min=1, help="Repeat the protocol with seeds seed, seed+1, ..."),
+    export: Optional[Path] = typer.Option(
+        None, help="Also write the results as a measurement CSV (marked as simulated) for compare-measurements."
+    ),
+    noise: float = typer.Option(0.0, min=0.0, help="Gaussian noise std [m/s] added to the exported speeds."),
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
@@ -342,9 +378,23 @@ def treadmill(
     for l in caster_length:
         if not l >= 0:
             raise ShimmyInputError(f"--caster-length {l!r} must not be negative")
-    run = run_treadmill(cfg, caster_length, settings, _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    if export is not None and export.suffix != ".csv":
+        raise ShimmyInputError(f"--export {str(export)!r} must end in .csv")
+    run = run_treadmill(
+        cfg,
+        caster_length,
+        settings,
+        _out_dir(out, cfg),
+        jobs=jobs,
+        use_cache=not no_cache,
+        progress=not quiet,
+        runs=runs,
+        export=export,
+        noise=noise,
+    )
     for row in run.summary.itertuples():
-        typer.echo(f"l = {row.l:g} m: onset {row.V_onset:.3g} m/s, decay {row.V_decay:.3g} m/s")
+        tag = f" (run {row.run})" if runs > 1 else ""
+        typer.echo(f"l = {row.l:g} m{tag}: onset {row.V_onset:.3g} m/s, decay {row.V_decay:.3g} m/s")
     for path in run.paths:
         typer.echo(f"  wrote {path}")
 

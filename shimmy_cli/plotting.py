@@ -86,9 +86,11 @@ def treadmill_figure(steps, summary, settings):
     """Late amplitude against belt speed, up and down sweeps, one line per caster length."""
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, (l, part) in enumerate(steps.groupby("l")):
-        for sweep, style in (("up", "-o"), ("down", "--s")):
-            sw = part[part["sweep"] == sweep]
-            ax.plot(sw["V"], sw["amplitude"], style, color=f"C{i}", ms=3, lw=1, label=f"l = {l:g} m, speed {sweep}")
+        for run, one in part.groupby("run") if "run" in part else [(0, part)]:
+            for sweep, style in (("up", "-o"), ("down", "--s")):
+                sw = one[one["sweep"] == sweep]
+                label = f"l = {l:g} m, speed {sweep}" if run == 0 else None
+                ax.plot(sw["V"], sw["amplitude"], style, color=f"C{i}", ms=3, lw=1, label=label)
     ax.axhline(settings.threshold, color="0.5", lw=0.8, ls=":", label="shimmy threshold")
     ax.set_yscale("log")
     ax.set_xlabel("belt speed V [m/s]")
@@ -166,6 +168,26 @@ def _section_grid(n):
     return fig, axes.ravel()
 
 
+def _draw_labelled_section(ax, data):
+    """ψ_max(V) of the branches of one section: stable solid, unstable dashed, folds dotted red."""
+    for _, b in data.groupby("branch_id"):
+        V, psi, st = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["stable"].to_numpy()
+        for i in range(len(b) - 1):
+            solid = st[i] and st[i + 1]
+            ax.plot(V[i : i + 2], psi[i : i + 2], color="k", lw=1.2 if solid else 0.9, ls="-" if solid else "--")
+        folds = b[b["kind"] == "fold"]
+        ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4)
+    ax.set_xlabel("V [m/s]")
+    ax.set_ylabel("ψ_max [rad]")
+
+
+STABILITY_HANDLES = [
+    Line2D([], [], color="k", label="stable cycle"),
+    Line2D([], [], color="k", ls="--", label="unstable cycle"),
+    Line2D([], [], marker="o", color="#d73027", ls="none", label="fold"),
+]
+
+
 def labelled_sections_figure(branches, labels, title="", max_sections=9):
     """ψ_max(V) per section with stable cycles solid and unstable dashed (seed Fig. 8a-b)."""
     data = branches.merge(labels[["l", "branch_id", "point", "stable"]], on=["l", "branch_id", "point"])
@@ -174,24 +196,9 @@ def labelled_sections_figure(branches, labels, title="", max_sections=9):
         ls = ls[np.unique(np.linspace(0, len(ls) - 1, max_sections).round().astype(int))]
     fig, axes = _section_grid(len(ls))
     for ax, l in zip(axes, ls, strict=False):
-        for _, b in data[data["l"] == l].groupby("branch_id"):
-            V, psi, st = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["stable"].to_numpy()
-            for i in range(len(b) - 1):
-                solid = st[i] and st[i + 1]
-                ax.plot(V[i : i + 2], psi[i : i + 2], color="k", lw=1.2 if solid else 0.9, ls="-" if solid else "--")
-            folds = b[b["kind"] == "fold"]
-            ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4)
+        _draw_labelled_section(ax, data[data["l"] == l])
         ax.set_title(f"l = {l:.3g} m", fontsize=9)
-        ax.set_xlabel("V [m/s]")
-        ax.set_ylabel("ψ_max [rad]")
-    axes[0].legend(
-        handles=[
-            Line2D([], [], color="k", label="stable cycle"),
-            Line2D([], [], color="k", ls="--", label="unstable cycle"),
-            Line2D([], [], marker="o", color="#d73027", ls="none", label="fold"),
-        ],
-        fontsize=7,
-    )
+    axes[0].legend(handles=STABILITY_HANDLES, fontsize=7)
     fig.suptitle(f"Limit cycles and their stability: {title}")
     fig.tight_layout()
     return fig
@@ -205,26 +212,74 @@ DOMAIN_STYLE = {
 }
 
 
+def _draw_domains(ax, chart):
+    """The domains of each section as a horizontal strip reaching half-way to its neighbours."""
+    ls = np.sort(chart["l"].unique())
+    edges = np.concatenate([[ls[0] - 0.5 * (ls[1] - ls[0]) if len(ls) > 1 else ls[0] - 0.01], 0.5 * (ls[1:] + ls[:-1])])
+    edges = np.append(edges, ls[-1] + (ls[-1] - edges[-1]) if len(ls) > 1 else ls[0] + 0.01)
+    for i, l in enumerate(ls):
+        sec = chart[chart["l"] == l].sort_values("V")
+        V, dom = sec["V"].to_numpy(), sec["domain"].to_numpy()
+        dv = np.diff(V).mean() if len(V) > 1 else 0.01
+        for name, (colour, _) in DOMAIN_STYLE.items():
+            spans = [(v - dv / 2, dv) for v in V[dom == name]]
+            if spans and name != "stable":
+                ax.broken_barh(spans, (edges[i], edges[i + 1] - edges[i]), facecolors=colour, edgecolor="none")
+    ax.set_ylim(edges[0], edges[-1])
+    ax.set_xlim(chart["V"].min(), chart["V"].max())
+
+
+def _domain_legend(ax, extra=()):
+    handles = [Patch(facecolor=c, edgecolor="0.5", label=label) for c, label in DOMAIN_STYLE.values()]
+    ax.legend(handles=handles + list(extra), loc="upper right", fontsize=7, framealpha=0.9)
+
+
 def nonlinear_chart_figure(chart, folds, params, title=""):
     """The four domains over (V, l) (seed Figs. 8c, 9c), with the fold curves if given."""
-    names = list(DOMAIN_STYLE)
-    V = np.sort(chart["V"].unique())
-    ls = np.sort(chart["l"].unique())
-    codes = chart.assign(code=chart["domain"].map(names.index)).pivot(index="l", columns="V", values="code")
     fig, ax = plt.subplots(figsize=(7, 4.8))
-    cmap = ListedColormap([DOMAIN_STYLE[n][0] for n in names])
-    ax.pcolormesh(V, ls, codes.loc[ls, V].to_numpy(float), cmap=cmap, shading="nearest", vmin=-0.5, vmax=len(names) - 0.5)
+    _draw_domains(ax, chart)
     if folds is not None and len(folds):
         for _, f in folds.groupby("fold_id"):
             f = f.sort_values("l")
             ax.plot(f["V"], f["l"], "-o", color="#b2182b", ms=2, lw=0.8)
-    if ls[0] <= params.a <= ls[-1]:
+    lo, hi = ax.get_ylim()
+    if lo <= params.a <= hi:
         ax.axhline(params.a, color="k", ls="--", lw=0.8)
-    handles = [Patch(facecolor=DOMAIN_STYLE[n][0], edgecolor="0.5", label=DOMAIN_STYLE[n][1]) for n in names]
-    handles.append(Line2D([], [], color="#b2182b", marker="o", ms=2, label="folds of the limit cycles"))
-    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
+    _domain_legend(ax, [Line2D([], [], color="#b2182b", marker="o", ms=2, label="folds of the limit cycles")])
     ax.set_xlabel("towing speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
     ax.set_title(f"Nonlinear stability chart: {title}")
+    fig.tight_layout()
+    return fig
+
+
+def comparison_figure(comparison, model, chart, branches, labels, params, title="", max_sections=3):
+    """Measured onset/decay speeds over the nonlinear chart with the model's, and the sections
+    of up to max_sections measured caster lengths with the measured speeds (seed Fig. 11)."""
+    ls = np.sort(comparison["l"].unique())
+    shown = ls[np.unique(np.linspace(0, len(ls) - 1, min(max_sections, len(ls))).round().astype(int))]
+    fig = plt.figure(figsize=(4.5 + 3.6 * len(shown), 4.6))
+    grid = fig.add_gridspec(1, 1 + len(shown), width_ratios=[1.4] + [1] * len(shown))
+    ax = fig.add_subplot(grid[0])
+    _draw_domains(ax, chart)
+    m = model.sort_values("l")
+    ax.plot(m["V_onset_model"], m["l"], "-", color="#b2182b", lw=1, label="model onset")
+    ax.plot(m["V_decay_model"], m["l"], "-", color="#2166ac", lw=1, label="model decay (fold)")
+    ax.plot(comparison["V_onset"], comparison["l"], "+", color="#b2182b", ms=7, label="measured onset")
+    ax.plot(comparison["V_decay"], comparison["l"], "x", color="#2166ac", ms=6, label="measured decay")
+    ax.set_xlabel("belt speed V [m/s]")
+    ax.set_ylabel("caster length l [m]")
+    ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
+    ax.set_title(f"Measurements vs model: {title}", fontsize=10)
+    data = branches.merge(labels[["l", "branch_id", "point", "stable"]], on=["l", "branch_id", "point"])
+    for j, l in enumerate(shown):
+        axs = fig.add_subplot(grid[j + 1])
+        _draw_labelled_section(axs, data[np.isclose(data["l"], l, rtol=0, atol=1e-12)])
+        rows = comparison[np.isclose(comparison["l"], l, rtol=0, atol=1e-12)]
+        for v in rows["V_onset"]:
+            axs.axvline(v, color="#b2182b", lw=0.8, alpha=0.7)
+        for v in rows["V_decay"]:
+            axs.axvline(v, color="#2166ac", lw=0.8, alpha=0.7)
+        axs.set_title(f"l = {l:.3g} m (lines: measured onset/decay)", fontsize=9)
     fig.tight_layout()
     return fig

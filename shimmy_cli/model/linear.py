@@ -203,6 +203,20 @@ def unstable_pair_counts(p: ModelParameters, caster_length, speeds) -> np.ndarra
     return counts
 
 
+def onset_speed(p: ModelParameters, caster_length, v_min, v_max) -> float:
+    """The lowest speed in [v_min, v_max] at which the rectilinear motion loses stability as V
+    increases [m/s]; nan if it is already unstable at v_min or never loses it."""
+    l = caster_length
+    count = sum(1 for r in characteristic_roots(p, v_min, l) if r.real > 0)
+    if count:
+        return float("nan")
+    for V, omega in exact_boundaries(p, l, v_min, v_max):
+        count += int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))
+        if count > 0:
+            return float(V)
+    return float("nan")
+
+
 def reference_frequency(p: ModelParameters, caster_length):
     """√(k I2 / J_A) [rad/s]: the undelayed natural frequency, used to size time steps."""
     return np.sqrt(p.k * second_moment(p, caster_length) / p.inertia(caster_length))

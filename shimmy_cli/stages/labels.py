@@ -82,17 +82,24 @@ def sample_points(labels: np.ndarray, per_stretch: int) -> list[int]:
     return out
 
 
-def stable_cycle_count(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.ndarray) -> np.ndarray:
-    """Number of stable limit cycles at each speed of V_grid, one section: every segment between
+def stable_segments(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float]]:
+    """(V_lo, V_hi) of every stable piece of branch at one caster length: a segment between
     consecutive branch points counts where both ends are stable, or one is stable and the
     other a fold (the end of the stable stretch)."""
-    count = np.zeros(V_grid.size, dtype=int)
+    out = []
     for _, b in branches.assign(_stable=stable).groupby("branch_id"):
         V, st, fold = b["V"].to_numpy(), b["_stable"].to_numpy(), b["kind"].to_numpy() == "fold"
         for i in range(len(b) - 1):
             if (st[i] and st[i + 1]) or (st[i] and fold[i + 1]) or (fold[i] and st[i + 1]):
-                lo, hi = sorted((V[i], V[i + 1]))
-                count += (V_grid >= lo) & (V_grid < hi)
+                out.append((min(V[i], V[i + 1]), max(V[i], V[i + 1])))
+    return out
+
+
+def stable_cycle_count(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.ndarray) -> np.ndarray:
+    """Number of stable limit cycles at each speed of V_grid, one section."""
+    count = np.zeros(V_grid.size, dtype=int)
+    for lo, hi in stable_segments(branches, stable):
+        count += (V_grid >= lo) & (V_grid < hi)
     return count
 
 

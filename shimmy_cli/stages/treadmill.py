@@ -9,7 +9,8 @@ speed). The state (yaw, yaw rate, tyre deformation) is carried from step to step
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ import pandas as pd
 
 from .. import __version__, store
 from ..config import Config, TreadmillSettings
+from ..measurements import simulated_measurements
 from ..model import simulate as sim
 from ..model.parameters import ModelParameters
 
@@ -62,14 +64,18 @@ def treadmill_protocol(p: ModelParameters, caster_length: float, s: TreadmillSet
 
 
 def _one(task):
-    return treadmill_protocol(*task)
+    p, l, s, run = task
+    summary, steps = treadmill_protocol(p, l, replace(s, seed=s.seed + run))
+    return summary | {"run": run}, [row | {"run": run} for row in steps]
 
 
-def compute_treadmill(p, caster_lengths, s: TreadmillSettings, jobs=2, progress=True, version=__version__):
-    """(summary, steps) DataFrames for several caster lengths, in parallel. Pure: no files."""
-    results = store.parallel_map(_one, [(p, float(l), s) for l in caster_lengths], jobs, "treadmill", progress)
-    summary = pd.DataFrame([r[0] for r in results], columns=["l", "V_onset", "V_decay"])
-    steps = pd.DataFrame([row for r in results for row in r[1]], columns=["l", "sweep", "V", "amplitude"])
+def compute_treadmill(p, caster_lengths, s: TreadmillSettings, jobs=2, progress=True, runs=1, version=__version__):
+    """(summary, steps) DataFrames for several caster lengths, in parallel. Pure: no files.
+    runs > 1 repeats the protocol with the seeds seed, seed + 1, ... (column run)."""
+    tasks = [(p, float(l), s, r) for l in caster_lengths for r in range(runs)]
+    results = store.parallel_map(_one, tasks, jobs, "treadmill", progress)
+    summary = pd.DataFrame([r[0] for r in results], columns=["l", "V_onset", "V_decay", "run"])
+    steps = pd.DataFrame([row for r in results for row in r[1]], columns=["l", "sweep", "V", "amplitude", "run"])
     return summary, steps
 
 
@@ -80,16 +86,48 @@ class TreadmillRun:
     paths: list[Path]
 
 
-def run_treadmill(config: Config, caster_lengths, s: TreadmillSettings, out_dir, jobs=2, use_cache=True, progress=True):
+def run_treadmill(
+    config: Config,
+    caster_lengths,
+    s: TreadmillSettings,
+    out_dir,
+    jobs=2,
+    use_cache=True,
+    progress=True,
+    runs=1,
+    export=None,
+    noise=0.0,
+):
+    """Run the protocol; with export, also write the results as a measurement file (CSV) with
+    Gaussian noise of std `noise` [m/s], marked in its header as simulated."""
     from ..plotting import treadmill_figure
 
     cached = store.memory(use_cache).cache(compute_treadmill, ignore=["jobs", "progress"])
-    summary, steps = cached(config.model, tuple(caster_lengths), s, jobs=jobs, progress=progress)
+    summary, steps = cached(config.model, tuple(caster_lengths), s, jobs=jobs, progress=progress, runs=runs)
     out = Path(out_dir)
-    meta = store.run_metadata("treadmill", config, s.as_dict() | {"caster_lengths": list(caster_lengths)})
+    settings = s.as_dict() | {"caster_lengths": list(caster_lengths), "runs": runs}
+    meta = store.run_metadata("treadmill", config, settings)
     paths = [
         store.write_table(summary, out / "treadmill.parquet", meta),
         store.write_table(steps, out / "treadmill_steps.parquet", meta),
     ]
     paths += store.save_figure(treadmill_figure(steps, summary, s), out / "treadmill", formats=("png",))
+    if export is not None:
+        paths.append(export_measurements(summary.dropna(), export, noise, config, settings))
     return TreadmillRun(summary, steps, paths)
+
+
+def export_measurements(summary: pd.DataFrame, path, noise: float, config: Config, settings: dict) -> Path:
+    """Write treadmill results as a measurement CSV (see `measurements`), noise added, with a
+    header saying plainly that the data are simulated."""
+    rows = simulated_measurements(summary, noise, seed=settings["seed"])
+    header = (
+        "# SIMULATED DATA, NOT MEASURED.\n"
+        f"# Made by `shimmy treadmill` (the paper's protocol on the simulator) on config {config.name}\n"
+        f"# (hash {config.hash}), Gaussian noise of std {noise:g} m/s added to both speeds.\n"
+        f"# Protocol: {json.dumps(settings)}\n"
+        "# Speeds in m/s, caster length in m.\n"
+    )
+    with store.atomic_path(path) as tmp:
+        tmp.write_text(header + rows.to_csv(index=False, float_format="%.6g"))
+    return Path(path)

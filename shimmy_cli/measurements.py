@@ -1,0 +1,104 @@
+"""Treadmill measurement files: reading, validation, unit conversion, and simulated examples.
+
+Format (CSV, lines starting with # are comments, or Parquet), one row per caster length and run:
+
+    l            caster length [m]
+    V_onset      belt speed at which shimmy started by itself while speeding up
+    V_decay      belt speed at which it died out while slowing down (<= V_onset)
+    V_onset_std  optional: standard deviation of V_onset
+    V_decay_std  optional: standard deviation of V_decay
+    run          optional: run label or number
+
+Speeds in m/s, or km/h with speed_unit="kmh" (converted to m/s on reading).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .errors import ShimmyInputError
+
+REQUIRED = ["l", "V_onset", "V_decay"]
+OPTIONAL = ["V_onset_std", "V_decay_std", "run"]
+SPEED_COLUMNS = ["V_onset", "V_decay", "V_onset_std", "V_decay_std"]
+SPEED_UNITS = {"ms": 1.0, "kmh": 1.0 / 3.6}
+
+
+def _load(path: Path) -> pd.DataFrame:
+    if not path.is_file():
+        raise ShimmyInputError(f"measurement file {str(path)!r} does not exist")
+    try:
+        if path.suffix.lower() == ".csv":
+            return pd.read_csv(path, comment="#", skipinitialspace=True)
+        if path.suffix.lower() == ".parquet":
+            return pd.read_parquet(path)
+    except pd.errors.EmptyDataError:
+        raise ShimmyInputError(f"measurement file {str(path)!r} is empty") from None
+    except (pd.errors.ParserError, OSError, ValueError) as exc:
+        raise ShimmyInputError(f"measurement file {str(path)!r} cannot be read: {exc}") from None
+    raise ShimmyInputError(f"measurement file {str(path)!r} must be .csv or .parquet")
+
+
+def read_measurements(path, speed_unit: str = "ms") -> pd.DataFrame:
+    """The validated measurements with speeds in m/s. Every problem raises ShimmyInputError
+    naming the file, the column and the rows concerned."""
+    path = Path(path)
+    if speed_unit not in SPEED_UNITS:
+        raise ShimmyInputError(f"--speed-unit {speed_unit!r} must be one of {', '.join(SPEED_UNITS)}")
+    df = _load(path)
+    name = str(path)
+    if df.empty:
+        raise ShimmyInputError(f"measurement file {name!r} has no rows")
+    missing = [c for c in REQUIRED if c not in df.columns]
+    if missing:
+        raise ShimmyInputError(
+            f"measurement file {name!r} lacks the column(s) {', '.join(missing)} (has {', '.join(map(str, df.columns))})"
+        )
+    rows = np.arange(1, len(df) + 1)  # data rows, 1-based
+    out = pd.DataFrame({"run": df["run"].astype(str)} if "run" in df.columns else {})
+    for col in REQUIRED + [c for c in SPEED_COLUMNS[2:] if c in df.columns]:
+        values = pd.to_numeric(df[col], errors="coerce")
+        bad = (values.isna() if col in REQUIRED else values.isna() & df[col].notna()).to_numpy()
+        if bad.any():
+            example = df[col].to_numpy()[bad][0]
+            raise ShimmyInputError(f"{name}: column {col} is not a number in row(s) {_list(rows[bad])} (e.g. {example!r})")
+        wrong = ((values < 0) | np.isinf(values)).to_numpy()
+        if wrong.any():
+            example = values.to_numpy()[wrong][0]
+            raise ShimmyInputError(
+                f"{name}: column {col} must be finite and not negative; row(s) {_list(rows[wrong])} (e.g. {example!r})"
+            )
+        out[col] = values.to_numpy(float)
+    for col in ("V_onset", "V_decay"):
+        if (out[col] == 0).any():
+            raise ShimmyInputError(f"{name}: column {col} must be positive; row(s) {_list(rows[(out[col] == 0).to_numpy()])}")
+    backwards = (out["V_decay"] > out["V_onset"]).to_numpy()
+    if backwards.any():
+        raise ShimmyInputError(
+            f"{name}: V_decay > V_onset in row(s) {_list(rows[backwards])} (shimmy dies out below the speed where it starts)"
+        )
+    for col in SPEED_COLUMNS:
+        if col in out:
+            out[col] = out[col] * SPEED_UNITS[speed_unit]
+    return out[[c for c in REQUIRED + OPTIONAL if c in out.columns]]
+
+
+def _list(rows) -> str:
+    rows = list(rows)
+    return ", ".join(map(str, rows[:10])) + (f" and {len(rows) - 10} more" if len(rows) > 10 else "")
+
+
+def simulated_measurements(summary: pd.DataFrame, noise: float, seed: int = 0) -> pd.DataFrame:
+    """Measurement rows from treadmill-protocol results (columns l, run, V_onset, V_decay in
+    m/s) with Gaussian noise of standard deviation `noise` [m/s] added to both speeds."""
+    rng = np.random.default_rng(seed)
+    out = summary[["l", "run", "V_onset", "V_decay"]].copy()
+    for col in ("V_onset", "V_decay"):
+        out[col] = out[col] + noise * rng.standard_normal(len(out))
+    out["V_decay"] = np.minimum(out["V_decay"], out["V_onset"])
+    out["V_onset_std"] = noise
+    out["V_decay_std"] = noise
+    return out[["l", "V_onset", "V_decay", "V_onset_std", "V_decay_std", "run"]]
