@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 CONFIGS := paper-undamped paper-damped
 
-.PHONY: setup test study chart hopf continuation labels bistability treadmill docs benchmark lint clean
+.PHONY: setup test study figures docs example-measurements benchmark lint clean
 
 $(BIN)/shimmy: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,46 +18,34 @@ test: setup
 	$(BIN)/pytest -q
 
 SHIMMY := $(BIN)/shimmy
-DAMPED := --config configs/paper-damped.toml
+EXAMPLE_LENGTHS := --caster-length 0.12 --caster-length 0.15 --caster-length 0.2 --caster-length 0.25
+EXAMPLE_UNDAMPED := --caster-length 0.15 --caster-length 0.2 --caster-length 0.25
 
-# The default study: everything the pipeline can do so far (about 5 minutes on 2 cores).
-study: chart hopf continuation labels bistability treadmill
+# The default study (pipelines/default.toml): charts, Hopf, limit cycles and their stability,
+# nonlinear charts, bistability demo, treadmill, comparison with the example measurements.
+study: setup
+	$(SHIMMY) run pipelines/default.toml
 
-chart: setup
-	for c in $(CONFIGS); do $(SHIMMY) chart --config configs/$$c.toml || exit 1; done
-
-hopf: chart
-	for c in $(CONFIGS); do $(SHIMMY) hopf --config configs/$$c.toml || exit 1; done
-
-continuation: hopf
-	$(SHIMMY) continue $(DAMPED)
-	$(SHIMMY) continue --config configs/paper-undamped.toml --caster-length 0.15 --caster-length 0.25
-
-# Floquet multipliers, then stability labels and the nonlinear chart, for both configs.
-labels: continuation
-	for c in $(CONFIGS); do $(SHIMMY) floquet --config configs/$$c.toml && $(SHIMMY) label --config configs/$$c.toml || exit 1; done
-
-# Same speed, two kicks: rest after a small one, shimmy after a large one (paper-damped).
-bistability: setup
-	$(SHIMMY) simulate $(DAMPED) --speed 0.62 --caster-length 0.15 --psi0 0.003 --t-end 30 \
-	  --out data/results/paper-damped/bistable_small_kick.parquet
-	$(SHIMMY) simulate $(DAMPED) --speed 0.62 --caster-length 0.15 --psi0 0.05 --t-end 30 \
-	  --out data/results/paper-damped/bistable_large_kick.parquet
-
-treadmill: setup
-	$(SHIMMY) treadmill $(DAMPED) --caster-length 0.15 --caster-length 0.25 --v-start 0.5 --v-stop 1.2
-
-# Figures shown in the README, copied from the study's outputs.
-docs: study
-	cp data/results/paper-undamped/chart.png docs/chart-paper-undamped.png
-	cp data/results/paper-damped/chart.png docs/chart-paper-damped.png
-	cp data/results/paper-undamped/hopf.png docs/hopf-paper-undamped.png
-	cp data/results/paper-damped/hopf.png docs/hopf-paper-damped.png
+# Every figure of the study for both configs (pipelines/figures.toml), copied into docs/.
+# Cached: a second run recomputes nothing.
+figures: setup
+	$(SHIMMY) run pipelines/figures.toml
+	for c in $(CONFIGS); do \
+	  for f in chart hopf surface sections sections_labelled nonlinear_chart comparison; do \
+	    cp data/results/$$c/$$f.png docs/$$f-$$c.png || exit 1; done; done
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
-	cp data/results/paper-damped/sections.png docs/sections-paper-damped.png
-	cp data/results/paper-undamped/surface.png docs/surface-paper-undamped.png
+
+docs: figures
+
+# The simulated example measurement sets in data/measurements/ (shimmy treadmill + noise).
+example-measurements: setup
+	$(SHIMMY) treadmill --config configs/paper-damped.toml $(EXAMPLE_LENGTHS) --v-start 0.35 --v-stop 1.2 \
+	  --v-step 0.01 --runs 3 --noise 0.01 --export data/measurements/example-simulated.csv --out data/results/examples/damped
+	$(SHIMMY) treadmill --config configs/paper-undamped.toml $(EXAMPLE_UNDAMPED) --v-start 0.35 --v-stop 1.2 \
+	  --v-step 0.01 --runs 2 --noise 0.01 --export data/measurements/example-simulated-undamped.csv \
+	  --out data/results/examples/undamped
 
 benchmark: setup
 	$(BIN)/python benchmarks/bench_chart.py

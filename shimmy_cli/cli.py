@@ -399,6 +399,32 @@ def treadmill(
         typer.echo(f"  wrote {path}")
 
 
+@app.command(name="run")
+@user_errors
+def run_pipeline(
+    pipeline: Path = typer.Argument(..., help="Pipeline file, e.g. pipelines/default.toml."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the commands without running them."),
+    quiet: bool = QuietOpt,
+):
+    """Run a study pipeline: the shimmy commands it lists, in order (each stage is cached)."""
+    import click
+
+    from .pipeline import load_pipeline
+
+    command = typer.main.get_command(app)
+    name, steps = load_pipeline(pipeline, set(command.commands))
+    for k, step in enumerate(steps, start=1):
+        typer.echo(f"[{name} {k}/{len(steps)}] shimmy {' '.join(step.args)}")
+        if dry_run:
+            continue
+        try:
+            code = command.main(step.args + (["--quiet"] if quiet else []), prog_name="shimmy", standalone_mode=False)
+        except click.ClickException as exc:
+            raise ShimmyInputError(f"{pipeline} step {k}: {exc.format_message()}") from None
+        if code:
+            raise typer.Exit(code=code)
+
+
 def main():  # pragma: no cover - console-script entry point
     app()
 

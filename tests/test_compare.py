@@ -1,0 +1,128 @@
+"""Measurement files and the comparison with the model."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from shimmy_cli import store
+from shimmy_cli.cli import app
+from shimmy_cli.measurements import read_measurements
+from shimmy_cli.stages import compare as cmp
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "data" / "measurements" / "example-simulated.csv"
+
+
+def protocol_of(path):
+    """The treadmill settings and the noise the example file's header records."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.startswith("#")]
+    settings = json.loads(next(ln for ln in lines if ln.startswith("# Protocol:")).split(":", 1)[1])
+    return settings
+
+
+def test_the_example_file_says_it_is_simulated():
+    assert EXAMPLE.read_text().startswith("# SIMULATED DATA, NOT MEASURED.")
+    m = read_measurements(EXAMPLE)
+    assert len(m) >= 8 and m["l"].nunique() >= 3 and (m["V_onset_std"] > 0).all()
+
+
+def write(tmp_path, text, name="m.csv"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("l,V_onset\n0.15,0.6\n", "lacks the column(s) V_decay"),
+        ("l,V_onset,V_decay\n0.15,fast,0.5\n", "column V_onset is not a number in row(s) 1 (e.g. 'fast')"),
+        ("l,V_onset,V_decay\n0.15,0.6,0.5\n0.2,0.7,\n", "column V_decay is not a number in row(s) 2"),
+        ("l,V_onset,V_decay\n-0.15,0.6,0.5\n", "column l must be finite and not negative; row(s) 1"),
+        ("l,V_onset,V_decay\n0.15,0.6,0.5\n0.2,0.6,0.7\n0.25,0.5,0.9\n", "V_decay > V_onset in row(s) 2, 3"),
+        ("l,V_onset,V_decay\n", "has no rows"),
+        ("", "is empty"),
+        ("l,V_onset,V_decay,V_onset_std\n0.15,0.6,0.5,-0.01\n", "column V_onset_std must be finite and not negative"),
+    ],
+)
+def test_malformed_measurement_files_exit_2_naming_the_problem(tmp_path, damped, text, message):
+    path = write(tmp_path, text)
+    out = tmp_path / "out"
+    result = CliRunner().invoke(
+        app, ["compare-measurements", "--config", str(damped.path), "--measurements", str(path), "--out", str(out)]
+    )
+    assert result.exit_code == 2, result.output
+    assert message in result.output and "Traceback" not in result.output
+    assert not out.exists()
+
+
+def test_other_bad_measurement_arguments(tmp_path, damped):
+    base = ["compare-measurements", "--config", str(damped.path), "--out", str(tmp_path / "o")]
+    for args, message in [
+        (["--measurements", str(tmp_path / "none.csv")], "does not exist"),
+        (["--measurements", str(write(tmp_path, "x", "m.txt"))], "must be .csv or .parquet"),
+        (["--measurements", str(EXAMPLE), "--speed-unit", "mph"], "--speed-unit 'mph' must be one of ms, kmh"),
+    ]:
+        result = CliRunner().invoke(app, base + args)
+        assert result.exit_code == 2 and message in result.output, result.output
+
+
+def test_decay_speed_is_the_lower_end_of_the_stable_cycles_at_the_onset():
+    b = pd.DataFrame(
+        dict(
+            branch_id=[0] * 5 + [1] * 2,
+            V=[0.65, 0.62, 0.60, 0.63, 0.8, 0.9, 1.0],
+            kind=["hopf", "regular", "fold", "regular", "hopf", "hopf", "regular"],
+        )
+    )
+    stable = np.array([False, False, False, True, True, True, True])
+    intervals = cmp.stable_intervals(b, stable)
+    assert intervals == [(0.60, 0.8), (0.9, 1.0)]
+    assert cmp.decay_speed(intervals, 0.65) == 0.60  # subcritical onset: bistable band below it
+    assert cmp.decay_speed(intervals, 0.895) == 0.895  # supercritical: cycles born just above
+    assert np.isnan(cmp.decay_speed(intervals, 1.2))
+
+
+@pytest.fixture(scope="module")
+def comparisons(tmp_path_factory, damped):
+    """The example set compared in m/s, and the same file converted to km/h."""
+    tmp = tmp_path_factory.mktemp("compare")
+    kmh = pd.read_csv(EXAMPLE, comment="#")
+    for col in ("V_onset", "V_decay", "V_onset_std", "V_decay_std"):
+        kmh[col] = kmh[col] * 3.6
+    kmh_file = tmp / "example-kmh.parquet"
+    kmh.to_parquet(kmh_file)
+    results = {}
+    for name, path, unit in (("ms", EXAMPLE, "ms"), ("kmh", kmh_file, "kmh")):
+        out = tmp / name
+        args = ["compare-measurements", "--config", str(damped.path), "--measurements", str(path), "--out", str(out), "--quiet"]
+        result = CliRunner().invoke(app, args + ["--speed-unit", unit])
+        assert result.exit_code == 0, result.output
+        results[name] = (store.read_table(out / "comparison.parquet")[0], result.output, out)
+    return results
+
+
+def test_comparison_recovers_the_model_speeds_within_the_added_noise(comparisons):
+    """Every simulated measurement lies within 3 σ of the model's speed, σ the noise added,
+    plus one speed step of the protocol (onset is detected at or above, decay at or below)."""
+    table, output, out = comparisons["ms"]
+    s = protocol_of(EXAMPLE)
+    m = read_measurements(EXAMPLE)
+    bound = 3 * m["V_onset_std"].to_numpy() + s["v_step"]
+    assert list(table.columns) == cmp.COLUMNS
+    assert (table["dV_onset"].abs() <= bound).all(), table[["l", "dV_onset"]]
+    assert (table["dV_decay"].abs() <= bound).all(), table[["l", "dV_decay"]]
+    assert abs(table["dV_onset"].mean()) < s["v_step"] + 2 * m["V_onset_std"].mean()
+    assert "bias" in output and "RMS" in output and "bistable band" in output
+    assert (out / "comparison.png").is_file()
+
+
+def test_kmh_input_gives_the_same_result(comparisons):
+    a, b = comparisons["ms"][0], comparisons["kmh"][0]
+    num = [c for c in cmp.COLUMNS if c not in ("run", "inside_band")]
+    np.testing.assert_allclose(a[num].to_numpy(float), b[num].to_numpy(float), rtol=1e-12, atol=1e-12)
+    assert (a["inside_band"] == b["inside_band"]).all()
