@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from shimmy_cli import store
 from shimmy_cli.config import continuation_settings, hopf_settings, label_settings, load_config
 from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
@@ -26,10 +27,14 @@ def main(n_fine=33):
     p = cfg.model
     s = continuation_settings(cfg, n_sections=n_fine, l_min=0.1, l_max=0.3)
     sections = cstage.section_lengths(s)
+    memory = store.memory(True)  # the stage caches: a rerun only redoes what changed (times then shrink)
     t0 = time.perf_counter()
-    branches, orbits, _ = cstage.compute_continuation(p, sections, None, s, hopf_settings(cfg), jobs=2, progress=False)
+    continuation = memory.cache(cstage.compute_continuation, ignore=["jobs", "progress"])
+    branches, orbits, _ = continuation(p, tuple(sections), None, s, hopf_settings(cfg), jobs=2, progress=False)
     t1 = time.perf_counter()
-    floquet = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, jobs=2, progress=False)
+    floquet = memory.cache(fstage.compute_floquet, ignore=["jobs", "progress"])(
+        p, branches, orbits, s.intervals, s.degree, jobs=2, progress=False
+    )
     t2 = time.perf_counter()
     labels, chart, checks = lstage.compute_labels(
         p, sections, branches, orbits, floquet, label_settings(cfg), (s.v_min, s.v_max), jobs=2, progress=False
@@ -50,6 +55,7 @@ def main(n_fine=33):
         wall_s_floquet_2cores=round(t2 - t1, 1),
         wall_s_labels_2cores=round(t3 - t2, 1),
         floquet_topology_disagreements=summary["disagreements"],
+        disagreements_at_folds=summary["disagreements_at_folds"],
         simulated_decided=summary["simulated_decided"],
         simulation_agrees_with_topology=summary["simulation_vs_topology"],
         branch_ends_consistent=f"{summary['branch_ends_consistent']}/{summary['branch_ends_checked']}",

@@ -296,7 +296,7 @@ class LabelSettings:
     substeps: int = 2
     kick: float = 2e-3
     margin: float = 5e-3
-    n_v: int = 261
+    n_v: int = 1301
 
     def as_dict(self) -> dict:
         return asdict(self)

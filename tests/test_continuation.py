@@ -77,7 +77,7 @@ def test_branch_connects_the_hopf_points_and_leaves_on_the_cone(damped, section)
     assert branches["branch_id"].nunique() == 1  # the second Hopf point is reached, not restarted
     b = branches.sort_values("point")
     assert b["kind"].iloc[0] == "hopf" and b["kind"].iloc[-1] == "hopf" and b["converged"].all()
-    (V1, w1, slope1), (V2, w2, slope2) = points
+    (V1, w1, slope1, _), (V2, w2, slope2, _) = points
     assert b["V"].iloc[-1] == pytest.approx(V2, abs=0.02)
     first = b.iloc[:4]
     measured = np.polyfit(first["V"], first["psi_max"], 1)[0]
