@@ -91,6 +91,12 @@ def test_decay_speed_is_the_lower_end_of_the_stable_cycles_at_the_onset():
 def comparisons(tmp_path_factory, damped):
     """The example set compared in m/s, and the same file converted to km/h."""
     tmp = tmp_path_factory.mktemp("compare")
+    with pytest.MonkeyPatch.context() as mp:  # its own cache (the autouse one is per test)
+        mp.setenv("SHIMMY_CACHE_DIR", str(tmp / "cache"))
+        return _compare_both(tmp, damped)
+
+
+def _compare_both(tmp, damped):
     kmh = pd.read_csv(EXAMPLE, comment="#")
     for col in ("V_onset", "V_decay", "V_onset_std", "V_decay_std"):
         kmh[col] = kmh[col] * 3.6

@@ -47,11 +47,13 @@ COLUMNS = [
 ]
 
 
-def stable_intervals(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float]]:
-    """Speed intervals covered by stable limit cycles at one caster length, merged [m/s]."""
+def stable_intervals(branches: pd.DataFrame, stable: np.ndarray, gap=1e-3) -> list[tuple[float, float]]:
+    """Speed intervals covered by stable limit cycles at one caster length, merged across gaps
+    narrower than `gap` [m/s]: two branches that stop at a non-smooth point of the same curve
+    (where the step collapsed) from both sides leave such a sliver between them."""
     merged: list[list[float]] = []
     for lo, hi in sorted(lstage.stable_segments(branches, stable)):
-        if merged and lo <= merged[-1][1] + 1e-9:
+        if merged and lo <= merged[-1][1] + gap:
             merged[-1][1] = max(merged[-1][1], hi)
         else:
             merged.append([lo, hi])

@@ -4,7 +4,8 @@ For each caster length: raise the belt speed step by step, each speed held for a
 and the wheel kicked by a small random yaw (the belt's roughness), until shimmy starts by
 itself (onset speed; while an oscillation is still building up the speed is held for up to
 MAX_HOLDS dwell times); then lower the speed step by step until the shimmy dies out (decay
-speed). The state (yaw, yaw rate, tyre deformation) is carried from step to step.
+speed; while it is still dying away the speed is held likewise). The state (yaw, yaw rate,
+tyre deformation) is carried from step to step.
 """
 
 from __future__ import annotations
@@ -26,15 +27,15 @@ MAX_HOLDS = 6  # dwell times an operator waits at one speed while an oscillation
 
 
 def _hold(p, l, V, state, s: TreadmillSettings, rng, kick=True):
-    """Hold speed V for the dwell time (after a random kick); (new state, late amplitude, growing)."""
+    """Hold speed V for the dwell time (after a random kick); (new state, late amplitude,
+    trend: 'rest', 'cycle', 'growing' or 'decaying')."""
     dt = sim.default_time_step(p, V, l)
     if state is None:
         state = sim.initial_state(p, 0.0, 0.0, V * dt)
     if kick:
         state.psi += s.disturbance * rng.uniform(-1.0, 1.0)
     run = sim.simulate(p, V, l, s.dwell, dt=dt, state=state)
-    growing = sim.classify(run.t, run.psi, s.disturbance) == "growing"
-    return run.final, sim.late_amplitude(run.t, run.psi), growing
+    return run.final, sim.late_amplitude(run.t, run.psi), sim.classify(run.t, run.psi, s.disturbance)
 
 
 def treadmill_protocol(p: ModelParameters, caster_length: float, s: TreadmillSettings):
@@ -44,18 +45,22 @@ def treadmill_protocol(p: ModelParameters, caster_length: float, s: TreadmillSet
     steps, state = [], None
     onset = decay = np.nan
     for V in speeds_up:
-        state, amp, growing = _hold(p, caster_length, V, state, s, rng)
+        state, amp, trend = _hold(p, caster_length, V, state, s, rng)
         for _ in range(MAX_HOLDS - 1):  # an oscillation building up: wait and see
-            if amp > s.threshold or not growing:
+            if amp > s.threshold or trend != "growing":
                 break
-            state, amp, growing = _hold(p, caster_length, V, state, s, rng, kick=False)
+            state, amp, trend = _hold(p, caster_length, V, state, s, rng, kick=False)
         steps.append(dict(l=caster_length, sweep="up", V=V, amplitude=amp))
         if amp > s.threshold:
             onset = V
             break
     if np.isfinite(onset):
         for V in np.arange(onset - s.v_step, s.v_start - 0.5 * s.v_step, -s.v_step):
-            state, amp, _ = _hold(p, caster_length, V, state, s, rng)
+            state, amp, trend = _hold(p, caster_length, V, state, s, rng)
+            for _ in range(MAX_HOLDS - 1):  # a shimmy dying away slowly (near the fold): wait and see
+                if amp < s.threshold or trend != "decaying":
+                    break
+                state, amp, trend = _hold(p, caster_length, V, state, s, rng, kick=False)
             steps.append(dict(l=caster_length, sweep="down", V=V, amplitude=amp))
             if amp < s.threshold:
                 decay = V
