@@ -114,15 +114,17 @@ def _compare_both(tmp, damped):
 
 def test_comparison_recovers_the_model_speeds_within_the_added_noise(comparisons):
     """Every simulated measurement lies within 3 σ of the model's speed, σ the noise added,
-    plus one speed step of the protocol (onset is detected at or above, decay at or below)."""
+    plus the protocol's own resolution: the onset is detected at or up to one speed step above
+    the boundary; the decay at or below the fold, up to three steps below it where a shimmy
+    just under the fold dies away over minutes (slow passage past the saddle-node, l = 0.12 m)."""
     table, output, out = comparisons["ms"]
     s = protocol_of(EXAMPLE)
     m = read_measurements(EXAMPLE)
-    bound = 3 * m["V_onset_std"].to_numpy() + s["v_step"]
+    sigma, step = m["V_onset_std"].to_numpy(), s["v_step"]
     assert list(table.columns) == cmp.COLUMNS
-    assert (table["dV_onset"].abs() <= bound).all(), table[["l", "dV_onset"]]
-    assert (table["dV_decay"].abs() <= bound).all(), table[["l", "dV_decay"]]
-    assert abs(table["dV_onset"].mean()) < s["v_step"] + 2 * m["V_onset_std"].mean()
+    assert (table["dV_onset"] <= 3 * sigma + step).all() and (table["dV_onset"] >= -3 * sigma).all(), table
+    assert (table["dV_decay"] <= 3 * sigma).all() and (table["dV_decay"] >= -3 * sigma - 3 * step).all(), table
+    assert abs(table["dV_onset"].mean()) < step + sigma.mean() and abs(table["dV_decay"].mean()) < 2 * step + sigma.mean()
     assert "bias" in output and "RMS" in output and "bistable band" in output
     assert (out / "comparison.png").is_file()
 
