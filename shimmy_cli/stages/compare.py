@@ -149,9 +149,10 @@ def _stage_outputs(config: Config, out: Path):
     files = [out / n for n in ("branches.parquet", "labels.parquet", "nonlinear_chart.parquet")]
     if not all(f.is_file() for f in files):
         return None
-    (branches, meta), (labels, _), (chart, _) = (store.read_table(f) for f in files)
-    if meta.get("config_hash") != config.hash or len(labels) != len(branches):
-        return None
+    (branches, meta), (labels, meta_l), (chart, _) = (store.read_table(f) for f in files)
+    fresh = meta_l.get("settings", {}).get("continuation_created") == meta.get("created")
+    if meta.get("config_hash") != config.hash or not fresh or len(labels) != len(branches):
+        return None  # another model, or labels of an earlier continuation: compute what is needed
     return branches, labels, chart, [float(v) for v in meta["settings"]["sections"]]
 
 

@@ -261,7 +261,8 @@ def run_labels(config: Config, s: LabelSettings, out_dir, jobs=2, use_cache=True
     v_window = (cs["v_min"], cs["v_max"])
     cached = store.memory(use_cache).cache(compute_labels, ignore=["jobs", "progress"])
     labels, chart, checks = cached(config.model, sections, branches, orbits, floquet, s, v_window, jobs=jobs, progress=progress)
-    meta = store.run_metadata("label", config, s.as_dict() | {"sections": sections, "v_window": list(v_window)})
+    extra = {"sections": sections, "v_window": list(v_window), "continuation_created": meta_c.get("created")}
+    meta = store.run_metadata("label", config, s.as_dict() | extra)
     paths = [
         store.write_table(labels, out / "labels.parquet", meta),
         store.write_table(chart, out / "nonlinear_chart.parquet", meta),
