@@ -165,7 +165,8 @@ def label_section(task):
     labels = pd.DataFrame(rows, columns=COLUMNS)
     cycles = stable_cycle_count(branches, labels["stable"].to_numpy(dtype=bool), V_grid) if len(labels) else np.zeros(s.n_v, int)
     chart = pd.DataFrame(
-        dict(V=V_grid, l=l, domain=domain_of(pairs_grid, cycles), stable_cycles=cycles, unstable_pairs=pairs_grid)
+        dict(V=V_grid, l=l, domain=domain_of(pairs_grid, cycles), stable_cycles=cycles, unstable_pairs=pairs_grid),
+        columns=CHART_COLUMNS,
     )
     return labels, chart, checks
 
