@@ -113,29 +113,35 @@ def torque_delay_jacobian(p: ModelParameters, towing_speed, caster_length, psi, 
         A = qt - S * np.sin(psi_now)  # -rel sin d + q0 cos d
         B = x - l + S * np.cos(psi_now)  # rel cos d + q0 sin d
         w = j + 1  # offsets 0..j can be non-zero
-        dx = cd[:, None] * dx0[:, :w] + sd[:, None] * dq0[:, :w]
-        dq = -sd[:, None] * dx0[:, :w] + cd[:, None] * dq0[:, :w]
-        dx[:, j] += S * np.sin(psi_now) + A
-        dq[:, j] += S * np.cos(psi_now) - B
-        dx[rows_n, anchor] -= A
-        dq[rows_n, anchor] += B
+        # d(x, q)/dψ of a sticking tip: its anchor's derivatives rotated by Δ, plus the direct
+        # terms at offset j (ψ now) and at the anchor's offset (ψ0)
+        direct_x, direct_q = S * np.sin(psi_now) + A, S * np.cos(psi_now) - B
         dx_ds = cd * dx0_ds + sd * dq0_ds - np.cos(psi_now) * (s_count + 1)
         dq_ds = -sd * dx0_ds + cd * dq0_ds + np.sin(psi_now) * (s_count + 1)
         qc, slides = clamp(p, x, qt)
         slides &= x >= -p.a
         sl = np.flatnonzero(slides)
         slope = np.sign(qc[sl]) * (-2 * p.sliding_coefficient * x[sl])
-        dq[sl] = slope[:, None] * dx[sl]
         dq_ds[sl] = slope * dx_ds[sl]
-        # this tip's share of the torque at mesh time i = k + j (a permutation of k)
+        # this tip's share of the torque at mesh time i = k + j (a permutation of k):
+        # cx dx + cq dq, formed without the rotated vectors themselves (the costly part)
         i = (k + j) % n
         cx, cq = gx[j, i], gq[j, i]
-        by_delay[i, :w] += (cx[:, None] * dx + cq[:, None] * dq)[:, ::-1]  # delay j - offset
+        share = (cx * cd - cq * sd)[:, None] * dx0[:, :w] + (cx * sd + cq * cd)[:, None] * dq0[:, :w]
+        share[:, j] += cx * direct_x + cq * direct_q
+        share[rows_n, anchor] += -cx * A + cq * B
+        if sl.size:  # sliding tips: dq = slope dx, and dx is their new anchor derivative
+            dx_sl = cd[sl, None] * dx0[sl, :w] + sd[sl, None] * dq0[sl, :w]
+            dx_sl[:, j] += direct_x[sl]
+            dx_sl[np.arange(sl.size), anchor[sl]] -= A[sl]
+            share[sl] = (cx[sl] + cq[sl] * slope)[:, None] * dx_sl
+        by_delay[i, :w] += share[:, ::-1]  # delay j - offset
         dM_ds[i] += cx * dx_ds + cq * dq_ds
         # re-anchor the tips that slide
         s_count += 1
         x0[sl], q0[sl], psi0[sl], anchor[sl], s_count[sl] = x[sl], qc[sl], psi_now[sl], j, 0
-        dx0[sl, :w], dq0[sl, :w] = dx[sl], dq[sl]
+        if sl.size:
+            dx0[sl, :w], dq0[sl, :w] = dx_sl, slope[:, None] * dx_sl
         dx0_ds[sl], dq0_ds[sl] = dx_ds[sl], dq_ds[sl]
     # age 0 (the tip entering at t_i sits at x = a, q = 0 whatever ψ): no contribution
     return torque, by_delay, dM_ds
