@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
 import typer
 
 from .config import (
@@ -194,7 +195,7 @@ def continue_(
     )
     b = run.branches
     typer.echo(
-        f"continue {cfg.name}: {b['l'].nunique()} sections, {len(b.groupby(['l', 'branch_id']))} branches, "
+        f"continue {cfg.name}: {len(run.sections)} sections, {len(b.groupby(['l', 'branch_id']))} branches, "
         f"{len(b)} points, {len(run.folds)} folds"
     )
     for path in run.paths:
@@ -314,6 +315,13 @@ def compare_measurements(
             f"  {name:5s}: bias {d['bias']:+.4f} m/s, RMS {d['rms']:.4f} m/s, max |err| {d['max_abs']:.4f} m/s, {d['points']} pts"
         )
     typer.echo(f"  measured decay inside the model's bistable band: {100 * s['inside_band']:.0f} %")
+    for r in run.model.itertuples():
+        if not np.isfinite(r.V_onset_model):
+            typer.echo(f"warning: l = {r.l:g} m: the rectilinear motion does not lose stability in the speed window", err=True)
+        elif not np.isfinite(r.V_decay_model):
+            typer.echo(
+                f"warning: l = {r.l:g} m: no stable limit cycle reaches the onset speed {r.V_onset_model:.3g} m/s", err=True
+            )
     for path in run.paths:
         typer.echo(f"  wrote {path}")
 

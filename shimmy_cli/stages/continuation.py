@@ -204,6 +204,7 @@ class ContinuationRun:
     orbits: pd.DataFrame
     folds: pd.DataFrame
     paths: list[Path]
+    sections: list[float]
 
 
 def run_continuation(
@@ -239,4 +240,4 @@ def run_continuation(
     ]
     paths += store.save_figure(surface_figure(branches, config.name), out / "surface")
     paths += store.save_figure(bifurcation_figure(branches, table, config.name), out / "sections")
-    return ContinuationRun(branches, orbits, folds, paths)
+    return ContinuationRun(branches, orbits, folds, paths, sections)
