@@ -21,6 +21,8 @@ SHIMMY := $(BIN)/shimmy
 # Caster lengths below the low-speed lobes (l > 0.22 m), whose small cycles stay under the
 # protocol's shimmy threshold.
 EXAMPLE_LENGTHS := --caster-length 0.12 --caster-length 0.15 --caster-length 0.18 --caster-length 0.21
+# paper-undamped: lengths whose first lobe starts above 0.3 m/s; its cycles are small (2 mrad threshold)
+EXAMPLE_UNDAMPED := --caster-length 0.18 --caster-length 0.2 --caster-length 0.21
 
 # The default study (pipelines/default.toml): charts, Hopf, limit cycles and their stability,
 # nonlinear charts, bistability demo, treadmill, comparison with the example measurements.
@@ -32,19 +34,21 @@ study: setup
 figures: setup
 	$(SHIMMY) run pipelines/figures.toml
 	for c in $(CONFIGS); do \
-	  for f in chart hopf surface sections sections_labelled nonlinear_chart; do \
+	  for f in chart hopf surface sections sections_labelled nonlinear_chart comparison; do \
 	    cp data/results/$$c/$$f.png docs/$$f-$$c.png || exit 1; done; done
-	cp data/results/paper-damped/comparison.png docs/comparison-paper-damped.png
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
 
 docs: figures
 
-# The simulated example measurement set in data/measurements/ (shimmy treadmill + noise).
+# The simulated example measurement sets in data/measurements/ (shimmy treadmill + noise).
 example-measurements: setup
 	$(SHIMMY) treadmill --config configs/paper-damped.toml $(EXAMPLE_LENGTHS) --v-start 0.35 --v-stop 1.2 \
 	  --v-step 0.01 --runs 3 --noise 0.01 --export data/measurements/example-simulated.csv --out data/results/examples
+	$(SHIMMY) treadmill --config configs/paper-undamped.toml $(EXAMPLE_UNDAMPED) --v-start 0.3 --v-stop 1.2 \
+	  --v-step 0.01 --threshold 0.002 --runs 2 --noise 0.01 \
+	  --export data/measurements/example-simulated-undamped.csv --out data/results/examples-undamped
 
 benchmark: setup
 	$(BIN)/python benchmarks/bench_chart.py
