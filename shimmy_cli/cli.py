@@ -32,6 +32,15 @@ OutOpt = typer.Option(None, "--out", help="Output folder [default: data/results/
 JobsOpt = typer.Option(2, "--jobs", min=1, help="Parallel worker processes.")
 NoCacheOpt = typer.Option(False, "--no-cache", help="Recompute even if a cached result exists.")
 QuietOpt = typer.Option(False, "--quiet", help="No progress bars.")
+BackendOpt = typer.Option("loky", help="loky (local processes) or dask (a dask.distributed cluster).")
+SchedulerOpt = typer.Option(None, help="Dask scheduler address, with --backend dask.")
+
+
+def _check_backend(backend: str, scheduler: Optional[str]):
+    if backend not in ("loky", "dask"):
+        raise ShimmyInputError(f"--backend {backend!r} must be 'loky' or 'dask'")
+    if backend == "dask" and not scheduler:
+        raise ShimmyInputError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
 
 
 @app.callback()
@@ -149,8 +158,8 @@ def continue_(
     v_min: Optional[float] = typer.Option(None, help="Lowest speed of the window [m/s]."),
     v_max: Optional[float] = typer.Option(None, help="Highest speed of the window [m/s]."),
     jacobian: Optional[str] = typer.Option(None, help="analytic (default) or dense-fd (the reference)."),
-    backend: str = typer.Option("loky", help="loky (local processes) or dask (a dask.distributed cluster)."),
-    scheduler: Optional[str] = typer.Option(None, help="Dask scheduler address, with --backend dask."),
+    backend: str = BackendOpt,
+    scheduler: Optional[str] = SchedulerOpt,
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
@@ -168,10 +177,7 @@ def continue_(
     settings = continuation_settings(
         cfg, n_sections=n_sections, l_min=l_min, l_max=l_max, v_min=v_min, v_max=v_max, jacobian=jacobian
     )
-    if backend not in ("loky", "dask"):
-        raise ShimmyInputError(f"--backend {backend!r} must be 'loky' or 'dask'")
-    if backend == "dask" and not scheduler:
-        raise ShimmyInputError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    _check_backend(backend, scheduler)
     for l in caster_length or []:
         if not l >= 0:
             raise ShimmyInputError(f"--caster-length {l!r} must not be negative")
@@ -208,6 +214,8 @@ def floquet(
     config: Path = ConfigOpt,
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
+    backend: str = BackendOpt,
+    scheduler: Optional[str] = SchedulerOpt,
     no_cache: bool = NoCacheOpt,
     quiet: bool = QuietOpt,
 ):
@@ -216,7 +224,9 @@ def floquet(
     from .stages.floquet import TRIVIAL_WARN, run_floquet
 
     cfg = load_config(config)
-    run = run_floquet(cfg, _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet)
+    _check_backend(backend, scheduler)
+    par = dict(jobs=jobs, use_cache=not no_cache, progress=not quiet, backend=backend, scheduler=scheduler)
+    run = run_floquet(cfg, _out_dir(out, cfg), **par)
     t = run.table
     typer.echo(f"floquet {cfg.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable")
     if len(run.inaccurate):
@@ -238,6 +248,8 @@ def label(
     sample: Optional[int] = typer.Option(None, help="Simulated points per stretch of equal topology label."),
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
+    backend: str = BackendOpt,
+    scheduler: Optional[str] = SchedulerOpt,
     no_cache: bool = NoCacheOpt,
     quiet: bool = QuietOpt,
 ):
@@ -247,9 +259,9 @@ def label(
     from .stages.labels import run_labels
 
     cfg = load_config(config)
-    run = run_labels(
-        cfg, label_settings(cfg, sample=sample), _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet
-    )
+    _check_backend(backend, scheduler)
+    par = dict(jobs=jobs, use_cache=not no_cache, progress=not quiet, backend=backend, scheduler=scheduler)
+    run = run_labels(cfg, label_settings(cfg, sample=sample), _out_dir(out, cfg), **par)
     _print_label_summary(cfg.name, run)
     for path in run.paths:
         typer.echo(f"  wrote {path}")

@@ -93,3 +93,22 @@ def test_multipliers_change_stability_at_the_fold_only(section_with_multipliers)
     assert not table.loc[table["point"] <= fold, "stable"].any()
     assert table.loc[table["point"] > fold, "stable"].all()
     assert table["trivial_error"].max() < 1e-2
+
+
+def test_floquet_and_labels_run_the_same_on_a_dask_cluster(damped, section_with_multipliers):
+    from distributed import LocalCluster
+
+    from shimmy_cli.config import label_settings
+    from shimmy_cli.stages import labels as lstage
+
+    branches, orbits, table = section_with_multipliers
+    p, s = damped.model, continuation_settings(damped)
+    ls = label_settings(sample=0, n_v=50)
+    local = lstage.compute_labels(p, [0.15], branches, orbits, table, ls, (s.v_min, s.v_max), jobs=1, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True) as cluster:
+        addr = dict(backend="dask", scheduler=cluster.scheduler_address, progress=False)
+        dask_table = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, **addr)
+        dask_labels = lstage.compute_labels(p, [0.15], branches, orbits, table, ls, (s.v_min, s.v_max), **addr)
+    pd.testing.assert_frame_equal(table, dask_table)
+    for a, b in zip(local, dask_labels, strict=True):
+        pd.testing.assert_frame_equal(a, b)

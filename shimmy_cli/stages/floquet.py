@@ -61,11 +61,13 @@ def section_tasks(p: ModelParameters, branches: pd.DataFrame, orbits: pd.DataFra
     return tasks
 
 
-def compute_floquet(p, branches, orbits, intervals, degree, jobs=2, progress=True, version=__version__):
+def compute_floquet(
+    p, branches, orbits, intervals, degree, jobs=2, progress=True, backend="loky", scheduler=None, version=__version__
+):
     """floquet DataFrame (COLUMNS) for every branch point. Pure: no files."""
     tasks = section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
     tasks.sort(key=lambda t: -len(t[3]))  # longest first, for load balance
-    parts = store.parallel_map(_section, tasks, jobs, "floquet", progress)
+    parts = store.parallel_map(_section, tasks, jobs, "floquet", progress, backend=backend, scheduler=scheduler)
     table = pd.DataFrame([r for part in parts for r in part], columns=COLUMNS)
     return table.sort_values(["l", "branch_id", "point"], ignore_index=True)
 
@@ -90,12 +92,13 @@ def read_continuation(config: Config, out: Path):
     return branches, orbits, meta
 
 
-def run_floquet(config: Config, out_dir, jobs=2, use_cache=True, progress=True) -> FloquetRun:
+def run_floquet(config: Config, out_dir, jobs=2, use_cache=True, progress=True, backend="loky", scheduler=None) -> FloquetRun:
     out = Path(out_dir)
     branches, orbits, meta_c = read_continuation(config, out)
     s = meta_c["settings"]
-    cached = store.memory(use_cache).cache(compute_floquet, ignore=["jobs", "progress"])
-    table = cached(config.model, branches, orbits, s["intervals"], s["degree"], jobs=jobs, progress=progress)
+    cached = store.memory(use_cache).cache(compute_floquet, ignore=["jobs", "progress", "backend", "scheduler"])
+    par = dict(jobs=jobs, progress=progress, backend=backend, scheduler=scheduler)
+    table = cached(config.model, branches, orbits, s["intervals"], s["degree"], **par)
     settings = {"intervals": s["intervals"], "degree": s["degree"], "continuation_created": meta_c.get("created")}
     meta = store.run_metadata("floquet", config, settings)
     paths = [store.write_table(table, out / "floquet.parquet", meta)]

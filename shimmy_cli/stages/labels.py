@@ -181,6 +181,8 @@ def compute_labels(
     v_window,
     jobs=2,
     progress=True,
+    backend="loky",
+    scheduler=None,
     version=__version__,
 ):
     """(labels, nonlinear_chart, branch_checks) DataFrames. Pure: no files. sections: the
@@ -190,7 +192,7 @@ def compute_labels(
         return df[np.isclose(df["l"], l, rtol=0, atol=1e-12)]
 
     tasks = [(p, float(l), at(branches, l), at(orbits, l), at(floquet, l), s, tuple(v_window)) for l in sections]
-    parts = store.parallel_map(label_section, tasks, jobs, "labels", progress)
+    parts = store.parallel_map(label_section, tasks, jobs, "labels", progress, backend=backend, scheduler=scheduler)
     labels = pd.concat([part[0] for part in parts], ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
     labels = labels.astype({"stable_topology": bool, "stable": bool})
     for col in ("stable_floquet", "stable_simulation"):
@@ -247,7 +249,9 @@ class LabelRun:
     paths: list[Path]
 
 
-def run_labels(config: Config, s: LabelSettings, out_dir, jobs=2, use_cache=True, progress=True) -> LabelRun:
+def run_labels(
+    config: Config, s: LabelSettings, out_dir, jobs=2, use_cache=True, progress=True, backend="loky", scheduler=None
+) -> LabelRun:
     from ..plotting import labelled_sections_figure, nonlinear_chart_figure
 
     out = Path(out_dir)
@@ -255,13 +259,14 @@ def run_labels(config: Config, s: LabelSettings, out_dir, jobs=2, use_cache=True
     floquet_file = out / "floquet.parquet"
     meta_f = store.read_table(floquet_file)[1] if floquet_file.is_file() else {}
     if meta_f.get("settings", {}).get("continuation_created") != meta_c.get("created"):
-        run_floquet(config, out, jobs=jobs, use_cache=use_cache, progress=progress)  # missing or stale
+        run_floquet(config, out, jobs, use_cache, progress, backend, scheduler)  # missing or stale
     floquet, _ = store.read_table(floquet_file)
     cs = meta_c["settings"]
     sections = cs["sections"]
     v_window = (cs["v_min"], cs["v_max"])
-    cached = store.memory(use_cache).cache(compute_labels, ignore=["jobs", "progress"])
-    labels, chart, checks = cached(config.model, sections, branches, orbits, floquet, s, v_window, jobs=jobs, progress=progress)
+    cached = store.memory(use_cache).cache(compute_labels, ignore=["jobs", "progress", "backend", "scheduler"])
+    par = dict(jobs=jobs, progress=progress, backend=backend, scheduler=scheduler)
+    labels, chart, checks = cached(config.model, sections, branches, orbits, floquet, s, v_window, **par)
     extra = {"sections": sections, "v_window": list(v_window), "continuation_created": meta_c.get("created")}
     meta = store.run_metadata("label", config, s.as_dict() | extra)
     paths = [
