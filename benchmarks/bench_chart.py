@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from results_io import write_result
 
 from shimmy_cli import __version__
 from shimmy_cli.config import chart_settings, load_config
@@ -52,9 +53,7 @@ def main():
             )
         )
         print(json.dumps(rows[-1]))
-    out = ROOT / "benchmarks" / "results" / "chart.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(dict(version=__version__, machine=platform.machine(), cpus=2, results=rows), indent=2) + "\n")
+    write_result("chart", dict(version=__version__, machine=platform.machine(), cpus=2, results=rows))
 
 
 if __name__ == "__main__":

@@ -10,11 +10,11 @@ Run with `make benchmark`; results go to benchmarks/results/continuation.json (a
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+from results_io import write_result
 
 from shimmy_cli.config import continuation_settings, hopf_settings, load_config
 from shimmy_cli.stages import continuation as cstage
@@ -54,10 +54,7 @@ def main():
         branch_points_30_sections=len(branches),
         folds_30_sections=len(folds),
     )
-    print(json.dumps(row))
-    out = ROOT / "benchmarks" / "results" / "continuation.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(row, indent=2) + "\n")
+    write_result("continuation", row)
 
 
 if __name__ == "__main__":

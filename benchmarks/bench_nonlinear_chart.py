@@ -7,11 +7,11 @@ then the areas of the bistable and unstable domains from the nested subsets of 5
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+from results_io import write_result
 
 from shimmy_cli import store
 from shimmy_cli.config import continuation_settings, hopf_settings, label_settings, load_config
@@ -62,9 +62,7 @@ def main(n_fine=33):
         area_units="m/s * m",
         refinement=refinement,
     )
-    print(json.dumps(row, indent=2))
-    out = ROOT / "benchmarks" / "results" / "nonlinear_chart.json"
-    out.write_text(json.dumps(row, indent=2) + "\n")
+    write_result("nonlinear_chart", row)
 
 
 if __name__ == "__main__":

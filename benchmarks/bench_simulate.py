@@ -7,9 +7,10 @@ Run with `make benchmark`; results go to benchmarks/results/simulate.json (and s
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
+
+from results_io import write_result
 
 from shimmy_cli.config import load_config
 from shimmy_cli.model import simulate as sim
@@ -42,10 +43,7 @@ def main():
         late_amplitude_half_dt_rad=amp_fine,
         amplitude_change_on_halving_dt=abs(amp / amp_fine - 1),
     )
-    print(json.dumps(row))
-    out = ROOT / "benchmarks" / "results" / "simulate.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(row, indent=2) + "\n")
+    write_result("simulate", row)
 
 
 if __name__ == "__main__":

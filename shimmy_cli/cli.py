@@ -62,6 +62,11 @@ def user_errors(func):
     return wrapper
 
 
+def _report_written(paths):
+    for path in paths:
+        typer.echo(f"  wrote {path}")
+
+
 def _out_dir(out: Optional[Path], config) -> Path:
     return out if out is not None else Path("data/results") / config.name
 
@@ -106,8 +111,7 @@ def chart(
         f"on {b['curve_id'].nunique()} curves, max |V - V_exact| / V_exact = {b['rel_error'].abs().max():.2e}"
         + (" (served from cache)" if run.from_cache else "")
     )
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 @app.command()
@@ -143,8 +147,7 @@ def hopf(
             for k in ("sub", "super", "neutral")
         )
     )
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 @app.command(name="continue")
@@ -204,8 +207,7 @@ def continue_(
         f"continue {cfg.name}: {len(run.sections)} sections, {len(b.groupby(['l', 'branch_id']))} branches, "
         f"{len(b)} points, {len(run.folds)} folds"
     )
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 @app.command()
@@ -237,8 +239,7 @@ def floquet(
             f"point {int(worst['point'])}): their stability is uncertain",
             err=True,
         )
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 @app.command()
@@ -263,8 +264,7 @@ def label(
     par = dict(jobs=jobs, use_cache=not no_cache, progress=not quiet, backend=backend, scheduler=scheduler)
     run = run_labels(cfg, label_settings(cfg, sample=sample), _out_dir(out, cfg), **par)
     _print_label_summary(cfg.name, run)
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 def _print_label_summary(name, run):
@@ -334,8 +334,7 @@ def compare_measurements(
             typer.echo(
                 f"warning: l = {r.l:g} m: no stable limit cycle reaches the onset speed {r.V_onset_model:.3g} m/s", err=True
             )
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 @app.command()
@@ -362,8 +361,7 @@ def simulate(
     run = run_simulation(cfg, settings, out, use_cache=not no_cache, progress=not quiet)
     s = run.summary
     typer.echo(f"simulate {cfg.name}: {s['outcome']}, late amplitude {s['late_amplitude']:.4g} rad (dt = {s['time_step']:.3g} s)")
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 @app.command()
@@ -415,8 +413,7 @@ def treadmill(
     for row in run.summary.itertuples():
         tag = f" (run {row.run})" if runs > 1 else ""
         typer.echo(f"l = {row.l:g} m{tag}: onset {row.V_onset:.3g} m/s, decay {row.V_decay:.3g} m/s")
-    for path in run.paths:
-        typer.echo(f"  wrote {path}")
+    _report_written(run.paths)
 
 
 @app.command(name="run")

@@ -82,8 +82,15 @@ def load_config(path) -> Config:
     return Config(name=path.stem, path=path, model=model, study=study)
 
 
+class _Settings:
+    """Base of the stages' settings dataclasses."""
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
 @dataclass(frozen=True)
-class ChartSettings:
+class ChartSettings(_Settings):
     """Grid and resolution of the linear stability chart.
 
     Towing speeds V in [v_min, v_max] m/s (n_v points), caster lengths l in [l_min, l_max] m
@@ -101,9 +108,6 @@ class ChartSettings:
     steps_per_period: int = 24
     min_steps_per_delay: int = 20
     refine_factor: int = 4
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def _validate_grid(table: str, s, name: str, lo: str, hi: str, n: str):
@@ -159,7 +163,7 @@ def _require(condition: bool, message: str):
 
 
 @dataclass(frozen=True)
-class SimulationSettings:
+class SimulationSettings(_Settings):
     """One simulated run: speed V [m/s], caster length l [m], kick ψ(0) [rad], Ω(0) [rad/s],
     duration t_end [s], time step dt [s] (None: tied to the delay and the natural period)."""
 
@@ -169,9 +173,6 @@ class SimulationSettings:
     omega0: float = 0.0
     t_end: float = 10.0
     dt: float | None = None
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def simulation_settings(speed, caster_length, psi0, omega0=0.0, t_end=10.0, dt=None) -> SimulationSettings:
@@ -186,7 +187,7 @@ def simulation_settings(speed, caster_length, psi0, omega0=0.0, t_end=10.0, dt=N
 
 
 @dataclass(frozen=True)
-class TreadmillSettings:
+class TreadmillSettings(_Settings):
     """The measurement protocol on the simulator: the belt speed goes from v_start up in steps
     of v_step [m/s] (at most to v_stop) until shimmy starts, then down until it dies out. Each
     speed is held for dwell [s]; at each step the belt kicks the wheel by a random yaw of at
@@ -199,9 +200,6 @@ class TreadmillSettings:
     disturbance: float = 5e-4
     threshold: float = 5e-3
     seed: int = 0
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def treadmill_settings(config: Config | None = None, **overrides) -> TreadmillSettings:
@@ -216,16 +214,13 @@ def treadmill_settings(config: Config | None = None, **overrides) -> TreadmillSe
 
 
 @dataclass(frozen=True)
-class HopfSettings:
+class HopfSettings(_Settings):
     """δ by first-harmonic balance: evaluation amplitude [rad] of ψ = r cos ωt, tips in the
     patch per mesh, and |δ| [1/(s rad)] below which a boundary point counts as neutral."""
 
     amplitude: float = 1e-4
     tips_per_patch: int = 200
     neutral_tol: float = 1.0
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def hopf_settings(config: Config | None = None, **overrides) -> HopfSettings:
@@ -237,7 +232,7 @@ def hopf_settings(config: Config | None = None, **overrides) -> HopfSettings:
 
 
 @dataclass(frozen=True)
-class ContinuationSettings:
+class ContinuationSettings(_Settings):
     """Limit-cycle continuation in V along sections of fixed caster length.
 
     Sections: n_sections caster lengths evenly in [l_min, l_max] [m] (or an explicit list).
@@ -259,9 +254,6 @@ class ContinuationSettings:
     max_points: int = 200
     jacobian: str = "analytic"
 
-    def as_dict(self) -> dict:
-        return asdict(self)
-
 
 def continuation_settings(config: Config | None = None, **overrides) -> ContinuationSettings:
     s = _settings(ContinuationSettings, "continuation", config, overrides)
@@ -281,7 +273,7 @@ def continuation_settings(config: Config | None = None, **overrides) -> Continua
 
 
 @dataclass(frozen=True)
-class LabelSettings:
+class LabelSettings(_Settings):
     """Stability labels and the nonlinear chart.
 
     Simulation judge: `periods` periods from the orbit with Ω(0) raised by `kick` (relative),
@@ -297,9 +289,6 @@ class LabelSettings:
     kick: float = 2e-3
     margin: float = 5e-3
     n_v: int = 1301
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def label_settings(config: Config | None = None, **overrides) -> LabelSettings:

@@ -136,13 +136,20 @@ def surface_figure(branches, title=""):
     return fig
 
 
+def _section_grid(n):
+    ncol = min(3, max(1, n))
+    nrow = int(np.ceil(n / ncol)) if n else 1
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3 * nrow), squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    return fig, axes.ravel()
+
+
 def bifurcation_figure(branches, hopf, title=""):
     """One-parameter diagrams ψ_max(V) for every section, with Hopf points and folds."""
     ls = np.sort(branches["l"].unique())
-    ncol = min(3, max(1, len(ls)))
-    nrow = int(np.ceil(len(ls) / ncol)) if len(ls) else 1
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3 * nrow), squeeze=False)
-    for ax, l in zip(axes.ravel(), ls, strict=False):
+    fig, axes = _section_grid(len(ls))
+    for ax, l in zip(axes, ls, strict=False):
         for _, b in branches[branches["l"] == l].groupby("branch_id"):
             ax.plot(b["V"], b["psi_max"], color="k", lw=1)
             folds = b[b["kind"] == "fold"]
@@ -152,20 +159,9 @@ def bifurcation_figure(branches, hopf, title=""):
         ax.set_title(f"l = {l:.3g} m", fontsize=9)
         ax.set_xlabel("V [m/s]")
         ax.set_ylabel("ψ_max [rad]")
-    for ax in axes.ravel()[len(ls) :]:
-        ax.set_visible(False)
     fig.suptitle(f"Sections: {title}")
     fig.tight_layout()
     return fig
-
-
-def _section_grid(n):
-    ncol = min(3, max(1, n))
-    nrow = int(np.ceil(n / ncol)) if n else 1
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3 * nrow), squeeze=False)
-    for ax in axes.ravel()[n:]:
-        ax.set_visible(False)
-    return fig, axes.ravel()
 
 
 def _draw_labelled_section(ax, data):

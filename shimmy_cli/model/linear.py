@@ -191,27 +191,35 @@ def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2
     return sorted(out)
 
 
+def _pair_count_changes(p: ModelParameters, caster_length, v_min, v_max):
+    """(unstable root pairs of D at v_min, [(V, ±1) at every exact boundary crossing above it,
+    by the sign of d Re λ / dV there])."""
+    l = caster_length
+    start = sum(1 for r in characteristic_roots(p, v_min, l) if r.real > 0)
+    crossings = exact_boundaries(p, l, v_min, v_max) if v_max > v_min else []
+    return start, [(V, int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))) for V, omega in crossings]
+
+
 def unstable_pair_counts(p: ModelParameters, caster_length, speeds) -> np.ndarray:
     """Number of roots of D with Re λ > 0 and Im λ ≥ 0 (pairs) at each towing speed [m/s]:
     counted at the lowest speed by `characteristic_roots`, then changed by ±1 at every exact
-    boundary crossing above it, by the sign of d Re λ / dV there. 0 = rectilinear motion stable."""
+    boundary crossing above it. 0 = rectilinear motion stable."""
     speeds = np.asarray(speeds, dtype=float)
-    l, v0, v1 = caster_length, float(speeds.min()), float(speeds.max())
-    counts = np.full(speeds.shape, sum(1 for r in characteristic_roots(p, v0, l) if r.real > 0))
-    for V, omega in exact_boundaries(p, l, v0, v1) if v1 > v0 else []:
-        counts[speeds > V] += int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))
+    start, changes = _pair_count_changes(p, caster_length, float(speeds.min()), float(speeds.max()))
+    counts = np.full(speeds.shape, start)
+    for V, change in changes:
+        counts[speeds > V] += change
     return counts
 
 
 def onset_speed(p: ModelParameters, caster_length, v_min, v_max) -> float:
     """The lowest speed in [v_min, v_max] at which the rectilinear motion loses stability as V
     increases [m/s]; nan if it is already unstable at v_min or never loses it."""
-    l = caster_length
-    count = sum(1 for r in characteristic_roots(p, v_min, l) if r.real > 0)
+    count, changes = _pair_count_changes(p, caster_length, v_min, v_max)
     if count:
         return float("nan")
-    for V, omega in exact_boundaries(p, l, v_min, v_max):
-        count += int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))
+    for V, change in changes:
+        count += change
         if count > 0:
             return float(V)
     return float("nan")

@@ -10,6 +10,7 @@ Before t = 0 the wheel rolls straight (ψ ≡ 0, no deformation); at t = 0 it is
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,9 +157,10 @@ def perturbation_factor(p: ModelParameters, towing_speed, caster_length, psi, Om
     V, l, T = float(towing_speed), float(caster_length), float(period)
     dt = T / (len(psi) * substeps)
     amp = float(np.max(np.abs(psi)))
+    start = state_on_orbit(p, V, l, psi, Omega, T)
     peaks = []
     for eps in (kick, kick / 2):
-        st = state_on_orbit(p, V, l, psi, Omega, T)
+        st = copy.deepcopy(start)  # the run moves its tips on
         st.Omega *= 1.0 + eps
         run = simulate(p, V, l, periods * T, dt=dt, state=st)
         peaks.append(period_peaks(run.t[:-1], run.psi[:-1], T, periods))

@@ -62,7 +62,7 @@ def other_unstable_pairs(pairs_at_point: int, criticality: str) -> int:
 def simulated_stable(p, V, l, psi, Omega, T, s: LabelSettings):
     """(verdict True/False/None, growth factor per period)."""
     f = sim.perturbation_factor(p, V, l, psi, Omega, T, periods=s.periods, substeps=s.substeps, kick=s.kick)
-    if not np.isfinite(f) and not np.isinf(f):
+    if np.isnan(f):
         return None, f
     if f < 1 - s.margin:
         return True, f
@@ -77,7 +77,7 @@ def sample_points(labels: np.ndarray, per_stretch: int) -> list[int]:
     for k in range(1, len(labels) + 1):
         if k == len(labels) or labels[k] != labels[start]:
             n = k - start
-            out += sorted({start + int((j + 1) * n / (per_stretch + 1)) for j in range(per_stretch)} & set(range(start, k)))
+            out += sorted({start + int((j + 1) * n / (per_stretch + 1)) for j in range(per_stretch)})
             start = k
     return out
 
@@ -257,10 +257,9 @@ def run_labels(
     out = Path(out_dir)
     branches, orbits, meta_c = read_continuation(config, out)
     floquet_file = out / "floquet.parquet"
-    meta_f = store.read_table(floquet_file)[1] if floquet_file.is_file() else {}
-    if meta_f.get("settings", {}).get("continuation_created") != meta_c.get("created"):
-        run_floquet(config, out, jobs, use_cache, progress, backend, scheduler)  # missing or stale
-    floquet, _ = store.read_table(floquet_file)
+    floquet, meta_f = store.read_table(floquet_file) if floquet_file.is_file() else (None, {})
+    if meta_f.get("settings", {}).get("continuation_created") != meta_c.get("created"):  # missing or stale
+        floquet = run_floquet(config, out, jobs, use_cache, progress, backend, scheduler).table
     cs = meta_c["settings"]
     sections = cs["sections"]
     v_window = (cs["v_min"], cs["v_max"])
