@@ -14,7 +14,10 @@ $(BIN)/shimmy: pyproject.toml
 
 setup: $(BIN)/shimmy
 
+# Lint and format check first (fast), then the suite.
 test: setup
+	$(BIN)/ruff check shimmy_cli tests benchmarks
+	$(BIN)/ruff format --check shimmy_cli tests benchmarks
 	$(BIN)/pytest -q
 
 SHIMMY := $(BIN)/shimmy

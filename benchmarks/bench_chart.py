@@ -16,6 +16,7 @@ from results_io import write_result
 
 from shimmy_cli import __version__
 from shimmy_cli.config import chart_settings, load_config
+from shimmy_cli.executor import Executor
 from shimmy_cli.model import linear
 from shimmy_cli.stages.chart import compute_chart
 
@@ -37,9 +38,9 @@ def main():
     for name in ("paper-undamped", "paper-damped"):
         cfg = load_config(ROOT / "configs" / f"{name}.toml")
         settings = chart_settings(cfg, v_min=0.1, v_max=3.0, n_v=200, l_min=0.0, l_max=0.3, n_l=150)
-        compute_chart(cfg.model, settings, jobs=2, progress=False)  # warm the worker pool
+        compute_chart(cfg.model, settings, Executor(jobs=2, progress=False))  # warm the worker pool
         t0 = time.perf_counter()
-        chart, b = compute_chart(cfg.model, settings, jobs=2, progress=False)
+        chart, b = compute_chart(cfg.model, settings, Executor(jobs=2, progress=False))
         wall = time.perf_counter() - t0
         rows.append(
             dict(

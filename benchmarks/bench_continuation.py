@@ -17,6 +17,7 @@ import numpy as np
 from results_io import write_result
 
 from shimmy_cli.config import continuation_settings, hopf_settings, load_config
+from shimmy_cli.executor import Executor
 from shimmy_cli.stages import continuation as cstage
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def per_point(p, s, points):
     t0 = time.perf_counter()
-    rows, _ = cstage.continue_section((p, 0.15, points, s))
+    rows, _ = cstage.continue_section(cstage.SectionTask(p, 0.15, tuple(points), s))
     wall = time.perf_counter() - t0
     return wall / len(rows), np.array([r["psi_max"] for r in rows]), len(rows)
 
@@ -39,7 +40,7 @@ def main():
     m = min(len(psi_a), len(psi_f))
     full = continuation_settings(cfg, n_sections=30, l_min=0.1, l_max=0.3)
     t0 = time.perf_counter()
-    branches, _, folds = cstage.compute_continuation(p, cstage.section_lengths(full), None, full, hs, jobs=2, progress=False)
+    branches, _, folds = cstage.compute_continuation(p, None, full, hs, Executor(jobs=2, progress=False))
     wall30 = time.perf_counter() - t0
     row = dict(
         config="paper-damped",

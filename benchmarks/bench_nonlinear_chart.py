@@ -13,11 +13,13 @@ from pathlib import Path
 import numpy as np
 from results_io import write_result
 
-from shimmy_cli import store
-from shimmy_cli.config import continuation_settings, hopf_settings, label_settings, load_config
+from shimmy_cli import __version__
+from shimmy_cli.config import continuation_settings, hopf_settings, label_settings, load_config, stable_hash
+from shimmy_cli.executor import Executor
 from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
 from shimmy_cli.stages import labels as lstage
+from shimmy_cli.stages.graph import cached_compute
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,17 +29,19 @@ def main(n_fine=33):
     p = cfg.model
     s = continuation_settings(cfg, n_sections=n_fine, l_min=0.1, l_max=0.3)
     sections = cstage.section_lengths(s)
-    memory = store.memory(True)  # the stage caches: a rerun only redoes what changed (times then shrink)
+    ex = Executor(jobs=2, progress=False)
+    key = stable_hash([p.as_dict(), s.as_dict(), __version__])  # the stage caches: a rerun only redoes what changed
     t0 = time.perf_counter()
-    continuation = memory.cache(cstage.compute_continuation, ignore=["jobs", "progress"])
-    branches, orbits, _ = continuation(p, tuple(sections), None, s, hopf_settings(cfg), jobs=2, progress=False)
+    (branches, orbits, _), _ = cached_compute(
+        "bench-continue", key, lambda: cstage.compute_continuation(p, None, s, hopf_settings(cfg), ex)
+    )
     t1 = time.perf_counter()
-    floquet = memory.cache(fstage.compute_floquet, ignore=["jobs", "progress"])(
-        p, branches, orbits, s.intervals, s.degree, jobs=2, progress=False
+    floquet, _ = cached_compute(
+        "bench-floquet", key, lambda: fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, ex)
     )
     t2 = time.perf_counter()
     labels, chart, checks = lstage.compute_labels(
-        p, sections, branches, orbits, floquet, label_settings(cfg), (s.v_min, s.v_max), jobs=2, progress=False
+        p, sections, branches, orbits, floquet, label_settings(cfg), (s.v_min, s.v_max), ex
     )
     t3 = time.perf_counter()
     summary = lstage.summary(labels, checks, branches)

@@ -25,6 +25,7 @@ app = typer.Typer(
     help="Nonlinear dynamics of wheel shimmy: stability charts, limit cycles, measurements.",
     no_args_is_help=True,
     add_completion=False,
+    rich_markup_mode=None,  # plain help: "[m/s]" and "[default: ...]" are text, not markup
 )
 
 ConfigOpt = typer.Option(..., "--config", help="Model config (TOML), e.g. configs/paper-damped.toml.")
@@ -34,13 +35,19 @@ NoCacheOpt = typer.Option(False, "--no-cache", help="Recompute even if a cached 
 QuietOpt = typer.Option(False, "--quiet", help="No progress bars.")
 BackendOpt = typer.Option("loky", help="loky (local processes) or dask (a dask.distributed cluster).")
 SchedulerOpt = typer.Option(None, help="Dask scheduler address, with --backend dask.")
+NoUpstreamOpt = typer.Option(
+    False, "--no-upstream", help="Refuse to recompute missing or stale upstream stages (exit 2, naming the file)."
+)
 
 
-def _check_backend(backend: str, scheduler: Optional[str]):
+def _executor(jobs: int = 2, quiet: bool = False, backend: str = "loky", scheduler: Optional[str] = None):
+    from .executor import Executor
+
     if backend not in ("loky", "dask"):
         raise ShimmyInputError(f"--backend {backend!r} must be 'loky' or 'dask'")
     if backend == "dask" and not scheduler:
         raise ShimmyInputError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+    return Executor(jobs=jobs, backend=backend, scheduler=scheduler, progress=not quiet)
 
 
 @app.callback()
@@ -50,11 +57,15 @@ def _root():
 
 def user_errors(func):
     """Turn bad input into one line on stderr and exit code 2, without a traceback."""
+    from .stages.graph import UpstreamNotCurrent
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
             return func(*args, **kwargs)
+        except UpstreamNotCurrent as exc:
+            typer.echo(f"error: {exc}; drop --no-upstream to recompute it", err=True)
+            raise typer.Exit(code=2) from None
         except ShimmyInputError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(code=2) from None
@@ -69,6 +80,29 @@ def _report_written(paths):
 
 def _out_dir(out: Optional[Path], config) -> Path:
     return out if out is not None else Path("data/results") / config.name
+
+
+def _stage(name, config, out, executor, overrides, no_cache, no_upstream=False):
+    """Run stage `name` through the stage graph (upstream stages as needed)."""
+    from .stages.graph import ensure
+
+    def report(message):
+        typer.echo(message, err=True)
+
+    return ensure(
+        name,
+        config,
+        _out_dir(out, config),
+        executor,
+        overrides=overrides,
+        use_cache=not no_cache,
+        upstream=not no_upstream,
+        report=report,
+    )
+
+
+def _origin(result) -> str:
+    return {"current": " (outputs current: nothing to do)", "cached": " (served from cache)"}.get(result.status, "")
 
 
 @app.command()
@@ -89,11 +123,8 @@ def chart(
     quiet: bool = QuietOpt,
 ):
     """Linear stability chart of the rectilinear motion over (V, l) by semi-discretisation."""
-    from .stages.chart import run_chart
-
     cfg = load_config(config)
-    settings = chart_settings(
-        cfg,
+    overrides = dict(
         v_min=v_min,
         v_max=v_max,
         n_v=n_v,
@@ -103,13 +134,12 @@ def chart(
         steps_per_period=steps_per_period,
         min_steps_per_delay=min_steps_per_delay,
     )
-    run = run_chart(cfg, settings, _out_dir(out, cfg), jobs=jobs, use_cache=not no_cache, progress=not quiet)
-    b = run.boundaries
-    stable = run.chart["stable"].mean()
+    chart_settings(cfg, **overrides)  # validated before anything runs
+    run = _stage("chart", cfg, out, _executor(jobs, quiet), overrides, no_cache)
+    b, grid = run["boundaries"], run["chart"]
     typer.echo(
-        f"chart {cfg.name}: {len(run.chart)} grid points, {stable:.0%} stable; {len(b)} boundary points "
-        f"on {b['curve_id'].nunique()} curves, max |V - V_exact| / V_exact = {b['rel_error'].abs().max():.2e}"
-        + (" (served from cache)" if run.from_cache else "")
+        f"chart {cfg.name}: {len(grid)} grid points, {grid['stable'].mean():.0%} stable; {len(b)} boundary points "
+        f"on {b['curve_id'].nunique()} curves, max |V - V_exact| / V_exact = {b['rel_error'].abs().max():.2e}" + _origin(run)
     )
     _report_written(run.paths)
 
@@ -123,29 +153,27 @@ def hopf(
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
+    no_upstream: bool = NoUpstreamOpt,
     quiet: bool = QuietOpt,
 ):
     """Criticality (δ, cone slope) of the Hopf bifurcation along every boundary of the chart.
 
-    Reads boundaries.parquet in the output folder; runs the chart first if it is missing.
+    Reads the chart stage's outputs in the output folder; computes them first if they are
+    missing or stale.
     """
-    from .stages.chart import run_chart
-    from .stages.hopf import run_hopf
-
     cfg = load_config(config)
-    settings = hopf_settings(cfg, amplitude=amplitude, neutral_tol=neutral_tol)
-    out_dir = _out_dir(out, cfg)
-    if not (out_dir / "boundaries.parquet").is_file():
-        typer.echo(f"no chart in {out_dir}: computing it first", err=True)
-        run_chart(cfg, chart_settings(cfg), out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
-    run = run_hopf(cfg, settings, out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
-    counts = run.hopf["criticality"].value_counts()
+    overrides = dict(amplitude=amplitude, neutral_tol=neutral_tol)
+    hopf_settings(cfg, **overrides)
+    run = _stage("hopf", cfg, out, _executor(jobs, quiet), overrides, no_cache, no_upstream)
+    table = run["hopf"]
+    counts = table["criticality"].value_counts()
     typer.echo(
-        f"hopf {cfg.name}: {len(run.hopf)} points, "
+        f"hopf {cfg.name}: {len(table)} points, "
         + ", ".join(
             f"{counts.get(k, 0)} {k}critical" if k != "neutral" else f"{counts.get(k, 0)} neutral"
             for k in ("sub", "super", "neutral")
         )
+        + _origin(run)
     )
     _report_written(run.paths)
 
@@ -166,46 +194,31 @@ def continue_(
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
+    no_upstream: bool = NoUpstreamOpt,
     quiet: bool = QuietOpt,
 ):
     """Limit cycles by collocation and pseudo-arclength continuation in V along sections of fixed l.
 
-    Reads hopf.parquet in the output folder; runs the chart and hopf stages first if missing.
+    Reads the Hopf stage's outputs in the output folder; computes the chart and Hopf stages
+    first if they are missing or stale.
     """
-    from .stages.chart import run_chart
-    from .stages.continuation import run_continuation
-    from .stages.hopf import run_hopf
-
     cfg = load_config(config)
-    settings = continuation_settings(
-        cfg, n_sections=n_sections, l_min=l_min, l_max=l_max, v_min=v_min, v_max=v_max, jacobian=jacobian
+    overrides = dict(
+        n_sections=n_sections,
+        l_min=l_min,
+        l_max=l_max,
+        v_min=v_min,
+        v_max=v_max,
+        jacobian=jacobian,
+        caster_lengths=tuple(caster_length) if caster_length else None,
     )
-    _check_backend(backend, scheduler)
-    for l in caster_length or []:
-        if not l >= 0:
-            raise ShimmyInputError(f"--caster-length {l!r} must not be negative")
-    out_dir = _out_dir(out, cfg)
-    if not (out_dir / "boundaries.parquet").is_file():
-        typer.echo(f"no chart in {out_dir}: computing it first", err=True)
-        run_chart(cfg, chart_settings(cfg), out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
-    if not (out_dir / "hopf.parquet").is_file():
-        typer.echo(f"no Hopf data in {out_dir}: computing it first", err=True)
-        run_hopf(cfg, hopf_settings(cfg), out_dir, jobs=jobs, use_cache=not no_cache, progress=not quiet)
-    run = run_continuation(
-        cfg,
-        settings,
-        out_dir,
-        caster_lengths=caster_length,
-        jobs=jobs,
-        use_cache=not no_cache,
-        progress=not quiet,
-        backend=backend,
-        scheduler=scheduler,
-    )
-    b = run.branches
+    continuation_settings(cfg, **overrides)
+    executor = _executor(jobs, quiet, backend, scheduler)
+    run = _stage("continue", cfg, out, executor, overrides, no_cache, no_upstream)
+    b = run["branches"]
     typer.echo(
-        f"continue {cfg.name}: {len(run.sections)} sections, {len(b.groupby(['l', 'branch_id']))} branches, "
-        f"{len(b)} points, {len(run.folds)} folds"
+        f"continue {cfg.name}: {len(run.settings['sections'])} sections, {len(b.groupby(['l', 'branch_id']))} branches, "
+        f"{len(b)} points, {len(run['folds'])} folds" + _origin(run)
     )
     _report_written(run.paths)
 
@@ -219,22 +232,25 @@ def floquet(
     backend: str = BackendOpt,
     scheduler: Optional[str] = SchedulerOpt,
     no_cache: bool = NoCacheOpt,
+    no_upstream: bool = NoUpstreamOpt,
     quiet: bool = QuietOpt,
 ):
     """Floquet multipliers of every limit cycle of the continuation (monodromy matrix from the
-    extended Jacobian of the collocated variational equation). Reads branches/orbits.parquet."""
-    from .stages.floquet import TRIVIAL_WARN, run_floquet
+    extended Jacobian of the collocated variational equation). Reads the continuation's outputs."""
+    from .stages.floquet import TRIVIAL_WARN, inaccurate_points
 
     cfg = load_config(config)
-    _check_backend(backend, scheduler)
-    par = dict(jobs=jobs, use_cache=not no_cache, progress=not quiet, backend=backend, scheduler=scheduler)
-    run = run_floquet(cfg, _out_dir(out, cfg), **par)
-    t = run.table
-    typer.echo(f"floquet {cfg.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable")
-    if len(run.inaccurate):
-        worst = run.inaccurate.sort_values("trivial_error", ascending=False).iloc[0]
+    run = _stage("floquet", cfg, out, _executor(jobs, quiet, backend, scheduler), {}, no_cache, no_upstream)
+    t = run["floquet"]
+    typer.echo(
+        f"floquet {cfg.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable"
+        + _origin(run)
+    )
+    inaccurate = inaccurate_points(t)
+    if len(inaccurate):
+        worst = inaccurate.sort_values("trivial_error", ascending=False).iloc[0]
         typer.echo(
-            f"warning: {len(run.inaccurate)} points have their trivial multiplier further than {TRIVIAL_WARN:g} from 1 "
+            f"warning: {len(inaccurate)} points have their trivial multiplier further than {TRIVIAL_WARN:g} from 1 "
             f"(worst {worst['trivial_error']:.3g} at l = {worst['l']:.4g} m, branch {int(worst['branch_id'])}, "
             f"point {int(worst['point'])}): their stability is uncertain",
             err=True,
@@ -252,26 +268,27 @@ def label(
     backend: str = BackendOpt,
     scheduler: Optional[str] = SchedulerOpt,
     no_cache: bool = NoCacheOpt,
+    no_upstream: bool = NoUpstreamOpt,
     quiet: bool = QuietOpt,
 ):
     """Stability of the limit cycles (topology, Floquet, simulation) and the nonlinear chart.
 
-    Reads branches/orbits.parquet (and floquet.parquet, computed first if missing or stale)."""
-    from .stages.labels import run_labels
+    Reads the continuation's and the Floquet stage's outputs (computed first if missing or stale)."""
+    from .stages.labels import domain_areas, summary
 
     cfg = load_config(config)
-    _check_backend(backend, scheduler)
-    par = dict(jobs=jobs, use_cache=not no_cache, progress=not quiet, backend=backend, scheduler=scheduler)
-    run = run_labels(cfg, label_settings(cfg, sample=sample), _out_dir(out, cfg), **par)
-    _print_label_summary(cfg.name, run)
+    overrides = dict(sample=sample)
+    label_settings(cfg, **overrides)
+    run = _stage("label", cfg, out, _executor(jobs, quiet, backend, scheduler), overrides, no_cache, no_upstream)
+    s = summary(run["labels"], run["branch_checks"], run.inputs["continue"]["branches"])
+    _print_label_summary(cfg.name + _origin(run), s, domain_areas(run["nonlinear_chart"]))
     _report_written(run.paths)
 
 
-def _print_label_summary(name, run):
+def _print_label_summary(name, s, areas):
     from rich.console import Console
     from rich.table import Table
 
-    s = run.summary
     table = Table(title=f"label {name}: {s['points']} limit-cycle points")
     table.add_column("indicator")
     table.add_column("points labelled", justify="right")
@@ -297,7 +314,7 @@ def _print_label_summary(name, run):
         more = len(s["disagreement_places"]) - 8
         typer.echo(f"Floquet vs topology disagree at {places}" + (f" and {more} more" if more > 0 else ""))
     typer.echo("verdicts from: " + ", ".join(f"{k} {v}" for k, v in s["verdict_sources"].items()))
-    typer.echo("domain areas [m/s · m]: " + ", ".join(f"{k} {v:.4g}" for k, v in run.areas.items()))
+    typer.echo("domain areas [m/s · m]: " + ", ".join(f"{k} {v:.4g}" for k, v in areas.items()))
 
 
 @app.command(name="compare-measurements")
@@ -309,25 +326,33 @@ def compare_measurements(
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
+    no_upstream: bool = NoUpstreamOpt,
     quiet: bool = QuietOpt,
 ):
     """Measured onset and decay speeds against the model's (linear boundary and fold).
 
-    Uses the label stage's sections in the output folder where they match the measured caster
-    lengths and computes the others (continuation, Floquet, labels; cached)."""
-    from .stages.compare import run_compare
+    Uses the label stage's sections in the output folder (computed first if missing or stale)
+    and computes the measured caster lengths they lack beside them (continuation, Floquet,
+    labels; cached, not written to the folder)."""
+    from .measurements import read_measurements
+    from .stages.compare import summary
 
     cfg = load_config(config)
-    run = run_compare(cfg, measurements, _out_dir(out, cfg), speed_unit, jobs=jobs, use_cache=not no_cache, progress=not quiet)
-    s = run.summary
-    typer.echo(f"compare-measurements {cfg.name}: {s['points']} measurements at {run.model['l'].nunique()} caster lengths")
+    read_measurements(measurements, speed_unit)  # validated before anything runs
+    overrides = dict(measurements=str(measurements), speed_unit=speed_unit)
+    run = _stage("compare", cfg, out, _executor(jobs, quiet), overrides, no_cache, no_upstream)
+    s = summary(run["comparison"])
+    model = run["comparison_model"]
+    typer.echo(
+        f"compare-measurements {cfg.name}: {s['points']} measurements at {model['l'].nunique()} caster lengths" + _origin(run)
+    )
     for name in ("onset", "decay"):
         d = s[name]
         typer.echo(
             f"  {name:5s}: bias {d['bias']:+.4f} m/s, RMS {d['rms']:.4f} m/s, max |err| {d['max_abs']:.4f} m/s, {d['points']} pts"
         )
     typer.echo(f"  measured decay inside the model's bistable band: {100 * s['inside_band']:.0f} %")
-    for r in run.model.itertuples():
+    for r in model.itertuples():
         if not np.isfinite(r.V_onset_model):
             typer.echo(f"warning: l = {r.l:g} m: the rectilinear motion does not lose stability in the speed window", err=True)
         elif not np.isfinite(r.V_decay_model):
@@ -403,9 +428,8 @@ def treadmill(
         caster_length,
         settings,
         _out_dir(out, cfg),
-        jobs=jobs,
+        _executor(jobs, quiet),
         use_cache=not no_cache,
-        progress=not quiet,
         runs=runs,
         export=export,
         noise=noise,

@@ -11,7 +11,7 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from .errors import ShimmyInputError
@@ -83,10 +83,88 @@ def load_config(path) -> Config:
 
 
 class _Settings:
-    """Base of the stages' settings dataclasses."""
+    """Base of the stages' settings dataclasses. A field's bounds are declared once, in its
+    metadata (see `setting`), and checked by `_settings`."""
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def setting(default, *, minimum=None, exclusive=False, below=None, choices=None, why=""):
+    """A settings field with its bounds: value > minimum (exclusive) or ≥ minimum, value <
+    below, value in choices; `why` is added to the message of a refusal."""
+    return field(default=default, metadata=dict(minimum=minimum, exclusive=exclusive, below=below, choices=choices, why=why))
+
+
+def _rule_broken(f, value) -> str | None:
+    m = f.metadata
+    if not m or value is None:
+        return None
+    if m.get("choices") is not None and value not in m["choices"]:
+        return "must be " + " or ".join(repr(c) for c in m["choices"])
+    lo, hi = m.get("minimum"), m.get("below")
+    if lo is not None and hi is not None and not ((value > lo if m["exclusive"] else value >= lo) and value < hi):
+        return f"must be in {'(' if m['exclusive'] else '['}{lo:g}, {hi:g})"
+    if lo is not None and not (value > lo if m["exclusive"] else value >= lo):
+        if lo == 0:
+            return "must be positive" if m["exclusive"] else "must not be negative"
+        return f"must be greater than {lo:g}" if m["exclusive"] else f"must be at least {lo:g}"
+    return None
+
+
+def _check_bounds(table_name: str, s):
+    for f in fields(s):
+        broken = _rule_broken(f, getattr(s, f.name))
+        if broken:
+            why = f.metadata.get("why")
+            if why and broken in ("must be positive", "must not be negative"):
+                raise ShimmyInputError(f"[{table_name}] {f.name} = {getattr(s, f.name)!r}: {why} {broken}")
+            raise ShimmyInputError(f"[{table_name}] {f.name} = {getattr(s, f.name)!r} {broken}" + (f" ({why})" if why else ""))
+
+
+def _validate_grid(table: str, s, name: str, lo: str, hi: str, n: str):
+    vlo, vhi, count = getattr(s, lo), getattr(s, hi), getattr(s, n)
+    if vhi <= vlo:
+        raise ShimmyInputError(f"[{table}] {hi} = {vhi!r} must be greater than {lo} = {vlo!r}")
+    if count < 2:
+        raise ShimmyInputError(f"[{table}] {n} = {count!r}: the {name} grid needs at least 2 points")
+
+
+def _convert(table_name: str, key: str, kind: str, value):
+    if kind == "str":
+        if not isinstance(value, str):
+            raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be a string")
+        return value
+    if kind.startswith("tuple"):
+        if value is None:
+            return None
+        if not isinstance(value, (list, tuple)) or not value:
+            raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be a non-empty list of numbers")
+        return tuple(_number(table_name, key, v) for v in value)
+    number = _number(table_name, key, value)
+    if kind == "int":
+        if number != int(number):
+            raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be an integer")
+        number = int(number)
+    return number
+
+
+def _settings(cls, table_name: str, config: Config | None, overrides: dict):
+    """Build a settings dataclass from defaults, the config's table, then non-None overrides;
+    every field's declared bounds are checked."""
+    table = dict(config.study.get(table_name, {})) if config else {}
+    allowed = {f.name: f.type for f in fields(cls)}
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise ShimmyInputError(f"[{table_name}] unknown key {unknown[0]} (allowed: {', '.join(allowed)})")
+    table.update({k: v for k, v in overrides.items() if v is not None})
+    values = {key: _convert(table_name, key, allowed[key].split(" ")[0], value) for key, value in table.items()}
+    s = replace(cls(), **values)
+    _check_bounds(table_name, s)
+    return s
+
+
+_SPEED = "towing speed V must be positive"
 
 
 @dataclass(frozen=True)
@@ -99,61 +177,22 @@ class ChartSettings(_Settings):
     are solved at refine_factor times that resolution.
     """
 
-    v_min: float = 0.1
+    v_min: float = setting(0.1, minimum=0, exclusive=True, why="towing speed V")
     v_max: float = 3.0
     n_v: int = 200
-    l_min: float = 0.0
+    l_min: float = setting(0.0, minimum=0, why="caster length")
     l_max: float = 0.3
     n_l: int = 150
-    steps_per_period: int = 24
-    min_steps_per_delay: int = 20
-    refine_factor: int = 4
-
-
-def _validate_grid(table: str, s, name: str, lo: str, hi: str, n: str):
-    vlo, vhi, count = getattr(s, lo), getattr(s, hi), getattr(s, n)
-    if vhi <= vlo:
-        raise ShimmyInputError(f"[{table}] {hi} = {vhi!r} must be greater than {lo} = {vlo!r}")
-    if count < 2:
-        raise ShimmyInputError(f"[{table}] {n} = {count!r}: the {name} grid needs at least 2 points")
-
-
-def _settings(cls, table_name: str, config: Config | None, overrides: dict):
-    """Build a settings dataclass from defaults, the config's table, then non-None overrides."""
-    table = dict(config.study.get(table_name, {})) if config else {}
-    allowed = {f.name: f.type for f in fields(cls)}
-    unknown = sorted(set(table) - set(allowed))
-    if unknown:
-        raise ShimmyInputError(f"[{table_name}] unknown key {unknown[0]} (allowed: {', '.join(allowed)})")
-    table.update({k: v for k, v in overrides.items() if v is not None})
-    values = {}
-    for key, value in table.items():
-        if allowed[key] == "str":
-            if not isinstance(value, str):
-                raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be a string")
-            values[key] = value
-            continue
-        number = _number(table_name, key, value)
-        if allowed[key] == "int":
-            if number != int(number):
-                raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be an integer")
-            number = int(number)
-        values[key] = number
-    return replace(cls(), **values)
+    steps_per_period: int = setting(24, minimum=2)
+    min_steps_per_delay: int = setting(20, minimum=2)
+    refine_factor: int = setting(4, minimum=1)
 
 
 def chart_settings(config: Config | None = None, **overrides) -> ChartSettings:
     """Chart settings: defaults < config `[chart]` < overrides; validated."""
     s = _settings(ChartSettings, "chart", config, overrides)
-    if s.v_min <= 0:
-        raise ShimmyInputError(f"[chart] v_min = {s.v_min!r}: towing speed V must be positive")
     _validate_grid("chart", s, "speed", "v_min", "v_max", "n_v")
     _validate_grid("chart", s, "caster-length", "l_min", "l_max", "n_l")
-    if s.l_min < 0:
-        raise ShimmyInputError(f"[chart] l_min = {s.l_min!r}: caster length must not be negative")
-    for key in ("steps_per_period", "min_steps_per_delay", "refine_factor"):
-        if getattr(s, key) < (1 if key == "refine_factor" else 2):
-            raise ShimmyInputError(f"[chart] {key} = {getattr(s, key)!r} must be at least 2")
     return s
 
 
@@ -178,7 +217,7 @@ class SimulationSettings(_Settings):
 def simulation_settings(speed, caster_length, psi0, omega0=0.0, t_end=10.0, dt=None) -> SimulationSettings:
     for key, value in dict(speed=speed, caster_length=caster_length, psi0=psi0, omega0=omega0, t_end=t_end).items():
         _number("simulate", key, value)
-    _require(speed > 0, f"speed = {speed!r}: towing speed V must be positive")
+    _require(speed > 0, f"speed = {speed!r}: {_SPEED}")
     _require(caster_length >= 0, f"caster_length = {caster_length!r} must not be negative")
     _require(t_end > 0, f"t_end = {t_end!r} must be positive")
     _require(abs(psi0) < 1.0, f"psi0 = {psi0!r}: a kick of a radian or more is outside the model (|psi0| < 1 rad)")
@@ -193,23 +232,18 @@ class TreadmillSettings(_Settings):
     speed is held for dwell [s]; at each step the belt kicks the wheel by a random yaw of at
     most disturbance [rad]; shimmy means a late amplitude above threshold [rad]."""
 
-    v_start: float = 0.3
+    v_start: float = setting(0.3, minimum=0, exclusive=True, why="towing speed V")
     v_stop: float = 1.5
-    v_step: float = 0.02
-    dwell: float = 8.0
-    disturbance: float = 5e-4
-    threshold: float = 5e-3
+    v_step: float = setting(0.02, minimum=0, exclusive=True)
+    dwell: float = setting(8.0, minimum=0, exclusive=True)
+    disturbance: float = setting(5e-4, minimum=0, below=1, why="rad")
+    threshold: float = setting(5e-3, minimum=0, exclusive=True)
     seed: int = 0
 
 
 def treadmill_settings(config: Config | None = None, **overrides) -> TreadmillSettings:
     s = _settings(TreadmillSettings, "treadmill", config, overrides)
-    _require(s.v_start > 0, f"[treadmill] v_start = {s.v_start!r}: towing speed V must be positive")
     _require(s.v_stop > s.v_start, f"[treadmill] v_stop = {s.v_stop!r} must be greater than v_start = {s.v_start!r}")
-    _require(s.v_step > 0, f"[treadmill] v_step = {s.v_step!r} must be positive")
-    _require(s.dwell > 0, f"[treadmill] dwell = {s.dwell!r} must be positive")
-    _require(0 <= s.disturbance < 1, f"[treadmill] disturbance = {s.disturbance!r} must be in [0, 1) rad")
-    _require(s.threshold > 0, f"[treadmill] threshold = {s.threshold!r} must be positive")
     return s
 
 
@@ -218,58 +252,57 @@ class HopfSettings(_Settings):
     """δ by first-harmonic balance: evaluation amplitude [rad] of ψ = r cos ωt, tips in the
     patch per mesh, and |δ| [1/(s rad)] below which a boundary point counts as neutral."""
 
-    amplitude: float = 1e-4
-    tips_per_patch: int = 200
-    neutral_tol: float = 1.0
+    amplitude: float = setting(1e-4, minimum=0, exclusive=True, below=0.01, why="rad: a small cycle")
+    tips_per_patch: int = setting(200, minimum=20)
+    neutral_tol: float = setting(1.0, minimum=0)
 
 
 def hopf_settings(config: Config | None = None, **overrides) -> HopfSettings:
-    s = _settings(HopfSettings, "hopf", config, overrides)
-    _require(0 < s.amplitude < 0.01, f"[hopf] amplitude = {s.amplitude!r} must be in (0, 0.01) rad (a small cycle)")
-    _require(s.tips_per_patch >= 20, f"[hopf] tips_per_patch = {s.tips_per_patch!r} must be at least 20")
-    _require(s.neutral_tol >= 0, f"[hopf] neutral_tol = {s.neutral_tol!r} must not be negative")
-    return s
+    return _settings(HopfSettings, "hopf", config, overrides)
 
 
 @dataclass(frozen=True)
 class ContinuationSettings(_Settings):
     """Limit-cycle continuation in V along sections of fixed caster length.
 
-    Sections: n_sections caster lengths evenly in [l_min, l_max] [m] (or an explicit list).
-    Speed window [v_min, v_max] m/s. Collocation: `intervals` Lagrange pieces of `degree`.
-    Each branch starts at a Hopf point on its cone with amplitude start_amplitude [rad];
-    step, step_max: arclength steps in the scaled metric; jacobian: analytic or dense-fd.
+    Sections: n_sections caster lengths evenly in [l_min, l_max] [m], or the explicit list
+    caster_lengths [m]. Speed window [v_min, v_max] m/s. Collocation: `intervals` Lagrange
+    pieces of `degree`. Each branch starts at a Hopf point on its cone with amplitude
+    start_amplitude [rad]; step, step_max: arclength steps in the scaled metric; jacobian:
+    analytic or dense-fd.
     """
 
-    n_sections: int = 5
-    l_min: float = 0.1
+    n_sections: int = setting(5, minimum=1)
+    l_min: float = setting(0.1, minimum=0, why="caster length")
     l_max: float = 0.3
-    v_min: float = 0.3
+    v_min: float = setting(0.3, minimum=0, exclusive=True, why="towing speed V")
     v_max: float = 1.6
-    intervals: int = 40
-    degree: int = 3
-    start_amplitude: float = 2e-3
+    intervals: int = setting(40, minimum=4)
+    degree: int = setting(3, minimum=1, below=9)
+    start_amplitude: float = setting(2e-3, minimum=0, exclusive=True, below=0.05, why="rad")
     step: float = 0.5
     step_max: float = 3.0
-    max_points: int = 200
-    jacobian: str = "analytic"
+    max_points: int = setting(200, minimum=2)
+    jacobian: str = setting("analytic", choices=("analytic", "dense-fd"))
+    caster_lengths: tuple[float, ...] | None = None
 
 
 def continuation_settings(config: Config | None = None, **overrides) -> ContinuationSettings:
     s = _settings(ContinuationSettings, "continuation", config, overrides)
-    _require(s.jacobian in ("analytic", "dense-fd"), f"jacobian = {s.jacobian!r} must be 'analytic' or 'dense-fd'")
-    _require(s.v_min > 0, f"[continuation] v_min = {s.v_min!r}: towing speed V must be positive")
     _require(s.v_max > s.v_min, f"[continuation] v_max = {s.v_max!r} must be greater than v_min = {s.v_min!r}")
-    _require(s.l_min >= 0, f"[continuation] l_min = {s.l_min!r}: caster length must not be negative")
     _require(s.l_max >= s.l_min, f"[continuation] l_max = {s.l_max!r} must not be below l_min = {s.l_min!r}")
-    _require(s.n_sections >= 1, f"[continuation] n_sections = {s.n_sections!r} must be at least 1")
-    _require(
-        s.intervals >= 4 and 1 <= s.degree <= 8,
-        f"[continuation] intervals = {s.intervals!r}, degree = {s.degree!r}: need at least 4 intervals of degree 1 to 8",
-    )
-    _require(0 < s.start_amplitude < 0.05, f"[continuation] start_amplitude = {s.start_amplitude!r} must be in (0, 0.05) rad")
-    _require(s.max_points >= 2, f"[continuation] max_points = {s.max_points!r} must be at least 2")
+    for l in s.caster_lengths or ():
+        _require(l >= 0, f"[continuation] caster_lengths: {l!r} must not be negative")
     return s
+
+
+@dataclass(frozen=True)
+class FloquetSettings(_Settings):
+    """The Floquet stage has no settings of its own: it uses the continuation's mesh."""
+
+
+def floquet_settings(config: Config | None = None, **overrides) -> FloquetSettings:
+    return _settings(FloquetSettings, "floquet", config, overrides)
 
 
 @dataclass(frozen=True)
@@ -283,20 +316,34 @@ class LabelSettings(_Settings):
     the nonlinear chart.
     """
 
-    sample: int = 1
-    periods: int = 25
-    substeps: int = 2
-    kick: float = 2e-3
-    margin: float = 5e-3
-    n_v: int = 1301
+    sample: int = setting(1, minimum=0)
+    periods: int = setting(25, minimum=8)
+    substeps: int = setting(2, minimum=1)
+    kick: float = setting(2e-3, minimum=0, exclusive=True, below=0.1)
+    margin: float = setting(5e-3, minimum=0, exclusive=True, below=0.5)
+    n_v: int = setting(1301, minimum=2)
 
 
 def label_settings(config: Config | None = None, **overrides) -> LabelSettings:
-    s = _settings(LabelSettings, "labels", config, overrides)
-    _require(s.sample >= 0, f"[labels] sample = {s.sample!r} must not be negative")
-    _require(s.periods >= 8, f"[labels] periods = {s.periods!r} must be at least 8")
-    _require(s.substeps >= 1, f"[labels] substeps = {s.substeps!r} must be at least 1")
-    _require(0 < s.kick < 0.1, f"[labels] kick = {s.kick!r} must be in (0, 0.1)")
-    _require(0 < s.margin < 0.5, f"[labels] margin = {s.margin!r} must be in (0, 0.5)")
-    _require(s.n_v >= 2, f"[labels] n_v = {s.n_v!r} must be at least 2")
+    return _settings(LabelSettings, "labels", config, overrides)
+
+
+@dataclass(frozen=True)
+class CompareSettings(_Settings):
+    """The measurement file (CSV or Parquet; its content is part of the provenance) and the
+    unit of its speeds: ms (m/s) or kmh (km/h)."""
+
+    measurements: str = ""
+    speed_unit: str = "ms"
+
+
+def compare_settings(config: Config | None = None, **overrides) -> CompareSettings:
+    s = _settings(CompareSettings, "compare", config, overrides)
+    _require(bool(s.measurements), "[compare] measurements: a measurement file is needed")
+    _require(Path(s.measurements).is_file(), f"measurement file {s.measurements!r} does not exist")
     return s
+
+
+def file_hash(path) -> str:
+    """SHA-256 of a file's bytes (short)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:20]

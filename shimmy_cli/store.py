@@ -1,5 +1,5 @@
-"""Stage I/O shared by all stages: atomic Parquet and figure writes with run metadata,
-the joblib cache, and a parallel map with a progress bar."""
+"""Stage I/O shared by all stages: atomic Parquet and figure writes with run metadata, and
+the joblib cache."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
-from joblib import Memory, Parallel, delayed
+from joblib import Memory
 
 from . import __version__
 
@@ -21,13 +21,18 @@ METADATA_KEY = b"shimmy"
 
 
 def run_metadata(stage: str, config, settings: dict) -> dict:
-    """What every output file records: stage, config name and hash, settings, code version."""
+    """What a stand-alone tool's output (simulate, treadmill) records: stage, config name and
+    hash, settings, code version, and input_hash = hash(stage, model, settings, version)."""
+    from .config import stable_hash
+
+    model = config.model.as_dict()
     return {
         "stage": stage,
         "config_name": config.name,
         "config_hash": config.hash,
-        "model": config.model.as_dict(),
+        "model": model,
         "settings": settings,
+        "input_hash": stable_hash([stage, model, settings, __version__]),
         "shimmy_version": __version__,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
     }
@@ -90,49 +95,3 @@ def memory(use_cache: bool = True, location=None) -> Memory:
     if not use_cache:
         return Memory(location=None, verbose=0)
     return Memory(location=str(location or default_cache_dir()), verbose=0)
-
-
-def parallel_map(func, items, jobs: int = 2, description: str = "", progress: bool = True, backend="loky", scheduler=None):
-    """[func(item) for item in items] over `jobs` processes, in order, with a progress bar.
-
-    backend="dask" sends the work to the dask.distributed scheduler at `scheduler` (an
-    address such as tcp://127.0.0.1:8786) through joblib's dask backend.
-    """
-    items = list(items)
-    if backend == "dask":
-        return _dask_map(func, items, scheduler)
-    if jobs == 1 or len(items) <= 1:
-        iterator = map(func, items)
-    else:
-        iterator = Parallel(n_jobs=jobs, return_as="generator")(delayed(func)(it) for it in items)
-    if not progress:
-        return list(iterator)
-    from rich.console import Console
-    from rich.progress import Progress
-
-    results = []
-    with Progress(console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task(description or "working", total=len(items))
-        for res in iterator:
-            results.append(res)
-            bar.advance(task)
-    return results
-
-
-def _dask_map(func, items, scheduler):
-    from .errors import ShimmyInputError
-
-    if not scheduler:
-        raise ShimmyInputError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
-    try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - a declared dependency
-        raise ShimmyInputError("--backend dask needs the package 'distributed'") from None
-    from joblib import parallel_config
-
-    try:
-        client = Client(scheduler, timeout=10)
-    except OSError as exc:
-        raise ShimmyInputError(f"cannot reach the dask scheduler at {scheduler!r} ({exc})") from None
-    with client, parallel_config(backend="dask"):
-        return Parallel()(delayed(func)(it) for it in items)

@@ -5,6 +5,7 @@ import pytest
 from oracles import count_roots_right_of
 
 from shimmy_cli.config import chart_settings
+from shimmy_cli.executor import Executor
 from shimmy_cli.model import linear
 from shimmy_cli.stages import chart as chart_stage
 
@@ -27,7 +28,7 @@ def test_boundaries_match_exact_roots_none_missed(cfg, request):
     p = config.model
     ls = SECTIONS[cfg]
     settings = chart_settings(config, v_min=0.2, v_max=3.0, n_v=150, l_min=ls[0], l_max=ls[-1], n_l=len(ls))
-    chart, b = chart_stage.compute_chart(p, settings, jobs=1, progress=False)
+    chart, b = chart_stage.compute_chart(p, settings, Executor(jobs=1, progress=False))
     assert len(chart) == 150 * len(ls)
     total = 0
     for l in ls:
@@ -44,7 +45,7 @@ def test_boundaries_match_exact_roots_none_missed(cfg, request):
 def test_crossing_direction_matches_exact_sensitivity(damped):
     p = damped.model
     settings = chart_settings(damped, v_min=0.2, v_max=3.0, n_v=80, l_min=0.16, l_max=0.3, n_l=2)
-    _, b = chart_stage.compute_chart(p, settings, jobs=1, progress=False)
+    _, b = chart_stage.compute_chart(p, settings, Executor(jobs=1, progress=False))
     assert len(b) >= 4
     for row in b.itertuples():
         dlam_dV = linear.speed_sensitivity(p, 1j * row.omega_exact, row.V_exact, row.l)
@@ -58,7 +59,7 @@ def test_narrow_lobe_between_grid_points_is_found(damped):
     exact = chart_boundaries_exact(p, l, 0.5, 0.8)
     assert len(exact) == 2 and exact[1] - exact[0] < 0.05
     settings = chart_settings(damped, v_min=0.52, v_max=0.80, n_v=3, l_min=l, l_max=l + 0.0001, n_l=2)
-    chart, b = chart_stage.compute_chart(p, settings, jobs=1, progress=False)
+    chart, b = chart_stage.compute_chart(p, settings, Executor(jobs=1, progress=False))
     assert chart["stable"].all()
     found = np.sort(b.loc[np.isclose(b["l"], l), "V"].to_numpy())
     np.testing.assert_allclose(found, exact, rtol=5e-3)
@@ -67,7 +68,7 @@ def test_narrow_lobe_between_grid_points_is_found(damped):
 def test_undamped_chessboard_above_a_and_strip_below(undamped):
     p = undamped.model
     settings = chart_settings(undamped, v_min=0.2, v_max=3.0, n_v=120, l_min=0.0, l_max=0.3, n_l=13)
-    chart, b = chart_stage.compute_chart(p, settings, jobs=2, progress=False)
+    chart, b = chart_stage.compute_chart(p, settings, Executor(jobs=2, progress=False))
     above = chart[chart["l"] > p.a + 0.02]
     for _, section in above.groupby("l"):
         flips = np.count_nonzero(np.diff(section.sort_values("V")["stable"].astype(int)))
@@ -83,7 +84,7 @@ def test_undamped_chessboard_above_a_and_strip_below(undamped):
 def test_damped_unstable_domains_are_bounded(damped):
     p = damped.model
     settings = chart_settings(damped, v_min=0.1, v_max=3.0, n_v=80, l_min=0.0, l_max=0.3, n_l=16)
-    chart, _ = chart_stage.compute_chart(p, settings, jobs=2, progress=False)
+    chart, _ = chart_stage.compute_chart(p, settings, Executor(jobs=2, progress=False))
     unstable = chart[~chart["stable"]]
     assert len(unstable) > 0
     assert unstable["V"].max() < 2.5  # stable again at high speed: bounded in V

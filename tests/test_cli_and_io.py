@@ -9,7 +9,10 @@ from typer.testing import CliRunner
 from shimmy_cli import __version__, store
 from shimmy_cli.cli import app
 from shimmy_cli.config import chart_settings, load_config
+from shimmy_cli.executor import SERIAL, Executor
+from shimmy_cli.model import linear
 from shimmy_cli.stages import chart as chart_stage
+from shimmy_cli.stages.graph import ensure
 
 GOOD_MODEL = dict(mass=5.236, J_C=0.164, lC_over_l=1.0, k=240000.0, Fz=51.3651, mu=1.0, a=0.05, b_t=0.61)
 SMALL = ["--v-min", "0.5", "--v-max", "1.0", "--n-v", "6", "--l-min", "0.1", "--l-max", "0.2", "--n-l", "3", "--quiet"]
@@ -68,9 +71,16 @@ def test_missing_config_file(tmp_path):
 
 
 def test_every_command_has_help():
-    for args in (["--help"], ["chart", "--help"]):
+    import typer
+
+    commands = sorted(typer.main.get_command(app).commands)
+    assert {"chart", "hopf", "continue", "floquet", "label", "compare-measurements", "simulate", "treadmill", "run"} <= set(
+        commands
+    )
+    for args in [["--help"]] + [[c, "--help"] for c in commands]:
         result = CliRunner().invoke(app, args)
-        assert result.exit_code == 0 and "Usage" in result.output
+        assert result.exit_code == 0 and "Usage" in result.output, (args, result.output)
+        assert "Traceback" not in result.output
 
 
 def test_chart_command_writes_files_with_metadata(tmp_path):
@@ -127,33 +137,27 @@ def test_interrupted_overwrite_keeps_the_old_file(tmp_path, monkeypatch):
 
 def test_second_identical_run_is_served_from_cache(tmp_path, monkeypatch, damped):
     settings = chart_settings(damped, v_min=0.5, v_max=1.0, n_v=6, l_min=0.1, l_max=0.2, n_l=3)
-    first = chart_stage.run_chart(damped, settings, tmp_path / "a", jobs=1, progress=False)
+    first = ensure("chart", damped, tmp_path / "a", SERIAL, overrides=settings.as_dict())
     assert not first.from_cache
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("recomputed despite the cache")
 
-    monkeypatch.setattr(chart_stage, "spectral_data", must_not_run)
-    second = chart_stage.run_chart(damped, settings, tmp_path / "b", jobs=1, progress=False)
+    monkeypatch.setattr(linear, "spectral_data", must_not_run)
+    second = ensure("chart", damped, tmp_path / "b", SERIAL, overrides=settings.as_dict())
     assert second.from_cache
-    pd.testing.assert_frame_equal(first.chart, second.chart)
+    pd.testing.assert_frame_equal(first["chart"], second["chart"])
     # --no-cache really recomputes (and so hits the patched function)
     with pytest.raises(AssertionError, match="recomputed"):
-        chart_stage.run_chart(damped, settings, tmp_path / "c", jobs=1, use_cache=False, progress=False)
+        ensure("chart", damped, tmp_path / "c", SERIAL, overrides=settings.as_dict(), use_cache=False)
     # other settings are not served by the cached entry
     with pytest.raises(AssertionError, match="recomputed"):
-        chart_stage.run_chart(
-            damped,
-            chart_settings(damped, v_min=0.5, v_max=1.0, n_v=7, l_min=0.1, l_max=0.2, n_l=3),
-            tmp_path / "d",
-            jobs=1,
-            progress=False,
-        )
+        ensure("chart", damped, tmp_path / "d", SERIAL, overrides=dict(settings.as_dict(), n_v=7))
 
 
 def test_parallel_and_serial_results_are_identical(damped):
     settings = chart_settings(damped, v_min=0.4, v_max=1.2, n_v=9, l_min=0.1, l_max=0.3, n_l=4)
-    one, b1 = chart_stage.compute_chart(damped.model, settings, jobs=1, progress=False)
-    two, b2 = chart_stage.compute_chart(damped.model, settings, jobs=2, progress=False)
+    one, b1 = chart_stage.compute_chart(damped.model, settings, SERIAL)
+    two, b2 = chart_stage.compute_chart(damped.model, settings, Executor(jobs=2, progress=False))
     pd.testing.assert_frame_equal(one, two)
     pd.testing.assert_frame_equal(b1, b2)

@@ -102,10 +102,19 @@ def _compare_both(tmp, damped):
         kmh[col] = kmh[col] * 3.6
     kmh_file = tmp / "example-kmh.parquet"
     kmh.to_parquet(kmh_file)
+    # a small chart and one section of our own: the measured lengths it lacks (0.12, 0.18,
+    # 0.21 m) are computed beside it by the compare stage
+    config = tmp / "paper-damped.toml"
+    config.write_text(
+        "[model]\n"
+        + "".join(f"{k} = {v!r}\n" for k, v in damped.model.as_dict().items())
+        + "\n[chart]\nn_v = 40\nn_l = 7\nl_min = 0.1\nl_max = 0.25\n"
+        "\n[continuation]\ncaster_lengths = [0.15]\n"
+    )
     results = {}
     for name, path, unit in (("ms", EXAMPLE, "ms"), ("kmh", kmh_file, "kmh")):
         out = tmp / name
-        args = ["compare-measurements", "--config", str(damped.path), "--measurements", str(path), "--out", str(out), "--quiet"]
+        args = ["compare-measurements", "--config", str(config), "--measurements", str(path), "--out", str(out), "--quiet"]
         result = CliRunner().invoke(app, args + ["--speed-unit", unit])
         assert result.exit_code == 0, result.output
         results[name] = (store.read_table(out / "comparison.parquet")[0], result.output, out)

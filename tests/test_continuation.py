@@ -8,6 +8,7 @@ from typer.testing import CliRunner
 from shimmy_cli import store
 from shimmy_cli.cli import app
 from shimmy_cli.config import continuation_settings, hopf_settings
+from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.model import linear
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.orbit import OrbitProblem
@@ -24,7 +25,7 @@ def section(damped):
     0.645 m/s through a fold to the supercritical one at 0.834 m/s."""
     s = continuation_settings(damped)
     points = cstage.hopf_points_at(damped.model, L, None, s, hopf_settings())
-    rows, orbits = cstage.continue_section((damped.model, L, points, s))
+    rows, orbits = cstage.continue_section(cstage.SectionTask(damped.model, L, tuple(points), s))
     return pd.DataFrame(rows, columns=cstage.BRANCH_COLUMNS), points, pd.concat(orbits, ignore_index=True)
 
 
@@ -68,7 +69,7 @@ def test_refining_the_mesh_changes_psi_max_by_less_than_half_a_percent(damped):
 def test_dense_fd_jacobian_agrees_with_the_analytic_one(damped):
     problem, u = orbit_at(damped.model, 0.62, 0.013, 42.2)
     fd = OrbitProblem(damped.model, L, problem.mesh, jacobian_method="dense-fd")
-    Ja, Jf = problem.jacobian(u, 0.62), fd.jacobian(u, 0.62)
+    Ja, Jf = problem.jacobian_matrix(u, 0.62), fd.jacobian_matrix(u, 0.62)
     assert np.max(np.abs(Ja - Jf)) < 1e-4 * np.max(np.abs(Ja))
 
 
@@ -98,7 +99,7 @@ def test_fold_below_the_lower_critical_speed_matches_the_simulated_decay_speed(d
 
 
 def quick(damped, **kw):
-    s = continuation_settings(damped, max_points=6, **kw)
+    s = continuation_settings(damped, max_points=6, caster_lengths=(0.15, 0.25), **kw)
     return s, [0.15, 0.25]
 
 
@@ -107,11 +108,11 @@ def test_jobs_and_dask_give_identical_results(damped):
 
     s, sections = quick(damped)
     hs = hopf_settings()
-    one = cstage.compute_continuation(damped.model, sections, None, s, hs, jobs=1, progress=False)
-    two = cstage.compute_continuation(damped.model, sections, None, s, hs, jobs=2, progress=False)
+    one = cstage.compute_continuation(damped.model, None, s, hs, SERIAL)
+    two = cstage.compute_continuation(damped.model, None, s, hs, Executor(jobs=2, progress=False))
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True) as cluster:
         dask = cstage.compute_continuation(
-            damped.model, sections, None, s, hs, progress=False, backend="dask", scheduler=cluster.scheduler_address
+            damped.model, None, s, hs, Executor(progress=False, backend="dask", scheduler=cluster.scheduler_address)
         )
     for a, b, c in zip(one, two, dask, strict=True):
         pd.testing.assert_frame_equal(a, b)

@@ -6,6 +6,7 @@ import pytest
 from scipy.special import lambertw
 
 from shimmy_cli.config import continuation_settings, hopf_settings
+from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.model import linear
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.orbit import OrbitProblem
@@ -65,9 +66,9 @@ def section_with_multipliers(damped):
     p = damped.model
     s = continuation_settings(damped)
     points = cstage.hopf_points_at(p, 0.15, None, s, hopf_settings())
-    rows, orbits = cstage.continue_section((p, 0.15, points, s))
+    rows, orbits = cstage.continue_section(cstage.SectionTask(p, 0.15, tuple(points), s))
     branches, orbits = pd.DataFrame(rows, columns=cstage.BRANCH_COLUMNS), pd.concat(orbits, ignore_index=True)
-    table = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, jobs=1, progress=False)
+    table = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, SERIAL)
     return branches, orbits, table
 
 
@@ -104,11 +105,11 @@ def test_floquet_and_labels_run_the_same_on_a_dask_cluster(damped, section_with_
     branches, orbits, table = section_with_multipliers
     p, s = damped.model, continuation_settings(damped)
     ls = label_settings(sample=0, n_v=50)
-    local = lstage.compute_labels(p, [0.15], branches, orbits, table, ls, (s.v_min, s.v_max), jobs=1, progress=False)
+    local = lstage.compute_labels(p, [0.15], branches, orbits, table, ls, (s.v_min, s.v_max), SERIAL)
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True) as cluster:
-        addr = dict(backend="dask", scheduler=cluster.scheduler_address, progress=False)
-        dask_table = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, **addr)
-        dask_labels = lstage.compute_labels(p, [0.15], branches, orbits, table, ls, (s.v_min, s.v_max), **addr)
+        dask = Executor(backend="dask", scheduler=cluster.scheduler_address, progress=False)
+        dask_table = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, dask)
+        dask_labels = lstage.compute_labels(p, [0.15], branches, orbits, table, ls, (s.v_min, s.v_max), dask)
     pd.testing.assert_frame_equal(table, dask_table)
     for a, b in zip(local, dask_labels, strict=True):
         pd.testing.assert_frame_equal(a, b)

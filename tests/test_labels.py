@@ -9,6 +9,7 @@ from typer.testing import CliRunner
 from shimmy_cli import store
 from shimmy_cli.cli import app
 from shimmy_cli.config import continuation_settings, hopf_settings, label_settings
+from shimmy_cli.executor import Executor
 from shimmy_cli.model import linear
 from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
@@ -53,13 +54,13 @@ def labelled(damped):
     p, s = damped.model, continuation_settings(damped)
     rows, orbit_frames = [], []
     for l in (0.15, 0.25):
-        r, o = cstage.continue_section((p, l, cstage.hopf_points_at(p, l, None, s, hopf_settings()), s))
+        r, o = cstage.continue_section(cstage.SectionTask(p, l, tuple(cstage.hopf_points_at(p, l, None, s, hopf_settings())), s))
         rows += r
         orbit_frames += o
     branches, orbits = pd.DataFrame(rows, columns=cstage.BRANCH_COLUMNS), pd.concat(orbit_frames, ignore_index=True)
-    floquet = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, jobs=2, progress=False)
+    floquet = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, Executor(jobs=2, progress=False))
     labels, chart, checks = lstage.compute_labels(
-        p, [0.15, 0.25], branches, orbits, floquet, label_settings(), (s.v_min, s.v_max), jobs=2, progress=False
+        p, [0.15, 0.25], branches, orbits, floquet, label_settings(), (s.v_min, s.v_max), Executor(jobs=2, progress=False)
     )
     return branches, labels, chart, checks
 
@@ -92,9 +93,10 @@ def test_nonlinear_chart_has_a_bistable_band_from_the_fold_to_the_subcritical_bo
 def test_floquet_and_label_commands(tmp_path, damped):
     out = tmp_path / "out"
     base = ["--config", str(damped.path), "--out", str(out), "--quiet"]
-    missing = CliRunner().invoke(app, ["label", *base])
-    assert missing.exit_code == 2 and "run `shimmy continue" in missing.output
-    assert not (out / "labels.parquet").exists()
+    # without the upstream stages, --no-upstream refuses (naming the file) and writes nothing
+    missing = CliRunner().invoke(app, ["label", *base, "--no-upstream"])
+    assert missing.exit_code == 2 and "chart.parquet is missing" in missing.output and "--no-upstream" in missing.output
+    assert not out.exists()
     grid = ["--v-min", "0.5", "--v-max", "1.0", "--n-v", "30", "--l-min", "0.15", "--l-max", "0.25", "--n-l", "2"]
     assert CliRunner().invoke(app, ["chart", *base, *grid]).exit_code == 0
     assert CliRunner().invoke(app, ["hopf", *base]).exit_code == 0

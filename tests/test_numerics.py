@@ -42,38 +42,47 @@ def test_evaluate_interpolates_between_mesh_points():
 
 
 def test_continuation_follows_a_circle_through_both_folds():
-    """x² + λ² = 1 from (0, -1): folds at λ = ±1 ... here λ = x-axis turning points at (±1, 0)."""
+    """x² + λ² = 1 from (x, λ) = (-1, 0) towards λ > 0: the turning points in λ are (0, ±1)."""
 
     def F(u):
         return np.array([u[0] ** 2 + u[1] ** 2 - 1.0])
 
-    opts = cont.ContinuationOptions(step=0.05, step_max=0.2, max_points=60, lam_min=-2, lam_max=2)
-    branch = cont.continue_branch(F, np.array([-1.0, 0.0]), direction=[0.0, 1.0], options=opts)
+    opts = cont.ContinuationOptions(step=0.05, step_max=0.2, max_points=60, p_min=-2, p_max=2)
+    branch = cont.continue_branch(cont.FunctionProblem(F), [-1.0], 0.0, [0.0, 1.0], opts)
     u = branch.u
     np.testing.assert_allclose(np.hypot(u[:, 0], u[:, 1]), 1.0, atol=1e-8)
     folds = [pt.u for pt in branch.points if pt.kind == "fold"]
     assert len(folds) >= 1 and min(abs(abs(f[1]) - 1.0) for f in folds) < 1e-6  # λ turns at ±1
 
 
+class Stopping(cont.FunctionProblem):
+    """Stops the branch once x > 0.2."""
+
+    def stop(self, x, p):
+        return x[0] > 0.2
+
+
 def test_continuation_records_leaving_the_window_and_stops():
     def F(u):  # x = λ³ - λ: a cubic with folds at λ = ±1/√3 in x, none in λ
         return np.array([u[0] - u[1] ** 3 + u[1]])
 
-    opts = cont.ContinuationOptions(step=0.05, lam_min=-1.5, lam_max=1.5, max_points=500)
-    branch = cont.continue_branch(F, np.array([0.0, 0.0]), direction=[-1.0, 1.0], options=opts)
+    opts = cont.ContinuationOptions(step=0.05, p_min=-1.5, p_max=1.5, max_points=500)
+    branch = cont.continue_branch(cont.FunctionProblem(F), [0.0], 0.0, [-1.0, 1.0], opts)
     assert branch.points[-1].kind == "boundary" and branch.u[-1, 1] > 1.5
     assert not any(pt.kind == "fold" for pt in branch.points)
-    stopped = cont.continue_branch(F, np.array([0.0, 0.0]), direction=[-1.0, 1.0], options=opts, stop=lambda u: u[0] > 0.2)
+    stopped = cont.continue_branch(Stopping(F), [0.0], 0.0, [-1.0, 1.0], opts)
     assert stopped.points[-1].kind == "stop" and stopped.u[-1, 0] > 0.2
 
 
 def test_newton_failure_ends_the_branch_without_crashing():
-    def F(u):  # no solutions beyond λ = 1: x² = 1 - λ, the branch turns back at λ = 1 (a fold)
-        return np.array([u[0] ** 2 + u[1] - 1.0]) if u[1] < 1.2 else np.array([np.nan])
+    def F(u):  # x² = 1 - λ turns back at λ = 1 (a fold); no solutions left of x = -0.5 (Newton fails)
+        return np.array([u[0] ** 2 + u[1] - 1.0]) if u[0] > -0.5 else np.array([np.nan])
 
     opts = cont.ContinuationOptions(step=0.1, max_points=40)
-    branch = cont.continue_branch(F, np.array([1.0, 0.0]), direction=[-1.0, 1.0], options=opts)
+    branch = cont.continue_branch(cont.FunctionProblem(F), [1.0], 0.0, [-1.0, 1.0], opts)
     kinds = [pt.kind for pt in branch.points]
+    assert branch.status == cont.Status.STEP_TOO_SMALL and kinds[-1] == "end"
+    assert -0.5 < branch.u[-1, 0] < -0.5 + opts.step_max  # it got as far as the curve goes
     assert "fold" in kinds
     fold = branch.points[kinds.index("fold")].u
     assert fold[1] == pytest.approx(1.0, abs=1e-6)  # located, not just detected
@@ -83,8 +92,8 @@ def test_scaled_continuation_gives_the_same_curve():
     def F(u):  # ellipse with very different axes: x = 1e-3 cos, λ = sin
         return np.array([(u[0] / 1e-3) ** 2 + u[1] ** 2 - 1.0])
 
-    opts = cont.ContinuationOptions(step=0.05, step_max=0.1, max_points=40, scale=np.array([1e-3, 1.0]))
-    branch = cont.continue_branch(F, np.array([1e-3, 0.0]), direction=[0.0, 1.0], options=opts)
+    opts = cont.ContinuationOptions(step=0.05, step_max=0.1, max_points=40, scale=(1e-3, 1.0))
+    branch = cont.continue_branch(cont.FunctionProblem(F), [1e-3], 0.0, [0.0, 1.0], opts)
     u = branch.u
     np.testing.assert_allclose((u[:, 0] / 1e-3) ** 2 + u[:, 1] ** 2, 1.0, atol=1e-8)
     steps = np.hypot(np.diff(u[:, 0]) / 1e-3, np.diff(u[:, 1]))

@@ -8,6 +8,7 @@ from typer.testing import CliRunner
 from shimmy_cli import store
 from shimmy_cli.cli import app
 from shimmy_cli.config import treadmill_settings
+from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.model import linear
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.stages import treadmill as treadmill_stage
@@ -88,7 +89,7 @@ def test_treadmill_finds_onset_at_the_boundary_and_decay_below_it(damped):
     p, l = damped.model, 0.15
     boundary = linear.exact_boundaries(p, l, 0.3, 1.0)[0][0]  # 0.646 m/s, loses stability
     s = treadmill_settings(damped, v_start=0.56, v_stop=0.9, v_step=0.04, dwell=6.0)
-    summary, steps = treadmill_stage.compute_treadmill(p, [l], s, jobs=1, progress=False)
+    summary, steps = treadmill_stage.compute_treadmill(p, [l], s, SERIAL)
     onset, decay = summary.loc[0, "V_onset"], summary.loc[0, "V_decay"]
     assert boundary <= onset <= boundary + 2 * s.v_step
     assert decay < boundary  # shimmy survives below the linear boundary: a bistable band
@@ -97,8 +98,8 @@ def test_treadmill_finds_onset_at_the_boundary_and_decay_below_it(damped):
 
 def test_treadmill_parallel_equals_serial(damped):
     s = treadmill_settings(damped, v_start=0.6, v_stop=0.7, v_step=0.05, dwell=1.0)
-    one = treadmill_stage.compute_treadmill(damped.model, [0.15, 0.25], s, jobs=1, progress=False)
-    two = treadmill_stage.compute_treadmill(damped.model, [0.15, 0.25], s, jobs=2, progress=False)
+    one = treadmill_stage.compute_treadmill(damped.model, [0.15, 0.25], s, SERIAL)
+    two = treadmill_stage.compute_treadmill(damped.model, [0.15, 0.25], s, Executor(jobs=2, progress=False))
     for a, b in zip(one, two, strict=True):
         pd.testing.assert_frame_equal(a, b)
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .contact import periodic_contact
-from .linear import characteristic_derivatives, characteristic_function, speed_sensitivity
+from .linear import characteristic_derivatives, speed_sensitivity
 from .parameters import ModelParameters
 
 
@@ -37,11 +37,11 @@ def torque_first_harmonic(p: ModelParameters, towing_speed, caster_length, omega
     return 2.0 / n * np.sum(torque * np.exp(-1j * omega * t))
 
 
-def linear_torque_amplitude(p: ModelParameters, towing_speed, caster_length, omega):
-    """Complex torque per unit ψ̂ of the linearised contact at λ = iω: -(D - J λ² - b λ)."""
-    lam = 1j * omega
-    D = complex(characteristic_function(p, lam, towing_speed, caster_length))
-    return -(D - p.inertia(caster_length) * lam**2 - p.b_t * lam)
+def criticality(delta: float, neutral_tol: float) -> str:
+    """'sub' (δ > 0), 'super' (δ < 0) or 'neutral' (|δ| ≤ neutral_tol [1/(s rad)])."""
+    if abs(delta) <= neutral_tol:
+        return "neutral"
+    return "sub" if delta > 0 else "super"
 
 
 def hopf_coefficient(p: ModelParameters, towing_speed, caster_length, omega, amplitude=1e-4, n=None):

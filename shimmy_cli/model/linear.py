@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from ..numerics.roots import newton_complex
-from ..numerics.semidiscretisation import characteristic_value, one_step_map
+from ..numerics.newton import NewtonOptions, solve_complex
+from ..numerics.semidiscretisation import characteristic_value, one_step_map, rightmost_exponent
 from .parameters import ModelParameters
 
 _SERIES_BELOW = 1e-4  # |z| below which g1, g2 and their derivatives use Taylor series
@@ -104,16 +104,18 @@ def speed_sensitivity(p: ModelParameters, lam, towing_speed, caster_length):
 
 
 def polish_root(p: ModelParameters, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50):
-    """Newton's method for D(λ) = 0 from lam0; returns the root or None if it fails."""
-    lam = complex(lam0)
-    for _ in range(max_iter):
-        d = complex(characteristic_function(p, lam, towing_speed, caster_length))
-        dd, _ = characteristic_derivatives(p, lam, towing_speed, caster_length)
-        step = d / complex(dd)
-        lam -= step
-        if abs(step) <= tol * max(1.0, abs(lam)):
-            return lam
-    return None
+    """Newton's method for D(λ) = 0 from lam0 (in Re λ, Im λ); the root, or None if it fails."""
+
+    def residual(x):
+        return characteristic_function(p, complex(x[0], x[1]), towing_speed, caster_length)
+
+    def jacobian(x):
+        dd, _ = characteristic_derivatives(p, complex(x[0], x[1]), towing_speed, caster_length)
+        return dd, 1j * dd  # D is analytic in λ
+
+    opts = NewtonOptions(tol=np.inf, step_tol=tol, max_iter=max_iter)
+    found = solve_complex(residual, (complex(lam0).real, complex(lam0).imag), jacobian, opts, positive=False)
+    return None if found is None else complex(*found)
 
 
 def characteristic_roots(p, towing_speed, caster_length, re_range=(-30.0, 10.0), im_max=200.0, n_starts=(9, 41)):
@@ -143,7 +145,7 @@ def polish_boundary(p: ModelParameters, towing_speed, omega, caster_length):
         dd_dlam, dd_dV = characteristic_derivatives(p, 1j * x[1], x[0], caster_length)
         return dd_dV, 1j * dd_dlam
 
-    return newton_complex(residual, (towing_speed, omega), jacobian)
+    return solve_complex(residual, (towing_speed, omega), jacobian)
 
 
 def _phase_residual(p: ModelParameters, phi, caster_length):
@@ -262,4 +264,45 @@ def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_le
         h = 2.0 * p.a / V / steps
         return characteristic_value(*_state_space(p, V, caster_length), steps, np.exp(1j * w * h))
 
-    return newton_complex(residual, (towing_speed, omega))
+    return solve_complex(residual, (towing_speed, omega))
+
+
+def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps) -> np.ndarray:
+    """Rows (spectral radius, growth rate [1/s], frequency [rad/s]) of the semi-discretised map
+    at one V and many l (steps: r per delay for each l).
+
+    Maps with equal step counts are stacked so that LAPACK sees them in one call.
+    """
+    caster_lengths, steps = np.asarray(caster_lengths, float), np.asarray(steps, int)
+    out = np.empty((caster_lengths.size, 3))
+    for r in np.unique(steps):
+        idx = np.flatnonzero(steps == r)
+        maps = np.stack([semi_discretised_map(p, towing_speed, caster_lengths[i], int(r))[0] for i in idx])
+        radius, lam = rightmost_exponent(maps, 2.0 * p.a / towing_speed / r)
+        out[idx, 0], out[idx, 1], out[idx, 2] = radius, lam.real, lam.imag
+    return out
+
+
+def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, steps: int):
+    """Rightmost semi-discretised exponent λ (Im λ ≥ 0) at one (V, l) with r steps per delay."""
+    row = spectral_data(p, towing_speed, [caster_length], [steps])[0]
+    return complex(row[1], row[2])
+
+
+def solve_crossing(p: ModelParameters, l, lo, hi, lam_lo, lam_hi, r, r_ref):
+    """(V, ω, steps) of the stability crossing in [lo, hi] at caster length l, where the
+    semi-discretised exponents at the ends are lam_lo, lam_hi (r steps per delay): Newton on
+    the map at r_ref steps per delay from the interpolated guess; if that fails or leaves the
+    bracket, Brent's method on the growth rate at r steps, then Newton at r_ref from there
+    (kept if it stays close)."""
+    frac = lam_lo.real / (lam_lo.real - lam_hi.real)
+    omega = (lam_hi if lam_lo.real < 0 else lam_lo).imag  # the crossing mode is rightmost on the unstable side
+    found = semi_discretised_boundary(p, lo + frac * (hi - lo), omega, l, r_ref)
+    if found is not None and lo <= found[0] <= hi:
+        return (*found, r_ref)
+    v_grid = brentq(lambda v: growth_rate(p, v, l, r).real, lo, hi, xtol=1e-10, rtol=1e-10)
+    omega_grid = growth_rate(p, v_grid, l, r).imag
+    found = semi_discretised_boundary(p, v_grid, omega_grid, l, r_ref)
+    if found is not None and abs(found[0] / v_grid - 1) < 0.05:
+        return (*found, r_ref)
+    return v_grid, omega_grid, r

@@ -19,12 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.continuation import Inadmissible, newton
+from ..numerics.newton import Inadmissible, NewtonOptions, newton
 from .contact import periodic_contact
 from .contact_jacobian import torque_delay_jacobian, torque_jacobian
 from .parameters import ModelParameters
 
-JACOBIANS = ("analytic", "dense-fd")
 MAX_PSI = 1.2  # rad: beyond ~70° of yaw the brush model means nothing (and tips barely move)
 MAX_STEPS_PER_PATCH = 4000  # mesh steps for a tip to cross the patch: a wild iterate beyond
 
@@ -90,6 +89,11 @@ class OrbitProblem:
         return dM_dpsi, dM_dT, dM_dV
 
     def jacobian(self, u, towing_speed):
+        """(∂F/∂u, ∂F/∂V): the continuation problem's protocol (`numerics.continuation`)."""
+        Jac = self.jacobian_matrix(u, towing_speed)
+        return Jac[:, :-1], Jac[:, -1]
+
+    def jacobian_matrix(self, u, towing_speed):
         """∂F/∂(u, V), (2N + 1) × (2N + 2): analytic blocks plus the contact block."""
         Om, psi, T = self.split(u)
         N, D, p = self.N, self.D, self.params
@@ -120,14 +124,13 @@ class OrbitProblem:
 
     def solve(self, towing_speed, u0, tol=1e-10, max_iter=20):
         """Newton at fixed V from u0: (u, converged)."""
-        u, _, _, ok = newton(
+        r = newton(
             lambda x: self.residual(x, towing_speed),
-            lambda x: self.jacobian(x, towing_speed)[:, :-1],
+            lambda x: self.jacobian(x, towing_speed)[0],
             u0,
-            tol=tol,
-            max_iter=max_iter,
+            NewtonOptions(tol=tol, max_iter=max_iter),
         )
-        return u, ok
+        return r.x, r.converged
 
     def guess(self, amplitude, omega):
         """u for ψ = r sin(ωt) (ψ_0 = 0), Ω = ψ', T = 2π/ω."""

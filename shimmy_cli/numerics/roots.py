@@ -1,35 +1,49 @@
-"""Newton's method for one complex equation in two real unknowns (generic, no physics)."""
+"""Bracketing sign changes of a sampled scalar function (generic, no physics)."""
 
 from __future__ import annotations
 
 import numpy as np
 
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
 
-def newton_complex(residual, x0, jacobian=None, tol=1e-12, max_iter=40, rel_step=1e-7):
-    """Solve residual(x) = 0 (complex) for x ∈ R² (both components positive) by Newton.
 
-    jacobian(x) returns (∂R/∂x0, ∂R/∂x1), complex; by default forward differences.
-    Returns the solution as a tuple, or None if Newton fails or leaves x > 0.
-    """
-    x = np.array(x0, dtype=float)
+def golden_flip(f, lo, hi, sign, max_iter=20):
+    """Search (lo, hi) for x where sign * f(x) < 0, by golden-section on -sign * f; None if
+    no such x is found."""
+    a, b = lo, hi
+    c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+    fc, fd = -sign * f(c), -sign * f(d)
     for _ in range(max_iter):
-        r = complex(residual(x))
-        if jacobian is None:
-            cols = []
-            for k in range(2):
-                e = np.zeros(2)
-                e[k] = rel_step * max(abs(x[k]), 1e-8)
-                cols.append((complex(residual(x + e)) - r) / e[k])
+        if fc > 0:
+            return c
+        if fd > 0:
+            return d
+        if fc > fd:
+            b, d, fd = d, c, fc
+            c = b - _GOLDEN * (b - a)
+            fc = -sign * f(c)
         else:
-            cols = [complex(v) for v in jacobian(x)]
-        jac = np.array([[cols[0].real, cols[1].real], [cols[0].imag, cols[1].imag]])
-        try:
-            dx = np.linalg.solve(jac, [-r.real, -r.imag])
-        except np.linalg.LinAlgError:
-            return None
-        x = x + dx
-        if not np.all(np.isfinite(x)) or np.any(x <= 0):
-            return None
-        if np.all(np.abs(dx) <= tol * np.abs(x)):
-            return tuple(float(v) for v in x)
+            a, c, fc = c, d, fd
+            d = a + _GOLDEN * (b - a)
+            fd = -sign * f(d)
     return None
+
+
+def sign_change_brackets(x, g, f, zero_tol=0.0):
+    """Intervals of x with one sign change of g = f(x) sampled on the grid x: the grid's sign
+    changes, plus a pair around each grid extremum nearer to zero than g varies over one grid
+    step, where a golden-section search on f finds the other sign (a root pair between grid
+    points). |g| < zero_tol counts as zero (no sign)."""
+    s = np.where(np.abs(g) < zero_tol, 0.0, np.sign(g))
+    out = [(x[i], x[i + 1]) for i in range(len(x) - 1) if s[i] * s[i + 1] < 0]
+    for i in range(1, len(x) - 1):
+        if s[i] == 0 or not (s[i - 1] == s[i] == s[i + 1]):
+            continue
+        if not (s[i] * g[i] <= s[i] * g[i - 1] and s[i] * g[i] <= s[i] * g[i + 1]):
+            continue  # not the grid point closest to zero among its neighbours
+        if abs(g[i]) > max(abs(g[i + 1] - g[i]), abs(g[i - 1] - g[i])):
+            continue  # zero is further away than g varies over one grid step
+        flip = golden_flip(f, x[i - 1], x[i + 1], s[i])
+        if flip is not None:
+            out += [(x[i - 1], flip), (flip, x[i + 1])]
+    return sorted(out)

@@ -72,13 +72,17 @@ def one_step_map(A, b, c, kernel, delay: float, steps: int) -> np.ndarray:
     return Phi
 
 
-def rightmost_exponent(Phi: np.ndarray, h: float):
-    """(spectral radius, λ) of the dominant eigenvalue z of Φ, λ = ln z / h with Im λ ≥ 0."""
+def rightmost_exponent(Phi: np.ndarray, h):
+    """(spectral radius, λ) of the dominant eigenvalue z of Φ, λ = ln z / h with Im λ ≥ 0.
+
+    Φ may be a stack (..., n, n) of maps (h broadcast against it): then arrays.
+    """
     z = np.linalg.eigvals(Phi)
-    k = int(np.argmax(np.abs(z)))
-    zk = z[k]
-    lam = np.log(zk) / h
-    return float(abs(zk)), complex(lam.real, abs(lam.imag))
+    zk = np.take_along_axis(z, np.argmax(np.abs(z), axis=-1)[..., None], axis=-1)[..., 0]
+    lam = np.log(np.abs(zk)) / h + 1j * np.abs(np.angle(zk)) / h
+    if np.ndim(zk) == 0:
+        return float(abs(zk)), complex(lam)
+    return np.abs(zk), lam
 
 
 def characteristic_value(A, b, c, kernel, delay: float, steps: int, z) -> complex:

@@ -3,34 +3,22 @@
 For each measured caster length the model's onset speed (the lowest speed at which the
 rectilinear motion loses stability as V increases, from the exact D) and decay speed (the
 lower end of the stable limit cycles reaching that speed: the fold below it, from the labelled
-branches; the onset itself if the bifurcation there is supercritical). Sections already in the
-stage outputs (branches.parquet and labels.parquet) are used; the others are computed
-(continuation, Floquet, labels; cached). Writes comparison.parquet and comparison.png/.pdf.
+branches; the onset itself if the bifurcation there is supercritical). Reads the label stage
+(and through it the continuation); measured caster lengths its sections lack are asked of the
+graph as a side computation (continuation, Floquet, labels at those lengths; cached, not written
+to the folder). Writes comparison.parquet, comparison_model.parquet and comparison.png/.pdf.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 
-from .. import __version__, store
-from ..config import (
-    Config,
-    ContinuationSettings,
-    HopfSettings,
-    LabelSettings,
-    continuation_settings,
-    hopf_settings,
-    label_settings,
-)
+from ..config import CompareSettings, compare_settings, file_hash
 from ..measurements import read_measurements
 from ..model import linear
-from . import continuation as cstage
-from . import floquet as fstage
-from . import labels as lstage
+from .graph import Stage
+from .labels import stable_segments
 
 COLUMNS = [
     "l",
@@ -52,7 +40,7 @@ def stable_intervals(branches: pd.DataFrame, stable: np.ndarray, gap=1e-3) -> li
     narrower than `gap` [m/s]: two branches that stop at a non-smooth point of the same curve
     (where the step collapsed) from both sides leave such a sliver between them."""
     merged: list[list[float]] = []
-    for lo, hi in sorted(lstage.stable_segments(branches, stable)):
+    for lo, hi in sorted(stable_segments(branches, stable)):
         if merged and lo <= merged[-1][1] + gap:
             merged[-1][1] = max(merged[-1][1], hi)
         else:
@@ -81,25 +69,6 @@ def model_speeds(p, branches, labels, sections, v_window) -> pd.DataFrame:
         decay = decay_speed(stable_intervals(sec, sec["stable"].to_numpy(bool)), onset)
         rows.append(dict(l=float(l), V_onset_model=onset, V_decay_model=decay))
     return pd.DataFrame(rows, columns=["l", "V_onset_model", "V_decay_model"])
-
-
-def compute_sections(
-    p,
-    sections,
-    hopf_table,
-    cs: ContinuationSettings,
-    hs: HopfSettings,
-    ls: LabelSettings,
-    jobs=2,
-    progress=True,
-    version=__version__,
-):
-    """(branches, labels, nonlinear chart) at the given caster lengths: continuation, Floquet
-    and labels, as the stages compute them. Pure: no files."""
-    branches, orbits, _ = cstage.compute_continuation(p, sections, hopf_table, cs, hs, jobs=jobs, progress=progress)
-    floquet = fstage.compute_floquet(p, branches, orbits, cs.intervals, cs.degree, jobs=jobs, progress=progress)
-    labels, chart, _ = lstage.compute_labels(p, sections, branches, orbits, floquet, ls, (cs.v_min, cs.v_max), jobs, progress)
-    return branches, labels, chart
 
 
 def compare(measured: pd.DataFrame, model: pd.DataFrame) -> pd.DataFrame:
@@ -136,54 +105,65 @@ def summary(comparison: pd.DataFrame) -> dict:
     return out
 
 
-@dataclass
-class CompareRun:
-    comparison: pd.DataFrame
-    model: pd.DataFrame
-    summary: dict
-    paths: list[Path]
+def _known_and_missing(settings: CompareSettings, label_output):
+    """(measured table, the measured caster lengths that the label stage's sections lack)."""
+    measured = read_measurements(settings.measurements, settings.speed_unit)
+    known = [float(v) for v in label_output.settings["sections"]]
+    wanted = sorted(set(np.round(measured["l"].to_numpy(), 12)))
+    return measured, wanted, [l for l in wanted if not np.any(np.isclose(known, l, rtol=0, atol=1e-12))]
 
 
-def _stage_outputs(config: Config, out: Path):
-    """(branches, labels, chart, sections) from the label stage's files, if they match the config."""
-    files = [out / n for n in ("branches.parquet", "labels.parquet", "nonlinear_chart.parquet")]
-    if not all(f.is_file() for f in files):
-        return None
-    (branches, meta), (labels, meta_l), (chart, _) = (store.read_table(f) for f in files)
-    fresh = meta_l.get("settings", {}).get("continuation_created") == meta.get("created")
-    if meta.get("config_hash") != config.hash or not fresh or len(labels) != len(branches):
-        return None  # another model, or labels of an earlier continuation: compute what is needed
-    return branches, labels, chart, [float(v) for v in meta["settings"]["sections"]]
+def _extra_inputs(settings, inputs):
+    """The measured caster lengths missing from the label stage: continuation, Floquet and
+    labels there, computed beside the folder's results (cached, not written)."""
+    _, _, missing = _known_and_missing(settings, inputs["label"])
+    if not missing:
+        return {}
+    return {"missing": {"stage": "label", "overrides": {"continue": {"caster_lengths": tuple(missing)}}}}
 
 
-def run_compare(config: Config, measurements_file, out_dir, speed_unit="ms", jobs=2, use_cache=True, progress=True) -> CompareRun:
+def _parts(inputs):
+    """(branches, labels, nonlinear chart) of the folder's sections and the extra ones."""
+    outs = [inputs[k] for k in ("label", "missing") if k in inputs]
+    branches = pd.concat([o.inputs["continue"]["branches"] for o in outs], ignore_index=True)
+    labels = pd.concat([o["labels"] for o in outs], ignore_index=True)
+    chart = pd.concat([o["nonlinear_chart"] for o in outs], ignore_index=True)
+    return branches, labels, chart
+
+
+def _compute(model, settings, inputs, executor):
+    measured, wanted, _ = _known_and_missing(settings, inputs["label"])
+    branches, labels, _ = _parts(inputs)
+    cs = inputs["label"].inputs["continue"].settings
+    model_table = model_speeds(model, branches, labels, wanted, (cs["v_min"], cs["v_max"]))
+    return {"comparison": compare(measured, model_table), "comparison_model": model_table}
+
+
+def _draw(config, out, inputs):
     from ..plotting import comparison_figure
 
-    measured = read_measurements(measurements_file, speed_unit)
-    out = Path(out_dir)
-    cs, hs, ls = continuation_settings(config), hopf_settings(config), label_settings(config)
-    have = _stage_outputs(config, out)
-    branches, labels, chart, known = have if have else (None, None, None, [])
-    wanted = sorted(set(np.round(measured["l"].to_numpy(), 12)))
-    missing = [l for l in wanted if not np.any(np.isclose(known, l, rtol=0, atol=1e-12))]
-    parts_b, parts_l, parts_c = [branches] if have else [], [labels] if have else [], [chart] if have else []
-    if missing:
-        hopf_table = store.read_table(out / "hopf.parquet")[0] if (out / "hopf.parquet").is_file() else None
-        cached = store.memory(use_cache).cache(compute_sections, ignore=["jobs", "progress"])
-        b, lab, c = cached(config.model, tuple(missing), hopf_table, cs, hs, ls, jobs=jobs, progress=progress)
-        parts_b.append(b)
-        parts_l.append(lab)
-        parts_c.append(c)
-    branches, labels = pd.concat(parts_b, ignore_index=True), pd.concat(parts_l, ignore_index=True)
-    chart = pd.concat(parts_c, ignore_index=True)
-    model = model_speeds(config.model, branches, labels, wanted, (cs.v_min, cs.v_max))
-    comparison = compare(measured, model)
-    meta = store.run_metadata(
-        "compare-measurements",
-        config,
-        {"measurements": str(measurements_file), "speed_unit": speed_unit, "sections_computed": missing},
-    )
-    paths = [store.write_table(comparison, out / "comparison.parquet", meta)]
-    fig = comparison_figure(comparison, model, chart, branches, labels, config.model, config.name)
-    paths += store.save_figure(fig, out / "comparison")
-    return CompareRun(comparison, model, summary(comparison), paths)
+    branches, labels, chart = _parts(inputs)
+    fig = comparison_figure(out["comparison"], out["comparison_model"], chart, branches, labels, config.model, config.name)
+    return {"comparison": fig}
+
+
+_draw.names = ("comparison",)
+
+
+def _describe(settings, inputs):
+    _, _, missing = _known_and_missing(settings, inputs["label"])
+    return {"sections_computed": missing}
+
+
+STAGE = Stage(
+    name="compare",
+    reads=("label",),
+    writes=("comparison", "comparison_model"),
+    settings=compare_settings,
+    compute=_compute,
+    draw=_draw,
+    describe=_describe,
+    extra_inputs=_extra_inputs,
+    content_hash=lambda s: file_hash(s.measurements),
+    unhashed=("measurements",),
+)

@@ -10,20 +10,20 @@ folds.parquet and figures (the ψ_max surface, one-parameter diagrams per sectio
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .. import __version__, store
-from ..config import Config, ContinuationSettings, HopfSettings
-from ..errors import ShimmyInputError
+from ..config import ContinuationSettings, HopfSettings, continuation_settings
+from ..executor import Executor
 from ..model import hopf, linear
 from ..model.orbit import OrbitProblem
 from ..model.parameters import ModelParameters
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
-from .hopf import criticality
+from ..numerics.linking import link_nearest
+from ..numerics.newton import NewtonOptions
+from .graph import Stage
 
 KIND = {"start": "hopf", "regular": "regular", "fold": "fold", "stop": "hopf", "boundary": "end", "end": "end"}
 BRANCH_COLUMNS = [
@@ -42,9 +42,10 @@ BRANCH_COLUMNS = [
 ]
 
 
-def section_lengths(s: ContinuationSettings, caster_lengths=None) -> list[float]:
-    if caster_lengths:
-        return [float(v) for v in caster_lengths]
+def section_lengths(s: ContinuationSettings) -> list[float]:
+    """The sections' caster lengths [m]: the explicit list, else n_sections evenly in [l_min, l_max]."""
+    if s.caster_lengths:
+        return [float(v) for v in s.caster_lengths]
     return [float(v) for v in np.linspace(s.l_min, s.l_max, s.n_sections)]
 
 
@@ -60,8 +61,30 @@ def hopf_points_at(p: ModelParameters, l: float, table: pd.DataFrame | None, s: 
     for V, w in linear.exact_boundaries(p, l, s.v_min, s.v_max):
         _, delta, cone = hopf.hopf_quantities(p, V, l, w, hs.amplitude, hs.tips_per_patch)
         if delta != 0:
-            out.append((V, w, cone, criticality(delta, hs.neutral_tol)))
+            out.append((V, w, cone, hopf.criticality(delta, hs.neutral_tol)))
     return out
+
+
+@dataclass
+class HopfBranchProblem:
+    """The continuation problem of one branch (`numerics.continuation` protocol): the orbit's
+    zero problem in (u, V), recording T and ψ_max, stopping when the amplitude is back below
+    stop_amplitude (at a Hopf point)."""
+
+    orbit: OrbitProblem
+    stop_amplitude: float
+
+    def residual(self, u, V):
+        return self.orbit.residual(u, V)
+
+    def jacobian(self, u, V):
+        return self.orbit.jacobian(u, V)
+
+    def record(self, u, V):
+        return {"T": float(u[-1]), "psi_max": self.orbit.amplitude(u)}
+
+    def stop(self, u, V):
+        return self.orbit.amplitude(u) < self.stop_amplitude
 
 
 def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: ContinuationSettings):
@@ -71,7 +94,6 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
     u0, ok = problem.solve(V0, problem.guess(r0, omega), max_iter=15)
     if not ok:
         return None
-    U0 = np.append(u0, V0)
     ahead = np.append(problem.guess(1.2 * r0, omega), V_cr + 1.2 * r0 / cone_slope)
     T0 = u0[-1]
     scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05]])
@@ -80,28 +102,28 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
         step_max=s.step_max,
         step_min=1e-3,
         max_points=s.max_points,
-        lam_min=s.v_min,
-        lam_max=s.v_max,
+        p_min=s.v_min,
+        p_max=s.v_max,
         scale=scale,
-        newton_tol=1e-9,
+        newton=NewtonOptions(tol=1e-9, max_iter=8),
     )
-
-    def back_at_hopf(U):  # the branch starts at r0 and moves to larger amplitudes first
-        return problem.amplitude(U[:-1]) < 0.5 * r0
-
-    return cont.continue_branch(
-        lambda U: problem.residual(U[:-1], U[-1]),
-        U0,
-        ahead - U0,
-        jac=lambda U: problem.jacobian(U[:-1], U[-1]),
-        options=opts,
-        stop=back_at_hopf,
-    )
+    # the branch starts at r0 and moves to larger amplitudes first
+    return cont.continue_branch(HopfBranchProblem(problem, 0.5 * r0), u0, V0, ahead - np.append(u0, V0), opts)
 
 
-def continue_section(task):
+@dataclass(frozen=True)
+class SectionTask:
+    """All branches at one caster length l [m], from its Hopf points (V, ω, cone slope, criticality)."""
+
+    params: ModelParameters
+    l: float
+    points: tuple
+    settings: ContinuationSettings
+
+
+def continue_section(task: SectionTask):
     """All branches at one caster length: (branch rows, orbit rows)."""
-    p, l, points, s = task
+    p, l, points, s = task.params, task.l, task.points, task.settings
     problem = OrbitProblem(p, l, PeriodicMesh(s.intervals, s.degree), jacobian_method=s.jacobian)
     branch_rows, orbit_rows = [], []
     covered = np.zeros(len(points), dtype=bool)
@@ -115,21 +137,21 @@ def continue_section(task):
             continue
         bid = len({r["branch_id"] for r in branch_rows})
         end = ""
-        if branch.points[-1].kind == "stop":  # returned to a Hopf point: do not start there again
-            V_end = branch.points[-1].u[-1]
+        if branch.status == cont.Status.STOPPED:  # returned to a Hopf point: do not start there again
+            V_end = branch.points[-1].p
             nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - V_end))
             end = points[nearest][3]
             others = [i for i in range(len(points)) if not covered[i]]
             if others:
                 covered[min(others, key=lambda i: abs(points[i][0] - V_end))] = True
         for k, pt in enumerate(branch.points):
-            Om, psi, T = problem.split(pt.u[:-1])
+            Om, psi, T = problem.split(pt.x)
             branch_rows.append(
                 dict(
                     l=l,
                     branch_id=bid,
                     point=k,
-                    V=pt.u[-1],
+                    V=pt.p,
                     T=T,
                     psi_max=float(np.max(np.abs(psi))),
                     kind=KIND[pt.kind],
@@ -146,46 +168,21 @@ def continue_section(task):
 
 def link_folds(folds: pd.DataFrame, max_rel_dv=0.1) -> np.ndarray:
     """fold ids joining fold points of neighbouring sections, nearest in (V, ψ_max)."""
-    ids = np.full(len(folds), -1)
-    last: dict[int, int] = {}
-    next_id = 0
-    for l in np.sort(folds["l"].unique()):
-        rows = np.flatnonzero(folds["l"].to_numpy() == l)
-        pairs = sorted(
-            (abs(folds["V"].iat[r] / folds["V"].iat[q] - 1) + abs(folds["psi_max"].iat[r] / folds["psi_max"].iat[q] - 1), r, c)
-            for r in rows
-            for c, q in last.items()
-            if abs(folds["V"].iat[r] / folds["V"].iat[q] - 1) < max_rel_dv
-        )
-        new_last, used_r, used_c = {}, set(), set()
-        for _, r, c in pairs:
-            if r not in used_r and c not in used_c:
-                ids[r], new_last[c] = c, r
-                used_r.add(r)
-                used_c.add(c)
-        for r in rows:
-            if r not in used_r:
-                ids[r], new_last[next_id] = next_id, r
-                next_id += 1
-        last = new_last
-    return ids
+    V, psi = folds["V"].to_numpy(), folds["psi_max"].to_numpy()
+
+    def cost(row, last):
+        dv = abs(V[row] / V[last] - 1)
+        return dv + abs(psi[row] / psi[last] - 1) if dv < max_rel_dv else None
+
+    return link_nearest(folds["l"].to_numpy(), cost)
 
 
-def compute_continuation(
-    p,
-    sections,
-    hopf_table,
-    s: ContinuationSettings,
-    hs: HopfSettings,
-    jobs=2,
-    progress=True,
-    backend="loky",
-    scheduler=None,
-    version=__version__,
-):
-    """(branches, orbits, folds) DataFrames for the sections. Pure: no files."""
-    tasks = [(p, l, hopf_points_at(p, l, hopf_table, s, hs), s) for l in sections]
-    parts = store.parallel_map(continue_section, tasks, jobs, "sections", progress, backend=backend, scheduler=scheduler)
+def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSettings, executor: Executor | None = None):
+    """(branches, orbits, folds) DataFrames for the sections of `s`. Pure: no files.
+    hopf_table: the Hopf stage's rows (None: Hopf points evaluated at every section)."""
+    executor = executor or Executor()
+    tasks = [SectionTask(p, l, tuple(hopf_points_at(p, l, hopf_table, s, hs)), s) for l in section_lengths(s)]
+    parts = executor.map(continue_section, tasks, "sections")
     branches = pd.DataFrame([r for part in parts for r in part[0]], columns=BRANCH_COLUMNS)
     orbit_frames = [f for part in parts for f in part[1]]
     orbits = (
@@ -198,46 +195,34 @@ def compute_continuation(
     return branches, orbits, folds
 
 
-@dataclass
-class ContinuationRun:
-    branches: pd.DataFrame
-    orbits: pd.DataFrame
-    folds: pd.DataFrame
-    paths: list[Path]
-    sections: list[float]
+def hopf_settings_of(hopf_output) -> HopfSettings:
+    """The Hopf settings an upstream hopf output was made with."""
+    return HopfSettings(**{k: v for k, v in hopf_output.settings.items() if k in HopfSettings.__dataclass_fields__})
 
 
-def run_continuation(
-    config: Config,
-    s: ContinuationSettings,
-    out_dir,
-    caster_lengths=None,
-    jobs=2,
-    use_cache=True,
-    progress=True,
-    backend="loky",
-    scheduler=None,
-) -> ContinuationRun:
+def _compute(model, settings, inputs, executor):
+    hopf_out = inputs["hopf"]
+    branches, orbits, folds = compute_continuation(model, hopf_out["hopf"], settings, hopf_settings_of(hopf_out), executor)
+    return {"branches": branches, "orbits": orbits, "folds": folds}
+
+
+def _draw(config, out, inputs):
     from ..plotting import bifurcation_figure, surface_figure
 
-    out = Path(out_dir)
-    if not (out / "hopf.parquet").is_file():
-        raise ShimmyInputError(f"{out / 'hopf.parquet'} is missing: run `shimmy hopf --config {config.path}` first")
-    table, meta_h = store.read_table(out / "hopf.parquet")
-    if meta_h.get("config_hash") != config.hash:
-        raise ShimmyInputError(f"{out / 'hopf.parquet'} was made from another model (config hash differs): rerun hopf")
-    hs = HopfSettings(**{k: v for k, v in meta_h["settings"].items() if k in HopfSettings.__dataclass_fields__})
-    sections = section_lengths(s, caster_lengths)
-    cached = store.memory(use_cache).cache(compute_continuation, ignore=["jobs", "progress", "backend", "scheduler"])
-    branches, orbits, folds = cached(
-        config.model, tuple(sections), table, s, hs, jobs=jobs, progress=progress, backend=backend, scheduler=scheduler
-    )
-    meta = store.run_metadata("continue", config, s.as_dict() | {"sections": sections, "hopf_settings": hs.as_dict()})
-    paths = [
-        store.write_table(branches, out / "branches.parquet", meta),
-        store.write_table(orbits, out / "orbits.parquet", meta),
-        store.write_table(folds, out / "folds.parquet", meta),
-    ]
-    paths += store.save_figure(surface_figure(branches, config.name), out / "surface")
-    paths += store.save_figure(bifurcation_figure(branches, table, config.name), out / "sections")
-    return ContinuationRun(branches, orbits, folds, paths, sections)
+    return {
+        "surface": surface_figure(out["branches"], config.name),
+        "sections": bifurcation_figure(out["branches"], inputs["hopf"]["hopf"], config.name),
+    }
+
+
+_draw.names = ("surface", "sections")
+
+STAGE = Stage(
+    name="continue",
+    reads=("hopf",),
+    writes=("branches", "orbits", "folds"),
+    settings=continuation_settings,
+    compute=_compute,
+    draw=_draw,
+    describe=lambda s, inputs: {"sections": section_lengths(s), "hopf_settings": hopf_settings_of(inputs["hopf"]).as_dict()},
+)

@@ -10,19 +10,18 @@ trivial_error (distance of the closest multiplier to 1), stable (mu_max < 1).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .. import __version__, store
-from ..config import Config
-from ..errors import ShimmyInputError
+from ..config import floquet_settings
+from ..executor import Executor
 from ..model.orbit import OrbitProblem
 from ..model.parameters import ModelParameters
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.continuation import Inadmissible
 from ..numerics.floquet import monodromy, multipliers
+from ..numerics.newton import Inadmissible
+from .graph import Stage
 
 COLUMNS = ["l", "branch_id", "point", "mu_max", "trivial_error", "stable"]
 TRIVIAL_WARN = 1e-2  # a trivial multiplier further than this from 1 flags an inaccurate orbit
@@ -34,17 +33,26 @@ def orbit_multipliers(problem: OrbitProblem, u, towing_speed):
     return multipliers(monodromy(problem.mesh, T, problem.variational_blocks(u, towing_speed)))
 
 
-def _section(task):
-    p, l, mesh, points = task
-    problem = OrbitProblem(p, l, mesh)
+@dataclass(frozen=True)
+class FloquetTask:
+    """The branch points (branch_id, point, V, u) of one caster length l [m]."""
+
+    params: ModelParameters
+    l: float
+    mesh: PeriodicMesh
+    points: tuple
+
+
+def _section(task: FloquetTask):
+    problem = OrbitProblem(task.params, task.l, task.mesh)
     rows = []
-    for bid, k, V, u in points:
+    for bid, k, V, u in task.points:
         try:
             m = orbit_multipliers(problem, u, V)
             mu, err = m.mu_max, m.trivial_error
         except (Inadmissible, np.linalg.LinAlgError):
             mu, err = np.nan, np.nan
-        rows.append(dict(l=l, branch_id=bid, point=k, mu_max=mu, trivial_error=err, stable=bool(mu < 1.0)))
+        rows.append(dict(l=task.l, branch_id=bid, point=k, mu_max=mu, trivial_error=err, stable=bool(mu < 1.0)))
     return rows
 
 
@@ -57,50 +65,36 @@ def section_tasks(p: ModelParameters, branches: pd.DataFrame, orbits: pd.DataFra
         for r in sec.itertuples():
             o = orbit_groups.get_group((l, r.branch_id, r.point))
             pts.append((int(r.branch_id), int(r.point), float(r.V), np.concatenate([o["Omega"], o["psi"], [r.T]])))
-        tasks.append((p, float(l), mesh, pts))
+        tasks.append(FloquetTask(p, float(l), mesh, tuple(pts)))
     return tasks
 
 
-def compute_floquet(
-    p, branches, orbits, intervals, degree, jobs=2, progress=True, backend="loky", scheduler=None, version=__version__
-):
+def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor | None = None):
     """floquet DataFrame (COLUMNS) for every branch point. Pure: no files."""
+    executor = executor or Executor()
     tasks = section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
-    tasks.sort(key=lambda t: -len(t[3]))  # longest first, for load balance
-    parts = store.parallel_map(_section, tasks, jobs, "floquet", progress, backend=backend, scheduler=scheduler)
+    tasks.sort(key=lambda t: -len(t.points))  # longest first, for load balance
+    parts = executor.map(_section, tasks, "floquet")
     table = pd.DataFrame([r for part in parts for r in part], columns=COLUMNS)
     return table.sort_values(["l", "branch_id", "point"], ignore_index=True)
 
 
-@dataclass
-class FloquetRun:
-    table: pd.DataFrame
-    inaccurate: pd.DataFrame  # points whose trivial multiplier is far from 1
-    paths: list[Path]
+def inaccurate_points(table: pd.DataFrame) -> pd.DataFrame:
+    """Points whose trivial multiplier is further than TRIVIAL_WARN from 1 (or unknown)."""
+    return table[~(table["trivial_error"] <= TRIVIAL_WARN)]
 
 
-def read_continuation(config: Config, out: Path):
-    """(branches, orbits, continuation metadata), checked against the config."""
-    files = [out / "branches.parquet", out / "orbits.parquet"]
-    for f in files:
-        if not f.is_file():
-            raise ShimmyInputError(f"{f} is missing: run `shimmy continue --config {config.path}` first")
-    branches, meta = store.read_table(files[0])
-    orbits, _ = store.read_table(files[1])
-    if meta.get("config_hash") != config.hash:
-        raise ShimmyInputError(f"{files[0]} was made from another model (config hash differs): rerun continue")
-    return branches, orbits, meta
+def _compute(model, settings, inputs, executor):
+    c = inputs["continue"]
+    s = c.settings
+    return {"floquet": compute_floquet(model, c["branches"], c["orbits"], s["intervals"], s["degree"], executor)}
 
 
-def run_floquet(config: Config, out_dir, jobs=2, use_cache=True, progress=True, backend="loky", scheduler=None) -> FloquetRun:
-    out = Path(out_dir)
-    branches, orbits, meta_c = read_continuation(config, out)
-    s = meta_c["settings"]
-    cached = store.memory(use_cache).cache(compute_floquet, ignore=["jobs", "progress", "backend", "scheduler"])
-    par = dict(jobs=jobs, progress=progress, backend=backend, scheduler=scheduler)
-    table = cached(config.model, branches, orbits, s["intervals"], s["degree"], **par)
-    settings = {"intervals": s["intervals"], "degree": s["degree"], "continuation_created": meta_c.get("created")}
-    meta = store.run_metadata("floquet", config, settings)
-    paths = [store.write_table(table, out / "floquet.parquet", meta)]
-    inaccurate = table[~(table["trivial_error"] <= TRIVIAL_WARN)]
-    return FloquetRun(table, inaccurate, paths)
+STAGE = Stage(
+    name="floquet",
+    reads=("continue",),
+    writes=("floquet",),
+    settings=floquet_settings,
+    compute=_compute,
+    describe=lambda s, inputs: {k: inputs["continue"].settings[k] for k in ("intervals", "degree")},
+)

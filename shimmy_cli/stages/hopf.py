@@ -10,23 +10,16 @@ and hopf.png/.pdf.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import pandas as pd
 
-from .. import __version__, store
-from ..config import Config, HopfSettings
-from ..errors import ShimmyInputError
+from ..config import HopfSettings, hopf_settings
+from ..executor import Executor
 from ..model import hopf, linear
 from ..model.parameters import ModelParameters
+from .graph import Stage
 
 COLUMNS = ["l", "V", "omega", "dmu_dV", "delta", "criticality", "cone_slope", "curve_id"]
-
-
-def criticality(delta: float, neutral_tol: float) -> str:
-    if abs(delta) <= neutral_tol:
-        return "neutral"
-    return "sub" if delta > 0 else "super"
 
 
 def hopf_point(p: ModelParameters, l, V, omega, s: HopfSettings):
@@ -42,52 +35,59 @@ def hopf_point(p: ModelParameters, l, V, omega, s: HopfSettings):
         omega=omega,
         dmu_dV=dmu,
         delta=delta,
-        criticality=criticality(delta, s.neutral_tol),
+        criticality=hopf.criticality(delta, s.neutral_tol),
         cone_slope=cone,
     )
 
 
-def _chunk(task):
-    p, rows, s = task
+@dataclass(frozen=True)
+class HopfTask:
+    """Boundary points (l, V, ω, curve_id) whose Hopf quantities one worker computes."""
+
+    params: ModelParameters
+    rows: tuple
+    settings: HopfSettings
+
+
+def _chunk(task: HopfTask):
     out = []
-    for l, V, omega, curve in rows:
-        point = hopf_point(p, l, V, omega, s)
+    for l, V, omega, curve in task.rows:
+        point = hopf_point(task.params, l, V, omega, task.settings)
         if point is not None:
             out.append(point | {"curve_id": int(curve)})
     return out
 
 
-def compute_hopf(p: ModelParameters, boundaries: pd.DataFrame, s: HopfSettings, jobs=2, progress=True, version=__version__):
+def compute_hopf(p: ModelParameters, boundaries: pd.DataFrame, s: HopfSettings, executor: Executor | None = None):
     """hopf DataFrame for every boundary point. Pure: no files."""
+    executor = executor or Executor()
     V = boundaries["V_exact"].fillna(boundaries["V"])
     omega = boundaries["omega_exact"].fillna(boundaries["omega"])
     rows = list(zip(boundaries["l"], V, omega, boundaries["curve_id"], strict=True))
-    chunks = [rows[i : i + 20] for i in range(0, len(rows), 20)]
-    parts = store.parallel_map(_chunk, [(p, c, s) for c in chunks], jobs, "hopf", progress)
+    chunks = [tuple(rows[i : i + 20]) for i in range(0, len(rows), 20)]
+    parts = executor.map(_chunk, [HopfTask(p, c, s) for c in chunks], "hopf")
     return pd.DataFrame([r for part in parts for r in part], columns=COLUMNS)
 
 
-@dataclass
-class HopfRun:
-    hopf: pd.DataFrame
-    paths: list[Path]
+def _compute(model, settings, inputs, executor):
+    return {"hopf": compute_hopf(model, inputs["chart"]["boundaries"], settings, executor)}
 
 
-def run_hopf(config: Config, s: HopfSettings, out_dir, jobs=2, use_cache=True, progress=True) -> HopfRun:
-    """Read the chart stage's files in out_dir, compute (or load) the Hopf data, write files."""
+def _draw(config, out, inputs):
     from ..plotting import hopf_figure
 
-    out = Path(out_dir)
-    for name in ("boundaries.parquet", "chart.parquet"):
-        if not (out / name).is_file():
-            raise ShimmyInputError(f"{out / name} is missing: run `shimmy chart --config {config.path}` first")
-    boundaries, meta_b = store.read_table(out / "boundaries.parquet")
-    if meta_b.get("config_hash") != config.hash:
-        raise ShimmyInputError(f"{out / 'boundaries.parquet'} was made from another model (config hash differs): rerun the chart")
-    chart, _ = store.read_table(out / "chart.parquet")
-    cached = store.memory(use_cache).cache(compute_hopf, ignore=["jobs", "progress"])
-    table = cached(config.model, boundaries, s, jobs=jobs, progress=progress)
-    meta = store.run_metadata("hopf", config, s.as_dict() | {"chart_settings": meta_b.get("settings")})
-    paths = [store.write_table(table, out / "hopf.parquet", meta)]
-    paths += store.save_figure(hopf_figure(chart, table, config.model, title=f"Hopf criticality: {config.name}"), out / "hopf")
-    return HopfRun(table, paths)
+    chart = inputs["chart"]["chart"]
+    return {"hopf": hopf_figure(chart, out["hopf"], config.model, title=f"Hopf criticality: {config.name}")}
+
+
+_draw.names = ("hopf",)
+
+STAGE = Stage(
+    name="hopf",
+    reads=("chart",),
+    writes=("hopf",),
+    settings=hopf_settings,
+    compute=_compute,
+    draw=_draw,
+    describe=lambda settings, inputs: {"chart_settings": inputs["chart"].settings},
+)

@@ -11,24 +11,23 @@ Three indicators per branch point:
   a sample of the others. It decides disagreements; it is undecided near 1 (folds).
 
 Writes labels.parquet, nonlinear_chart.parquet (V, l, domain: stable, unstable, bistable,
-two_stable_cycles) and figures: the sections with stable solid and unstable dashed, and the
-chart with the four domains.
+two_stable_cycles), branch_checks.parquet (the branch ends on Hopf points) and figures: the
+sections with stable solid and unstable dashed, and the chart with the four domains.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .. import __version__, store
-from ..config import Config, LabelSettings
+from ..config import LabelSettings, label_settings
+from ..executor import Executor
 from ..model import linear
 from ..model import simulate as sim
 from ..model.parameters import ModelParameters
-from .floquet import read_continuation, run_floquet
+from .graph import Stage
 
 COLUMNS = [
     "l",
@@ -112,9 +111,31 @@ def domain_of(unstable_pairs, stable_cycles):
     )
 
 
-def label_section(task):
+@dataclass(frozen=True)
+class LabelTask:
+    """One caster length l [m]: its branches, orbits and multipliers, the label settings and
+    the speed window (v_min, v_max) [m/s] of the nonlinear chart."""
+
+    params: ModelParameters
+    l: float
+    branches: pd.DataFrame
+    orbits: pd.DataFrame
+    floquet: pd.DataFrame
+    settings: LabelSettings
+    v_window: tuple
+
+
+def label_section(task: LabelTask):
     """(label rows, chart rows, branch-end checks) for one caster length."""
-    p, l, branches, orbits, floquet, s, v_window = task
+    p, l, branches, orbits, floquet, s, v_window = (
+        task.params,
+        task.l,
+        task.branches,
+        task.orbits,
+        task.floquet,
+        task.settings,
+        task.v_window,
+    )
     branches = branches.sort_values(["branch_id", "point"], ignore_index=True)
     V_grid = np.linspace(*v_window, s.n_v)
     ends = branches.groupby("branch_id")["V"].agg(["first", "last"])
@@ -171,34 +192,25 @@ def label_section(task):
     return labels, chart, checks
 
 
-def compute_labels(
-    p: ModelParameters,
-    sections,
-    branches,
-    orbits,
-    floquet,
-    s: LabelSettings,
-    v_window,
-    jobs=2,
-    progress=True,
-    backend="loky",
-    scheduler=None,
-    version=__version__,
-):
+CHECK_COLUMNS = ["l", "branch_id", "end_criticality", "consistent"]
+
+
+def compute_labels(p: ModelParameters, sections, branches, orbits, floquet, s: LabelSettings, v_window, executor=None):
     """(labels, nonlinear_chart, branch_checks) DataFrames. Pure: no files. sections: the
     continuation's caster lengths (a section without branches is still charted)."""
+    executor = executor or Executor()
 
     def at(df, l):
         return df[np.isclose(df["l"], l, rtol=0, atol=1e-12)]
 
-    tasks = [(p, float(l), at(branches, l), at(orbits, l), at(floquet, l), s, tuple(v_window)) for l in sections]
-    parts = store.parallel_map(label_section, tasks, jobs, "labels", progress, backend=backend, scheduler=scheduler)
+    tasks = [LabelTask(p, float(l), at(branches, l), at(orbits, l), at(floquet, l), s, tuple(v_window)) for l in sections]
+    parts = executor.map(label_section, tasks, "labels")
     labels = pd.concat([part[0] for part in parts], ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
     labels = labels.astype({"stable_topology": bool, "stable": bool})
     for col in ("stable_floquet", "stable_simulation"):
         labels[col] = labels[col].astype("boolean")
     chart = pd.concat([part[1] for part in parts], ignore_index=True)
-    checks = pd.DataFrame([c for part in parts for c in part[2]], columns=["l", "branch_id", "end_criticality", "consistent"])
+    checks = pd.DataFrame([c for part in parts for c in part[2]], columns=CHECK_COLUMNS)
     return labels, chart, checks
 
 
@@ -239,40 +251,46 @@ def summary(labels: pd.DataFrame, checks: pd.DataFrame, branches: pd.DataFrame) 
     )
 
 
-@dataclass
-class LabelRun:
-    labels: pd.DataFrame
-    chart: pd.DataFrame
-    checks: pd.DataFrame
-    summary: dict
-    areas: dict
-    paths: list[Path]
+def _compute(model, settings, inputs, executor):
+    c = inputs["continue"]
+    cs = c.settings
+    labels, chart, checks = compute_labels(
+        model,
+        cs["sections"],
+        c["branches"],
+        c["orbits"],
+        inputs["floquet"]["floquet"],
+        settings,
+        (cs["v_min"], cs["v_max"]),
+        executor,
+    )
+    return {"labels": labels, "nonlinear_chart": chart, "branch_checks": checks}
 
 
-def run_labels(
-    config: Config, s: LabelSettings, out_dir, jobs=2, use_cache=True, progress=True, backend="loky", scheduler=None
-) -> LabelRun:
+def _draw(config, out, inputs):
     from ..plotting import labelled_sections_figure, nonlinear_chart_figure
 
-    out = Path(out_dir)
-    branches, orbits, meta_c = read_continuation(config, out)
-    floquet_file = out / "floquet.parquet"
-    floquet, meta_f = store.read_table(floquet_file) if floquet_file.is_file() else (None, {})
-    if meta_f.get("settings", {}).get("continuation_created") != meta_c.get("created"):  # missing or stale
-        floquet = run_floquet(config, out, jobs, use_cache, progress, backend, scheduler).table
-    cs = meta_c["settings"]
-    sections = cs["sections"]
-    v_window = (cs["v_min"], cs["v_max"])
-    cached = store.memory(use_cache).cache(compute_labels, ignore=["jobs", "progress", "backend", "scheduler"])
-    par = dict(jobs=jobs, progress=progress, backend=backend, scheduler=scheduler)
-    labels, chart, checks = cached(config.model, sections, branches, orbits, floquet, s, v_window, **par)
-    extra = {"sections": sections, "v_window": list(v_window), "continuation_created": meta_c.get("created")}
-    meta = store.run_metadata("label", config, s.as_dict() | extra)
-    paths = [
-        store.write_table(labels, out / "labels.parquet", meta),
-        store.write_table(chart, out / "nonlinear_chart.parquet", meta),
-    ]
-    folds = store.read_table(out / "folds.parquet")[0] if (out / "folds.parquet").is_file() else None
-    paths += store.save_figure(labelled_sections_figure(branches, labels, config.name), out / "sections_labelled")
-    paths += store.save_figure(nonlinear_chart_figure(chart, folds, config.model, config.name), out / "nonlinear_chart")
-    return LabelRun(labels, chart, checks, summary(labels, checks, branches), domain_areas(chart), paths)
+    branches, folds = inputs["continue"]["branches"], inputs["continue"]["folds"]
+    return {
+        "sections_labelled": labelled_sections_figure(branches, out["labels"], config.name),
+        "nonlinear_chart": nonlinear_chart_figure(out["nonlinear_chart"], folds, config.model, config.name),
+    }
+
+
+_draw.names = ("sections_labelled", "nonlinear_chart")
+
+
+def _describe(settings, inputs):
+    cs = inputs["continue"].settings
+    return {"sections": cs["sections"], "v_window": [cs["v_min"], cs["v_max"]]}
+
+
+STAGE = Stage(
+    name="label",
+    reads=("continue", "floquet"),
+    writes=("labels", "nonlinear_chart", "branch_checks"),
+    settings=label_settings,
+    compute=_compute,
+    draw=_draw,
+    describe=_describe,
+)

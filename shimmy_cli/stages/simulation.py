@@ -12,14 +12,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from .. import __version__, store
+from .. import store
 from ..config import Config, SimulationSettings
 from ..model import simulate as sim
 from ..model.linear import reference_frequency
 from ..model.parameters import ModelParameters
+from .graph import cached_compute
 
 
-def compute_simulation(p: ModelParameters, s: SimulationSettings, progress: bool = False, version: str = __version__):
+def compute_simulation(p: ModelParameters, s: SimulationSettings, progress: bool = False):
     """(time series DataFrame, summary dict, contact snapshot DataFrame). Pure: no files."""
     bar = None
     if progress:
@@ -64,10 +65,12 @@ def default_output(config: Config, s: SimulationSettings) -> Path:
 def run_simulation(config: Config, s: SimulationSettings, out_file=None, use_cache=True, progress=True) -> SimulationRun:
     from ..plotting import simulation_figure
 
-    cached = store.memory(use_cache).cache(compute_simulation, ignore=["progress"])
-    series, summary, patch = cached(config.model, s, progress=progress)
+    meta = store.run_metadata("simulate", config, s.as_dict())
+    (series, summary, patch), _ = cached_compute(
+        "simulate", meta["input_hash"], lambda: compute_simulation(config.model, s, progress), use_cache
+    )
+    meta["summary"] = summary
     out_file = Path(out_file) if out_file else default_output(config, s)
-    meta = store.run_metadata("simulate", config, s.as_dict()) | {"summary": summary}
     paths = [store.write_table(series, out_file, meta)]
     fig = simulation_figure(series, patch, config.model, s, summary)
     paths += store.save_figure(fig, out_file.parent / out_file.stem, formats=("png",))

@@ -17,11 +17,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import __version__, store
+from .. import store
 from ..config import Config, TreadmillSettings
+from ..executor import Executor
 from ..measurements import simulated_measurements
 from ..model import simulate as sim
 from ..model.parameters import ModelParameters
+from .graph import cached_compute
 
 MAX_HOLDS = 6  # dwell times an operator waits at one speed while an oscillation builds up
 
@@ -38,47 +40,64 @@ def _hold(p, l, V, state, s: TreadmillSettings, rng, kick=True):
     return run.final, sim.late_amplitude(run.t, run.psi), sim.classify(run.t, run.psi, s.disturbance)
 
 
+def _sweep(p, l, speeds, state, s: TreadmillSettings, rng, sweep: str):
+    """Hold each speed in turn until the shimmy starts (sweep 'up': late amplitude above the
+    threshold) or dies out ('down': below it), waiting up to MAX_HOLDS dwell times while an
+    oscillation is still growing (up) or dying away (down). (speed where it happened or nan,
+    state, per-step rows)."""
+    up = sweep == "up"
+    waiting = "growing" if up else "decaying"
+
+    def done(amp):
+        return amp > s.threshold if up else amp < s.threshold
+
+    steps = []
+    for V in speeds:
+        state, amp, trend = _hold(p, l, V, state, s, rng)
+        for _ in range(MAX_HOLDS - 1):  # still building up / dying away: wait and see
+            if done(amp) or trend != waiting:
+                break
+            state, amp, trend = _hold(p, l, V, state, s, rng, kick=False)
+        steps.append(dict(l=l, sweep=sweep, V=V, amplitude=amp))
+        if done(amp):
+            return V, state, steps
+    return np.nan, state, steps
+
+
 def treadmill_protocol(p: ModelParameters, caster_length: float, s: TreadmillSettings):
     """(summary row, per-step rows) for one caster length. Speeds are in m/s, amplitudes in rad."""
     rng = np.random.default_rng([s.seed, int(round(caster_length * 1e6))])
     speeds_up = np.arange(s.v_start, s.v_stop + 0.5 * s.v_step, s.v_step)
-    steps, state = [], None
-    onset = decay = np.nan
-    for V in speeds_up:
-        state, amp, trend = _hold(p, caster_length, V, state, s, rng)
-        for _ in range(MAX_HOLDS - 1):  # an oscillation building up: wait and see
-            if amp > s.threshold or trend != "growing":
-                break
-            state, amp, trend = _hold(p, caster_length, V, state, s, rng, kick=False)
-        steps.append(dict(l=caster_length, sweep="up", V=V, amplitude=amp))
-        if amp > s.threshold:
-            onset = V
-            break
+    onset, state, steps = _sweep(p, caster_length, speeds_up, None, s, rng, "up")
+    decay = np.nan
     if np.isfinite(onset):
-        for V in np.arange(onset - s.v_step, s.v_start - 0.5 * s.v_step, -s.v_step):
-            state, amp, trend = _hold(p, caster_length, V, state, s, rng)
-            for _ in range(MAX_HOLDS - 1):  # a shimmy dying away slowly (near the fold): wait and see
-                if amp < s.threshold or trend != "decaying":
-                    break
-                state, amp, trend = _hold(p, caster_length, V, state, s, rng, kick=False)
-            steps.append(dict(l=caster_length, sweep="down", V=V, amplitude=amp))
-            if amp < s.threshold:
-                decay = V
-                break
+        speeds_down = np.arange(onset - s.v_step, s.v_start - 0.5 * s.v_step, -s.v_step)
+        decay, state, down = _sweep(p, caster_length, speeds_down, state, s, rng, "down")
+        steps += down
     return dict(l=caster_length, V_onset=onset, V_decay=decay), steps
 
 
-def _one(task):
-    p, l, s, run = task
-    summary, steps = treadmill_protocol(p, l, replace(s, seed=s.seed + run))
-    return summary | {"run": run}, [row | {"run": run} for row in steps]
+@dataclass(frozen=True)
+class TreadmillTask:
+    """One protocol run (seed offset `run`) at caster length l [m]."""
+
+    params: ModelParameters
+    l: float
+    settings: TreadmillSettings
+    run: int
 
 
-def compute_treadmill(p, caster_lengths, s: TreadmillSettings, jobs=2, progress=True, runs=1, version=__version__):
+def _one(task: TreadmillTask):
+    summary, steps = treadmill_protocol(task.params, task.l, replace(task.settings, seed=task.settings.seed + task.run))
+    return summary | {"run": task.run}, [row | {"run": task.run} for row in steps]
+
+
+def compute_treadmill(p, caster_lengths, s: TreadmillSettings, executor: Executor | None = None, runs=1):
     """(summary, steps) DataFrames for several caster lengths, in parallel. Pure: no files.
     runs > 1 repeats the protocol with the seeds seed, seed + 1, ... (column run)."""
-    tasks = [(p, float(l), s, r) for l in caster_lengths for r in range(runs)]
-    results = store.parallel_map(_one, tasks, jobs, "treadmill", progress)
+    executor = executor or Executor()
+    tasks = [TreadmillTask(p, float(l), s, r) for l in caster_lengths for r in range(runs)]
+    results = executor.map(_one, tasks, "treadmill")
     summary = pd.DataFrame([r[0] for r in results], columns=["l", "V_onset", "V_decay", "run"])
     steps = pd.DataFrame([row for r in results for row in r[1]], columns=["l", "sweep", "V", "amplitude", "run"])
     return summary, steps
@@ -96,9 +115,8 @@ def run_treadmill(
     caster_lengths,
     s: TreadmillSettings,
     out_dir,
-    jobs=2,
+    executor: Executor | None = None,
     use_cache=True,
-    progress=True,
     runs=1,
     export=None,
     noise=0.0,
@@ -107,11 +125,12 @@ def run_treadmill(
     Gaussian noise of std `noise` [m/s], marked in its header as simulated."""
     from ..plotting import treadmill_figure
 
-    cached = store.memory(use_cache).cache(compute_treadmill, ignore=["jobs", "progress"])
-    summary, steps = cached(config.model, tuple(caster_lengths), s, jobs=jobs, progress=progress, runs=runs)
-    out = Path(out_dir)
-    settings = s.as_dict() | {"caster_lengths": list(caster_lengths), "runs": runs}
+    settings = s.as_dict() | {"caster_lengths": [float(v) for v in caster_lengths], "runs": runs}
     meta = store.run_metadata("treadmill", config, settings)
+    (summary, steps), _ = cached_compute(
+        "treadmill", meta["input_hash"], lambda: compute_treadmill(config.model, caster_lengths, s, executor, runs), use_cache
+    )
+    out = Path(out_dir)
     paths = [
         store.write_table(summary, out / "treadmill.parquet", meta),
         store.write_table(steps, out / "treadmill_steps.parquet", meta),

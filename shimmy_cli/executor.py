@@ -1,0 +1,71 @@
+"""How work is spread: one `Executor` value (processes, backend, progress) for every stage."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from joblib import Parallel, delayed
+
+from .errors import ShimmyInputError
+
+BACKENDS = ("loky", "dask")
+
+
+@dataclass(frozen=True)
+class Executor:
+    """jobs: worker processes (loky); backend "dask" sends the work to the dask.distributed
+    scheduler at `scheduler` (an address such as tcp://127.0.0.1:8786); progress: a progress
+    bar on stderr."""
+
+    jobs: int = 2
+    backend: str = "loky"
+    scheduler: str | None = None
+    progress: bool = True
+
+    def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise ShimmyInputError(f"backend {self.backend!r} must be 'loky' or 'dask'")
+        if self.backend == "dask" and not self.scheduler:
+            raise ShimmyInputError("backend dask needs a scheduler address (e.g. tcp://127.0.0.1:8786)")
+        if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
+            raise ShimmyInputError(f"jobs = {self.jobs!r} must be a positive integer")
+
+    def map(self, func, items, description: str = "") -> list:
+        """[func(item) for item in items], in order."""
+        items = list(items)
+        if self.backend == "dask":
+            return _dask_map(func, items, self.scheduler)
+        if self.jobs == 1 or len(items) <= 1:
+            iterator = map(func, items)
+        else:
+            iterator = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
+        if not self.progress:
+            return list(iterator)
+        from rich.console import Console
+        from rich.progress import Progress
+
+        results = []
+        with Progress(console=Console(stderr=True), transient=True) as bar:
+            task = bar.add_task(description or "working", total=len(items))
+            for res in iterator:
+                results.append(res)
+                bar.advance(task)
+        return results
+
+
+SERIAL = Executor(jobs=1, progress=False)
+
+
+def _dask_map(func, items, scheduler):
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - a declared dependency
+        raise ShimmyInputError("backend dask needs the package 'distributed'") from None
+    from joblib import parallel_config
+
+    try:
+        client = Client(scheduler, timeout=10)
+    except OSError as exc:
+        raise ShimmyInputError(f"cannot reach the dask scheduler at {scheduler!r} ({exc})") from None
+    with client, parallel_config(backend="dask"):
+        return Parallel()(delayed(func)(it) for it in items)

@@ -1,0 +1,125 @@
+"""Newton's method: the one solver every stage uses (generic, no physics).
+
+`newton(residual, jacobian, x0, options)` solves F(x) = 0 for x ∈ R^n, F: R^n → R^m (m < n:
+the minimum-norm correction, e.g. a start point on a curve). It returns a `NewtonResult`. A
+residual or Jacobian evaluated outside its problem's domain raises `Inadmissible`: the solve
+counts as failed. `solve_complex` adapts one complex equation in two real unknowns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class Inadmissible(ValueError):
+    """Raised by a zero problem evaluated outside its domain (a wild Newton iterate): the
+    Newton solve fails (and continuation halves its step)."""
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """Converged when max|F(x)| ≤ tol and max|Δx| ≤ step_tol · max(1, max|x|).
+
+    tol = inf checks the step only; step_tol = None sets it to 1000 tol.
+    """
+
+    tol: float = 1e-9
+    max_iter: int = 12
+    step_tol: float | None = None
+
+    def __post_init__(self):
+        if not self.tol > 0:
+            raise ValueError(f"NewtonOptions: tol = {self.tol!r} must be positive")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise ValueError(f"NewtonOptions: max_iter = {self.max_iter!r} must be a positive integer")
+        if self.step_tol is not None and not self.step_tol > 0:
+            raise ValueError(f"NewtonOptions: step_tol = {self.step_tol!r} must be positive")
+
+    @property
+    def effective_step_tol(self) -> float:
+        return 1e3 * self.tol if self.step_tol is None else self.step_tol
+
+
+@dataclass
+class NewtonResult:
+    x: np.ndarray
+    iterations: int
+    residual: float  # max|F(x)|; inf after a failure
+    converged: bool
+    jacobian: np.ndarray | None  # the last Jacobian formed (one step before x: good for a tangent)
+
+
+def fd_jacobian(F, x, rel_step=1e-7):
+    """Dense forward-difference Jacobian of F at x (the reference method)."""
+    f0 = F(x)
+    J = np.empty((f0.size, x.size))
+    for k in range(x.size):
+        h = rel_step * max(1.0, abs(x[k]))
+        dx = np.zeros_like(x)
+        dx[k] = h
+        J[:, k] = (F(x + dx) - f0) / h
+    return J
+
+
+def newton(residual, jacobian, x0, options: NewtonOptions | None = None) -> NewtonResult:
+    """Newton on residual(x) = 0 from x0; jacobian(x) is ∂F/∂x (None: forward differences)."""
+    o = options or NewtonOptions()
+    jacobian = jacobian or (lambda x: fd_jacobian(residual, x))
+    x = np.array(x0, dtype=float)
+    J = None
+    try:
+        f = residual(x)
+        for it in range(1, o.max_iter + 1):
+            J = jacobian(x)
+            try:
+                dx = np.linalg.solve(J, -f) if J.shape[0] == J.shape[1] else np.linalg.lstsq(J, -f, rcond=None)[0]
+            except np.linalg.LinAlgError:
+                return NewtonResult(x, it, math.inf, False, J)
+            x = x + dx
+            if not np.all(np.isfinite(x)):
+                return NewtonResult(x, it, math.inf, False, J)
+            f = residual(x)
+            res = float(np.max(np.abs(f)))
+            if res <= o.tol and np.max(np.abs(dx)) < o.effective_step_tol * max(1.0, np.max(np.abs(x))):
+                return NewtonResult(x, it, res, True, J)
+        return NewtonResult(x, o.max_iter, float(np.max(np.abs(f))), False, J)
+    except Inadmissible:
+        return NewtonResult(np.array(x0, dtype=float), o.max_iter, math.inf, False, J)
+
+
+def solve_complex(residual, x0, jacobian=None, options: NewtonOptions | None = None, positive=True, rel_step=1e-7):
+    """Solve one complex equation residual(x) = 0 for x ∈ R² (both components positive
+    unless positive=False).
+
+    jacobian(x) returns (∂R/∂x0, ∂R/∂x1), complex; by default forward differences with steps
+    relative to |x_k|. Returns the solution as a tuple, or None if Newton fails (or leaves x > 0).
+    Default options: converged on the step alone (relative 1e-12), at most 40 iterations.
+    """
+    o = options or NewtonOptions(tol=math.inf, step_tol=1e-12, max_iter=40)
+    last = {}
+
+    def real_residual(x):
+        if positive and np.any(x <= 0):
+            raise Inadmissible(f"x = {x} must be positive")
+        r = last[tuple(x)] = complex(residual(x))
+        return np.array([r.real, r.imag])
+
+    def real_jacobian(x):
+        if jacobian is not None:
+            cols = [complex(v) for v in jacobian(x)]
+        else:
+            r = last.get(tuple(x))
+            r = complex(residual(x)) if r is None else r
+            cols = []
+            for k in range(2):
+                e = np.zeros(2)
+                e[k] = rel_step * max(abs(x[k]), 1e-8)
+                cols.append((complex(residual(x + e)) - r) / e[k])
+        last.clear()
+        return np.array([[cols[0].real, cols[1].real], [cols[0].imag, cols[1].imag]])
+
+    result = newton(real_residual, real_jacobian, x0, o)
+    return tuple(float(v) for v in result.x) if result.converged else None

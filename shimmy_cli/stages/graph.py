@@ -1,0 +1,298 @@
+"""The stage graph: a declarative registry of the pipeline's stages and one resolver.
+
+Every stage is a `Stage`: a name, the stages whose outputs it reads, the Parquet files it
+writes, how its settings are built from a config, a pure `compute` and a `draw` (figures).
+`ensure(name, config, out_dir, ...)` decides for the stage and everything upstream whether the
+outputs in the folder are current, recomputes what is missing or stale (saying which and why)
+and hands the inputs down.
+
+Provenance is by content: every output records `input_hash` = hash(stage, model, the stage's
+settings, the input_hash of every input it read, package version) and the resolver compares
+hashes, never clocks. The same hash keys the joblib cache.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from .. import __version__, store
+from ..config import Config, stable_hash
+from ..errors import ShimmyInputError
+from ..executor import Executor
+
+
+class UpstreamNotCurrent(ShimmyInputError):
+    """An upstream stage's files are missing or stale and recomputing them was not allowed."""
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of the pipeline.
+
+    settings(config, **overrides) -> settings object (with as_dict());
+    compute(model, settings, inputs, executor) -> {file name: DataFrame} for every file of `writes`;
+    draw(config, tables, inputs) -> {figure name: matplotlib Figure};
+    describe(settings, inputs) -> extra settings recorded in the metadata (not hashed);
+    extra_inputs(settings, inputs) -> {key: {stage: overrides}}: further upstream results the
+    stage needs, computed beside the folder's (not written there), e.g. compare's extra sections;
+    content_hash(settings) -> a hash of files the settings name (e.g. a measurement file);
+    unhashed: settings left out of the hash (a file's path, where its content is hashed).
+    """
+
+    name: str
+    reads: tuple[str, ...]
+    writes: tuple[str, ...]
+    settings: Callable
+    compute: Callable
+    draw: Callable | None = None
+    describe: Callable | None = None
+    extra_inputs: Callable | None = None
+    content_hash: Callable | None = None
+    unhashed: tuple[str, ...] = ()
+
+    def files(self, out_dir: Path) -> list[Path]:
+        return [Path(out_dir) / f"{name}.parquet" for name in self.writes]
+
+
+REGISTRY: dict[str, Stage] = {}
+
+
+def register(stage: Stage) -> Stage:
+    REGISTRY[stage.name] = stage
+    return stage
+
+
+def _stage(name: str) -> Stage:
+    if not REGISTRY:
+        from . import registry  # noqa: F401  (fills REGISTRY)
+    if name not in REGISTRY:
+        raise KeyError(f"no stage {name!r} (stages: {', '.join(REGISTRY)})")
+    return REGISTRY[name]
+
+
+@dataclass
+class StageOutput:
+    """A stage's result: its tables (read lazily from the folder when current), metadata and
+    how it was obtained: 'current' (the folder's files), 'cached' or 'computed'."""
+
+    stage: str
+    meta: dict
+    status: str
+    files: dict[str, Path] = field(default_factory=dict)
+    inputs: dict[str, StageOutput] = field(default_factory=dict)
+    paths: list[Path] = field(default_factory=list)  # files written by this call
+    _tables: dict = field(default_factory=dict)
+
+    @property
+    def input_hash(self) -> str:
+        return self.meta["input_hash"]
+
+    @property
+    def from_cache(self) -> bool:
+        return self.status in ("cached", "current")
+
+    def __getitem__(self, name: str):
+        if name not in self._tables:
+            self._tables[name] = store.read_table(self.files[name])[0]
+        return self._tables[name]
+
+    @property
+    def settings(self) -> dict:
+        return self.meta["settings"]
+
+
+def file_metadata(path: Path) -> dict | None:
+    """A stage file's metadata without reading its data; None if missing or unreadable."""
+    try:
+        raw = (pq.read_schema(path).metadata or {}).get(store.METADATA_KEY)
+    except (OSError, ValueError):
+        return None
+    return json.loads(raw) if raw else {}
+
+
+def _jsonable(overrides: dict) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items() if v is not None}
+
+
+def _why_stale(stage: Stage, old: dict, new: dict, config: Config) -> str:
+    """A short reason why the recorded metadata `old` does not match `new`."""
+    if old.get("shimmy_version") != new["shimmy_version"]:
+        return f"made by shimmy {old.get('shimmy_version')}"
+    if old.get("model") != new["model"]:
+        keys = [k for k in new["model"] if (old.get("model") or {}).get(k) != new["model"][k]]
+        return "the [model] table changed" + (f" ({', '.join(keys)})" if keys else "")
+    hashed_old, hashed_new = old.get("hashed_settings", {}), new["hashed_settings"]
+    changed = [k for k in hashed_new if hashed_old.get(k) != hashed_new[k]]
+    if changed:
+        k = changed[0]
+        return f"{stage.name} setting {k} changed ({hashed_old.get(k)!r} -> {hashed_new[k]!r})"
+    for up, h in new["inputs"].items():
+        if old.get("inputs", {}).get(up) != h:
+            return f"its input {up} changed"
+    if old.get("content") != new.get("content"):
+        return "an input file changed"
+    return "its provenance differs"
+
+
+class Resolver:
+    """One resolution: every stage resolved at most once (per set of detached overrides)."""
+
+    def __init__(self, config, out_dir, executor, use_cache, upstream, report, dry=False):
+        self.config, self.out = config, Path(out_dir)
+        self.executor, self.use_cache, self.upstream, self.report = executor, use_cache, upstream, report
+        self.dry = dry  # only find out what would be computed, and why (self.plan)
+        self.done: dict = {}
+        self.plan: dict[str, str] = {}
+
+    def resolve(self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None):
+        """overrides: this stage's settings overrides (the target's from the command line);
+        detached: {stage: overrides} of a side computation, not read from nor written to the folder."""
+        stage = _stage(name)
+        detached = detached or {}
+        is_detached = self._touches(name, detached)
+        memo = (name, stable_hash(detached) if is_detached else "", target)
+        if memo in self.done:
+            return self.done[memo]
+        inputs = {up: self.resolve(up, detached=detached) for up in stage.reads}
+        files = stage.files(self.out)
+        old = file_metadata(files[0]) if not is_detached else None
+        if is_detached and name in detached:
+            ov = detached[name]
+        elif target:
+            ov = overrides or {}
+        else:  # an upstream stage is rerun as it was run: with its recorded overrides
+            ov = (old or {}).get("overrides", {})
+        settings = stage.settings(self.config, **_tuples(ov))
+        for key, extra in (stage.extra_inputs(settings, inputs) if stage.extra_inputs else {}).items():
+            inputs[key] = self.resolve(extra["stage"], detached=extra["overrides"])
+        meta = self._metadata(stage, settings, ov, inputs)
+        if not is_detached:
+            metas = [file_metadata(f) for f in files]
+            if all(m is not None and m.get("input_hash") == meta["input_hash"] for m in metas):
+                out = StageOutput(name, metas[0], "current", dict(zip(stage.writes, files, strict=True)), inputs)
+                self.plan[name] = "current"
+                if not self.dry:
+                    self._redraw_missing_figures(stage, out)
+                return self.done.setdefault(memo, out)
+            missing = next((f for f, m in zip(files, metas, strict=True) if m is None), None)
+            if missing is not None:
+                reason = "missing"
+            elif old.get("input_hash") == meta["input_hash"]:  # the set is mixed: another file differs
+                reason = "stale: its files were written by different runs"
+            else:
+                reason = f"stale: {_why_stale(stage, old, meta, self.config)}"
+            culprit = missing or files[0]
+            self.plan[name] = reason
+            if self.dry:
+                return self.done.setdefault(memo, StageOutput(name, meta, reason, inputs=inputs))
+            if not target and not self.upstream:
+                raise UpstreamNotCurrent(f"{culprit} is {reason}")
+            if not target:
+                self.report(f"{name}: {culprit.name} is {reason}: computing it")
+        elif self.dry:
+            return self.done.setdefault(memo, StageOutput(name, meta, "detached", inputs=inputs))
+        tables, hit = cached_compute(
+            name, meta["input_hash"], lambda: stage.compute(self.config.model, settings, inputs, self.executor), self.use_cache
+        )
+        out = StageOutput(name, meta, "cached" if hit else "computed", inputs=inputs, _tables=dict(tables))
+        if not is_detached:
+            out.paths = self._write(stage, out)
+            out.files = dict(zip(stage.writes, files, strict=True))
+        return self.done.setdefault(memo, out)
+
+    def _touches(self, name: str, detached: dict) -> bool:
+        """Whether the stage or anything upstream of it is overridden by `detached`."""
+        return name in detached or any(self._touches(up, detached) for up in _stage(name).reads)
+
+    def _metadata(self, stage: Stage, settings, overrides: dict, inputs: dict) -> dict:
+        hashed = {k: v for k, v in settings.as_dict().items() if k not in stage.unhashed}
+        content = stage.content_hash(settings) if stage.content_hash else None
+        model = self.config.model.as_dict()
+        input_hashes = {k: v.input_hash for k, v in inputs.items()}
+        input_hash = stable_hash([stage.name, model, hashed, input_hashes, content, __version__])
+        described = stage.describe(settings, inputs) if stage.describe else {}
+        return {
+            "stage": stage.name,
+            "config_name": self.config.name,
+            "config_hash": self.config.hash,
+            "model": model,
+            "settings": settings.as_dict() | described,
+            "hashed_settings": hashed,
+            "overrides": _jsonable(overrides),
+            "inputs": input_hashes,
+            "content": content,
+            "input_hash": input_hash,
+            "shimmy_version": __version__,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+
+    def _write(self, stage: Stage, out: StageOutput) -> list[Path]:
+        paths = [
+            store.write_table(out[name], path, out.meta) for name, path in zip(stage.writes, stage.files(self.out), strict=True)
+        ]
+        if stage.draw:
+            for fig_name, fig in stage.draw(self.config, out, out.inputs).items():
+                paths += store.save_figure(fig, self.out / fig_name)
+        return paths
+
+    def _redraw_missing_figures(self, stage: Stage, out: StageOutput):
+        if stage.draw and getattr(stage.draw, "names", None):
+            if any(not (self.out / f"{n}.png").is_file() for n in stage.draw.names):
+                for fig_name, fig in stage.draw(self.config, out, out.inputs).items():
+                    out.paths += store.save_figure(fig, self.out / fig_name)
+
+
+def _tuples(overrides: dict) -> dict:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+
+
+def ensure(
+    name: str,
+    config: Config,
+    out_dir,
+    executor: Executor | None = None,
+    overrides: dict | None = None,
+    use_cache: bool = True,
+    upstream: bool = True,
+    report: Callable[[str], None] | None = None,
+) -> StageOutput:
+    """The outputs of stage `name` in out_dir for this config: current ones are read, missing
+    or stale ones (this stage's and upstream) are computed and written.
+
+    overrides: settings overrides of this stage (None values are ignored). upstream=False
+    refuses (ShimmyInputError) to recompute a missing or stale upstream stage. report(message)
+    is told about every upstream stage that is recomputed, and why.
+    """
+    resolver = Resolver(config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None))
+    return resolver.resolve(name, {k: v for k, v in (overrides or {}).items() if v is not None}, target=True)
+
+
+def plan(name: str, config: Config, out_dir, overrides: dict | None = None) -> dict[str, str]:
+    """What `ensure` would do, computing nothing: {stage: 'current', 'missing' or 'stale: why'}
+    for the stage and everything upstream of it."""
+    resolver = Resolver(config, out_dir, Executor(jobs=1, progress=False), False, True, lambda msg: None, dry=True)
+    resolver.resolve(name, {k: v for k, v in (overrides or {}).items() if v is not None}, target=True)
+    return resolver.plan
+
+
+def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = True):
+    """(value, from_cache) of compute(), cached on (stage, key). A cached value carries the
+    key it was computed for and is recomputed if that does not match."""
+    if not use_cache:
+        return compute(), False
+    func = store.memory(True).cache(_keyed_value, ignore=["compute"])
+    hit = bool(func.check_call_in_cache(stage, key, compute))
+    stored_stage, stored_key, value = func(stage, key, compute)
+    if (stored_stage, stored_key) != (stage, key):  # an entry that is not what it claims to be
+        return compute(), False
+    return value, hit
+
+
+def _keyed_value(stage: str, key: str, compute: Callable):
+    return stage, key, compute()

@@ -1,0 +1,156 @@
+"""The stage graph: content-hash provenance, staleness, --no-upstream, nothing recomputed twice."""
+
+import shutil
+from datetime import datetime
+
+import pytest
+from typer.testing import CliRunner
+
+from shimmy_cli import store
+from shimmy_cli.cli import app
+from shimmy_cli.config import load_config
+from shimmy_cli.executor import SERIAL
+from shimmy_cli.stages import chart as chart_stage
+from shimmy_cli.stages import continuation as cstage
+from shimmy_cli.stages import floquet as fstage
+from shimmy_cli.stages import graph
+from shimmy_cli.stages import labels as lstage
+
+STAGES = ["chart", "hopf", "continue", "floquet", "label", "compare"]
+# A small study: a coarse chart round l = 0.15 m, one short section, labels without simulation.
+TABLES = {
+    "chart": "v_min = 0.5\nv_max = 0.9\nn_v = 12\nl_min = 0.14\nl_max = 0.16\nn_l = 3\n",
+    "hopf": "tips_per_patch = 100\n",
+    "continuation": "caster_lengths = [0.15]\nmax_points = 6\n",
+    "labels": "sample = 0\nn_v = 50\n",
+}
+MEASURED = "l,V_onset,V_decay\n0.15,0.66,0.59\n"
+
+
+def write_config(path, model_text, tables):
+    path.write_text(model_text + "".join(f"\n[{name}]\n{body}" for name, body in tables.items()))
+    return path
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory, damped):
+    """A folder with every stage of the small study computed, and its config and cache."""
+    tmp = tmp_path_factory.mktemp("graph")
+    model_text = "[model]\n" + "".join(f"{k} = {v!r}\n" for k, v in damped.model.as_dict().items())
+    config = write_config(tmp / "small.toml", model_text, TABLES)
+    measured = tmp / "measured.csv"
+    measured.write_text(MEASURED)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SHIMMY_CACHE_DIR", str(tmp / "cache"))
+        out = graph.ensure("compare", load_config(config), tmp / "out", SERIAL, overrides=dict(measurements=str(measured)))
+    assert out.status == "computed"
+    return dict(tmp=tmp, model_text=model_text, out=tmp / "out", measured=measured, cache=tmp / "cache")
+
+
+def _copy(study, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(study["out"], out)
+    return out
+
+
+@pytest.mark.parametrize(
+    "edit, stale",
+    [
+        ({}, []),
+        ({"model": ("b_t = 0.61", "b_t = 0.62")}, STAGES),
+        ({"chart": "v_min = 0.5\nv_max = 0.9\nn_v = 13\nl_min = 0.14\nl_max = 0.16\nn_l = 3\n"}, STAGES),
+        ({"hopf": "tips_per_patch = 120\n"}, STAGES[1:]),
+        ({"continuation": "caster_lengths = [0.15]\nmax_points = 7\n"}, STAGES[2:]),
+        ({"labels": "sample = 0\nn_v = 60\n"}, ["label", "compare"]),
+        ({"measurements": "l,V_onset,V_decay\n0.15,0.67,0.59\n"}, ["compare"]),
+    ],
+)
+def test_editing_a_table_makes_exactly_the_downstream_stages_stale(study, tmp_path, edit, stale):
+    model_text = study["model_text"]
+    if "model" in edit:
+        old, new = edit["model"]
+        assert old in model_text
+        model_text = model_text.replace(old, new)
+    tables = {k: edit.get(k, v) for k, v in TABLES.items()}
+    config = load_config(write_config(tmp_path / "small.toml", model_text, tables))
+    measured = tmp_path / "measured.csv"
+    measured.write_text(edit.get("measurements", MEASURED))
+    plan = graph.plan("compare", config, study["out"], dict(measurements=str(measured)))
+    assert sorted(plan) == sorted(STAGES)
+    assert sorted(k for k, v in plan.items() if v != "current") == sorted(stale), plan
+    assert all(v.startswith("stale: ") for k, v in plan.items() if k in stale)
+
+
+def test_the_reason_names_the_changed_setting(study, tmp_path):
+    tables = dict(TABLES, hopf="tips_per_patch = 120\n")
+    config = load_config(write_config(tmp_path / "small.toml", study["model_text"], tables))
+    plan = graph.plan("label", config, study["out"])
+    assert plan["hopf"] == "stale: hopf setting tips_per_patch changed (100 -> 120)"
+    assert plan["continue"] == "stale: its input hopf changed" and plan["chart"] == "current"
+
+
+def test_two_continuations_in_the_same_second_are_told_apart(study, tmp_path, monkeypatch):
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(study["cache"]))
+    out = _copy(study, tmp_path)
+    config = load_config(study["tmp"] / "small.toml")
+
+    class Frozen(datetime):  # both written at the same instant
+        @classmethod
+        def now(cls, tz=None):
+            return datetime(2026, 12, 14, 12, 0, 0, tzinfo=tz)
+
+    monkeypatch.setattr(graph, "datetime", Frozen)
+    first = graph.ensure("continue", config, out, SERIAL, overrides=dict(max_points=4))
+    second = graph.ensure("continue", config, out, SERIAL, overrides=dict(max_points=5))
+    assert first.meta["created"] == second.meta["created"]
+    assert first.input_hash != second.input_hash
+    # floquet.parquet was made from the config's continuation (max_points = 6): stale now
+    plan = graph.plan("floquet", config, out)
+    assert plan["floquet"] == "stale: its input continue changed"
+
+
+def test_no_upstream_on_a_stale_folder_exits_2_and_writes_nothing(study, tmp_path, monkeypatch):
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(study["cache"]))
+    out = _copy(study, tmp_path)
+    tables = dict(TABLES, chart=TABLES["chart"].replace("n_v = 12", "n_v = 11"))
+    config = write_config(tmp_path / "small.toml", study["model_text"], tables)
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    result = CliRunner().invoke(app, ["label", "--config", str(config), "--out", str(out), "--quiet", "--no-upstream"])
+    assert result.exit_code == 2
+    assert "chart.parquet is stale: chart setting n_v changed (12 -> 11)" in result.output
+    assert "--no-upstream" in result.output and "Traceback" not in result.output
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_a_mixed_set_of_files_is_stale(study, tmp_path):
+    """A table of another run beside this stage's other tables: recomputed, never read."""
+    out = _copy(study, tmp_path)
+    branches, meta = store.read_table(out / "branches.parquet")
+    store.write_table(branches, out / "branches.parquet", meta | {"input_hash": "0" * 20})
+    plan = graph.plan("continue", load_config(study["tmp"] / "small.toml"), out)
+    assert plan["continue"].startswith("stale: ")
+
+
+def test_a_second_identical_run_computes_nothing(study, tmp_path, monkeypatch):
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(study["cache"]))
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("recomputed")
+
+    for module, name in (
+        (chart_stage, "compute_chart"),
+        (cstage, "continue_section"),
+        (fstage, "_section"),
+        (lstage, "label_section"),
+    ):
+        monkeypatch.setattr(module, name, must_not_run)
+    monkeypatch.setattr("shimmy_cli.stages.hopf.hopf_point", must_not_run)
+    config = load_config(study["tmp"] / "small.toml")
+    overrides = dict(measurements=str(study["measured"]))
+    # the same folder: every output is current
+    again = graph.ensure("compare", config, _copy(study, tmp_path), SERIAL, overrides=overrides)
+    assert again.status == "current"
+    # an empty folder: everything comes from the cache
+    fresh = graph.ensure("compare", config, tmp_path / "fresh", SERIAL, overrides=overrides)
+    assert fresh.status == "cached" and all(fresh.inputs[k].status == "cached" for k in fresh.inputs)
+    assert (tmp_path / "fresh" / "floquet.parquet").is_file()
