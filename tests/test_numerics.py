@@ -51,8 +51,11 @@ def test_continuation_follows_a_circle_through_both_folds():
     branch = cont.continue_branch(cont.FunctionProblem(F), [-1.0], 0.0, [0.0, 1.0], opts)
     u = branch.u
     np.testing.assert_allclose(np.hypot(u[:, 0], u[:, 1]), 1.0, atol=1e-8)
-    folds = [pt.u for pt in branch.points if pt.kind == "fold"]
-    assert len(folds) >= 1 and min(abs(abs(f[1]) - 1.0) for f in folds) < 1e-6  # λ turns at ±1
+    folds = np.array([pt.u for pt in branch.points if pt.kind == "fold"])
+    # every lap turns at the top (0, 1) first, then at the bottom (0, -1), nowhere else
+    assert len(folds) >= 2 and branch.status == cont.Status.MAX_POINTS
+    expected = np.array([[0.0, 1.0 if k % 2 == 0 else -1.0] for k in range(len(folds))])
+    np.testing.assert_allclose(folds, expected, atol=1e-6)
 
 
 class Stopping(cont.FunctionProblem):

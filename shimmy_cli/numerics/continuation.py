@@ -185,7 +185,7 @@ def _corrector(curve: _Scaled, v, t, h, o: ContinuationOptions):
     return r.x, r.iterations, r.residual, ok, J_F
 
 
-def _locate_fold(curve, v, t, h, t_p_end, o, iterations=8):
+def _locate_fold(curve, v, t, h, t_p_end, o, iterations=12):
     """(v, its, res) between v (tangent t) and the step h where the p-component of the tangent
     vanishes, by the secant method on the step length, kept inside the bracket [h0, h1] where
     that component changes sign (bisection where the secant leaves it). None if a correction
@@ -194,7 +194,8 @@ def _locate_fold(curve, v, t, h, t_p_end, o, iterations=8):
     best = None
     for _ in range(iterations):
         hm = h1 - g1 * (h1 - h0) / (g1 - g0) if g1 != g0 else 0.5 * (h0 + h1)
-        hm = min(max(hm, 0.05 * h), 0.95 * h)
+        if not h0 + 1e-3 * (h1 - h0) < hm < h1 - 1e-3 * (h1 - h0):
+            hm = 0.5 * (h0 + h1)
         vm, its, res, ok, Jm = _corrector(curve, v, t, hm, o)
         if not ok:
             return best

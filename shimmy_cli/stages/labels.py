@@ -8,7 +8,8 @@ Three indicators per branch point:
 - Floquet: the largest non-trivial multiplier (floquet.parquet).
 - simulation: the simulator started on the orbit with a small kick
   (`simulate.perturbation_factor`), on every point where topology and Floquet disagree and on
-  a sample of the others. It decides disagreements; it is undecided near 1 (folds).
+  a sample of the others, fold points excepted (their cycle is neutral). It decides
+  disagreements; it is undecided near 1.
 
 Writes labels.parquet, nonlinear_chart.parquet (V, l, domain: stable, unstable, bistable,
 two_stable_cycles), branch_checks.parquet (the branch ends on Hopf points) and figures: the
@@ -156,7 +157,10 @@ def label_section(task: LabelTask):
         mu = fl.loc[b.index, "mu_max"].to_numpy()
         floq = np.where(np.isfinite(mu), mu < 1.0, np.nan)
         disagree = np.isfinite(mu) & (floq != topo)
-        judged = set(np.flatnonzero(disagree)) | set(sample_points(topo, s.sample))
+        # A fold point carries a neutral cycle (a multiplier at 1, with μ - 1 ~ √(V - V_fold)
+        # nearby): neither Floquet nor a simulated growth factor can decide it; topology labels it.
+        at_fold = b["kind"].to_numpy() == "fold"
+        judged = (set(np.flatnonzero(disagree)) | set(sample_points(topo, s.sample))) - set(np.flatnonzero(at_fold))
         for k, r in enumerate(b.itertuples()):
             verdict_sim = None
             if k in judged:
