@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import functools
+import math
+import os
+import shlex
 import sys
 from pathlib import Path
 from typing import Optional
@@ -43,6 +46,10 @@ NoUpstreamOpt = typer.Option(
 def _executor(jobs: int = 2, quiet: bool = False, backend: str = "loky", scheduler: Optional[str] = None):
     from .executor import Executor
 
+    cores = os.cpu_count() or 1
+    if jobs > cores:
+        typer.echo(f"note: --jobs {jobs} is more than the {cores} cores here: using {cores}", err=True)
+        jobs = cores
     if backend not in ("loky", "dask"):
         raise ShimmyInputError(f"--backend {backend!r} must be 'loky' or 'dask'")
     if backend == "dask" and not scheduler:
@@ -69,6 +76,9 @@ def user_errors(func):
         except ShimmyInputError as exc:
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(code=2) from None
+        except KeyboardInterrupt:
+            typer.echo("interrupted: nothing more was written", err=True)
+            raise typer.Exit(code=130) from None
 
     return wrapper
 
@@ -79,7 +89,32 @@ def _report_written(paths):
 
 
 def _out_dir(out: Optional[Path], config) -> Path:
-    return out if out is not None else Path("data/results") / config.name
+    """The output folder, checked to be (or to be creatable as) a writable folder."""
+    folder = out if out is not None else Path("data/results") / config.name
+    _check_writable_folder(folder, "--out")
+    return folder
+
+
+def _check_writable_folder(folder: Path, option: str):
+    if folder.exists():
+        if not folder.is_dir():
+            raise ShimmyInputError(f"{option} {str(folder)!r} is a file, not a folder")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise ShimmyInputError(f"{option} {str(folder)!r} is not writable")
+        return
+    parent = folder.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ShimmyInputError(f"{option} {str(folder)!r} cannot be created: {str(parent)!r} is a file")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ShimmyInputError(f"{option} {str(folder)!r} cannot be created: {str(parent)!r} is not writable")
+
+
+def _check_caster_lengths(lengths):
+    for l in lengths or []:
+        if not (math.isfinite(l) and 0 <= l < 10):
+            raise ShimmyInputError(f"--caster-length {l!r} must be a caster length in [0, 10) m")
 
 
 def _stage(name, config, out, executor, overrides, no_cache, no_upstream=False):
@@ -212,6 +247,7 @@ def continue_(
         jacobian=jacobian,
         caster_lengths=tuple(caster_length) if caster_length else None,
     )
+    _check_caster_lengths(caster_length)
     continuation_settings(cfg, **overrides)
     executor = _executor(jobs, quiet, backend, scheduler)
     run = _stage("continue", cfg, out, executor, overrides, no_cache, no_upstream)
@@ -380,9 +416,13 @@ def simulate(
     from .stages.simulation import run_simulation
 
     cfg = load_config(config)
-    settings = simulation_settings(speed, caster_length, psi0, omega0, t_end, dt)
+    settings = simulation_settings(speed, caster_length, psi0, omega0, t_end, dt, model=cfg.model)
     if out is not None and out.suffix != ".parquet":
         raise ShimmyInputError(f"--out {str(out)!r} must end in .parquet")
+    if out is not None:
+        if out.is_dir():
+            raise ShimmyInputError(f"--out {str(out)!r} is a folder, not a .parquet file")
+        _check_writable_folder(out.parent, "--out")
     run = run_simulation(cfg, settings, out, use_cache=not no_cache, progress=not quiet)
     s = run.summary
     typer.echo(f"simulate {cfg.name}: {s['outcome']}, late amplitude {s['late_amplitude']:.4g} rad (dt = {s['time_step']:.3g} s)")
@@ -418,11 +458,11 @@ def treadmill(
     settings = treadmill_settings(
         cfg, v_start=v_start, v_stop=v_stop, v_step=v_step, dwell=dwell, disturbance=disturbance, threshold=threshold, seed=seed
     )
-    for l in caster_length:
-        if not l >= 0:
-            raise ShimmyInputError(f"--caster-length {l!r} must not be negative")
+    _check_caster_lengths(caster_length)
     if export is not None and export.suffix != ".csv":
         raise ShimmyInputError(f"--export {str(export)!r} must end in .csv")
+    if export is not None:
+        _check_writable_folder(export.parent, "--export")
     run = run_treadmill(
         cfg,
         caster_length,
@@ -448,19 +488,28 @@ def run_pipeline(
     quiet: bool = QuietOpt,
 ):
     """Run a study pipeline: the shimmy commands it lists, in order (each stage is cached)."""
-    import click
-
     from .pipeline import load_pipeline
 
     command = typer.main.get_command(app)
     name, steps = load_pipeline(pipeline, set(command.commands))
+    for k, step in enumerate(steps, start=1):  # every step's options are parsed before any step runs
+        try:
+            command.commands[step.command].make_context(f"shimmy {step.command}", list(step.args[1:]))
+        except typer.Exit:
+            pass
+        except Exception as exc:  # click's usage errors (typer vendors its own click)
+            if not hasattr(exc, "format_message"):
+                raise
+            raise ShimmyInputError(f"{pipeline} step {k} (shimmy {shlex.join(step.args)}): {exc.format_message()}") from None
     for k, step in enumerate(steps, start=1):
-        typer.echo(f"[{name} {k}/{len(steps)}] shimmy {' '.join(step.args)}")
+        typer.echo(f"[{name} {k}/{len(steps)}] shimmy {shlex.join(step.args)}")
         if dry_run:
             continue
         try:
             code = command.main(step.args + (["--quiet"] if quiet else []), prog_name="shimmy", standalone_mode=False)
-        except click.ClickException as exc:
+        except Exception as exc:
+            if not hasattr(exc, "format_message"):
+                raise
             raise ShimmyInputError(f"{pipeline} step {k}: {exc.format_message()}") from None
         if code:
             raise typer.Exit(code=code)

@@ -20,6 +20,20 @@ from .model.parameters import ModelParameters
 MODEL_KEYS = tuple(f.name for f in fields(ModelParameters))
 _POSITIVE = ("mass", "J_C", "k", "Fz", "mu", "a")
 _NON_NEGATIVE = ("lC_over_l", "b_t")
+# Physical ranges [lo, hi] of the model keys, with their units and why: values outside them are
+# typos or unit mistakes, and they overflow the numerics.
+MODEL_RANGES = {
+    "mass": (1e-3, 1e4, "kg: from a gram to ten tonnes"),
+    "J_C": (1e-8, 1e4, "kg m^2"),
+    "lC_over_l": (0.0, 10.0, "the centre of gravity within ten caster lengths of the joint"),
+    "k": (1.0, 1e10, "N/m^2"),
+    "Fz": (1e-3, 1e7, "N"),
+    "mu": (1e-3, 10.0, "a friction coefficient"),
+    "a": (1e-4, 1.0, "m: a contact patch from 0.1 mm to 1 m long"),
+    "b_t": (0.0, 1e5, "N m s"),
+}
+# The tables a config may hold: [model] and one per stage's settings.
+TABLES = ("model", "chart", "hopf", "continuation", "floquet", "labels", "compare", "treadmill")
 
 
 @dataclass(frozen=True)
@@ -63,18 +77,32 @@ def parse_model(table: dict, source: str = "config") -> ModelParameters:
     for k in _NON_NEGATIVE:
         if values[k] < 0:
             raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} must not be negative")
+    for k, (lo, hi, why) in MODEL_RANGES.items():
+        if not lo <= values[k] <= hi:
+            raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} is outside [{lo:g}, {hi:g}] ({why})")
     return ModelParameters(**values)
 
 
 def load_config(path) -> Config:
     """Read and validate a TOML config file."""
     path = Path(path)
+    if path.is_dir():
+        raise ShimmyInputError(f"config {str(path)!r} is a directory, not a TOML file")
     if not path.is_file():
         raise ShimmyInputError(f"config file {str(path)!r} does not exist")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ShimmyInputError(f"config {path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ShimmyInputError(f"config {path} cannot be read ({exc.strerror})") from None
+    for key, value in data.items():
+        if not isinstance(value, dict):
+            raise ShimmyInputError(
+                f"{path}: top-level key {key} = {value!r}: every key belongs in a table ([model], [chart], ...)"
+            )
+        if key not in TABLES:
+            raise ShimmyInputError(f"{path}: unknown table [{key}] (allowed: {', '.join(TABLES)})")
     if not isinstance(data.get("model"), dict):
         raise ShimmyInputError(f"{path}: missing table [model]")
     model = parse_model(data["model"], str(path))
@@ -103,12 +131,12 @@ def _rule_broken(f, value) -> str | None:
     if m.get("choices") is not None and value not in m["choices"]:
         return "must be " + " or ".join(repr(c) for c in m["choices"])
     lo, hi = m.get("minimum"), m.get("below")
-    if lo is not None and hi is not None and not ((value > lo if m["exclusive"] else value >= lo) and value < hi):
-        return f"must be in {'(' if m['exclusive'] else '['}{lo:g}, {hi:g})"
     if lo is not None and not (value > lo if m["exclusive"] else value >= lo):
         if lo == 0:
             return "must be positive" if m["exclusive"] else "must not be negative"
         return f"must be greater than {lo:g}" if m["exclusive"] else f"must be at least {lo:g}"
+    if hi is not None and not value < hi:
+        return f"must be at most {hi - 1:g}" if isinstance(value, int) and float(hi).is_integer() else f"must be below {hi:g}"
     return None
 
 
@@ -165,6 +193,12 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
 
 
 _SPEED = "towing speed V must be positive"
+MAX_SPEED = 100.0  # m/s: beyond 360 km/h the model (a towed caster on a brush tyre) means nothing
+MAX_CASTER = 10.0  # m
+MAX_GRID_POINTS = 4_000_000
+MAX_STEPS_PER_DELAY = 4000  # a map of 4002² numbers: 128 MB, and a dense eigensolve of seconds
+MAX_COLUMN_BYTES = 2 * 2**30
+MAX_SIMULATION_STEPS = 5_000_000
 
 
 @dataclass(frozen=True)
@@ -178,22 +212,45 @@ class ChartSettings(_Settings):
     """
 
     v_min: float = setting(0.1, minimum=0, exclusive=True, why="towing speed V")
-    v_max: float = 3.0
-    n_v: int = 200
+    v_max: float = setting(3.0, below=MAX_SPEED, why="m/s")
+    n_v: int = setting(200, below=20001)
     l_min: float = setting(0.0, minimum=0, why="caster length")
-    l_max: float = 0.3
-    n_l: int = 150
-    steps_per_period: int = setting(24, minimum=2)
-    min_steps_per_delay: int = setting(20, minimum=2)
-    refine_factor: int = setting(4, minimum=1)
+    l_max: float = setting(0.3, below=MAX_CASTER, why="m")
+    n_l: int = setting(150, below=20001)
+    steps_per_period: int = setting(24, minimum=2, below=2001)
+    min_steps_per_delay: int = setting(20, minimum=2, below=2001)
+    refine_factor: int = setting(4, minimum=1, below=101)
 
 
 def chart_settings(config: Config | None = None, **overrides) -> ChartSettings:
-    """Chart settings: defaults < config `[chart]` < overrides; validated."""
+    """Chart settings: defaults < config `[chart]` < overrides; validated, and the work they
+    ask for bounded (with the config's model)."""
     s = _settings(ChartSettings, "chart", config, overrides)
     _validate_grid("chart", s, "speed", "v_min", "v_max", "n_v")
     _validate_grid("chart", s, "caster-length", "l_min", "l_max", "n_l")
+    _require(s.n_v * s.n_l <= MAX_GRID_POINTS, f"[chart] n_v x n_l = {s.n_v * s.n_l} grid points: at most {MAX_GRID_POINTS}")
+    if config is not None:
+        _check_chart_work(config.model, s)
     return s
+
+
+def _check_chart_work(p: ModelParameters, s: ChartSettings):
+    """Refuse a chart whose semi-discretised maps would not fit: the lowest speed has the
+    longest delay and so the most steps r per delay; a map is (r + 2)² numbers, and a grid
+    column stacks n_l of them."""
+    from .model.linear import semi_discretisation_steps
+
+    l_worst = max(
+        s.l_min, s.l_max, key=lambda l: semi_discretisation_steps(p, s.v_min, l, s.steps_per_period, s.min_steps_per_delay)
+    )
+    r = int(semi_discretisation_steps(p, s.v_min, l_worst, s.steps_per_period, s.min_steps_per_delay))
+    column_bytes = s.n_l * (r + 2) ** 2 * 8
+    _require(
+        r <= MAX_STEPS_PER_DELAY and column_bytes <= MAX_COLUMN_BYTES,
+        f"[chart] v_min = {s.v_min!r} m/s needs {r} semi-discretisation steps per delay (maps of {r + 2}² numbers, "
+        f"{column_bytes / 2**30:.3g} GiB per speed): at most {MAX_STEPS_PER_DELAY} steps and "
+        f"{MAX_COLUMN_BYTES / 2**30:g} GiB; raise v_min or lower steps_per_period / min_steps_per_delay / n_l",
+    )
 
 
 def _require(condition: bool, message: str):
@@ -214,14 +271,40 @@ class SimulationSettings(_Settings):
     dt: float | None = None
 
 
-def simulation_settings(speed, caster_length, psi0, omega0=0.0, t_end=10.0, dt=None) -> SimulationSettings:
+def simulation_settings(speed, caster_length, psi0, omega0=0.0, t_end=10.0, dt=None, model=None) -> SimulationSettings:
+    """Validated simulation settings; with the model, the step dt [s] is bounded by the
+    scheme's accuracy (a quarter of the delay 2a/V, an eighth of the natural period), the
+    kick Ω(0) by one radian's worth at the natural frequency, and t_end / dt by the memory."""
     for key, value in dict(speed=speed, caster_length=caster_length, psi0=psi0, omega0=omega0, t_end=t_end).items():
         _number("simulate", key, value)
+    if dt is not None:
+        _number("simulate", "dt", dt)
     _require(speed > 0, f"speed = {speed!r}: {_SPEED}")
+    _require(speed < MAX_SPEED, f"speed = {speed!r} m/s must be below {MAX_SPEED:g} m/s")
     _require(caster_length >= 0, f"caster_length = {caster_length!r} must not be negative")
+    _require(caster_length < MAX_CASTER, f"caster_length = {caster_length!r} m must be below {MAX_CASTER:g} m")
     _require(t_end > 0, f"t_end = {t_end!r} must be positive")
     _require(abs(psi0) < 1.0, f"psi0 = {psi0!r}: a kick of a radian or more is outside the model (|psi0| < 1 rad)")
     _require(dt is None or dt > 0, f"dt = {dt!r} must be positive")
+    if model is not None:
+        from .model.linear import reference_frequency
+        from .model.simulate import default_time_step
+
+        omega_ref = float(reference_frequency(model, caster_length))
+        _require(
+            abs(omega0) < omega_ref,
+            f"omega0 = {omega0!r} rad/s: a kick of a radian or more is outside the model (|omega0| < {omega_ref:.4g} rad/s here)",
+        )
+        dt_max = min(2 * model.a / speed / 4, 2 * math.pi / omega_ref / 8)
+        _require(
+            dt is None or dt <= dt_max,
+            f"dt = {dt!r} s is too coarse: at most {dt_max:.3g} s (a quarter of the delay 2a/V, an eighth of the natural period)",
+        )
+        steps = t_end / (dt or default_time_step(model, speed, caster_length))
+        _require(
+            steps <= MAX_SIMULATION_STEPS,
+            f"t_end = {t_end!r} s needs {steps:.3g} time steps: at most {MAX_SIMULATION_STEPS:g} (shorten t_end or raise dt)",
+        )
     return SimulationSettings(float(speed), float(caster_length), float(psi0), float(omega0), float(t_end), dt)
 
 
@@ -233,9 +316,9 @@ class TreadmillSettings(_Settings):
     most disturbance [rad]; shimmy means a late amplitude above threshold [rad]."""
 
     v_start: float = setting(0.3, minimum=0, exclusive=True, why="towing speed V")
-    v_stop: float = 1.5
+    v_stop: float = setting(1.5, below=MAX_SPEED, why="m/s")
     v_step: float = setting(0.02, minimum=0, exclusive=True)
-    dwell: float = setting(8.0, minimum=0, exclusive=True)
+    dwell: float = setting(8.0, minimum=0, exclusive=True, below=3601, why="s")
     disturbance: float = setting(5e-4, minimum=0, below=1, why="rad")
     threshold: float = setting(5e-3, minimum=0, exclusive=True)
     seed: int = 0
@@ -244,6 +327,10 @@ class TreadmillSettings(_Settings):
 def treadmill_settings(config: Config | None = None, **overrides) -> TreadmillSettings:
     s = _settings(TreadmillSettings, "treadmill", config, overrides)
     _require(s.v_stop > s.v_start, f"[treadmill] v_stop = {s.v_stop!r} must be greater than v_start = {s.v_start!r}")
+    speeds = (s.v_stop - s.v_start) / s.v_step
+    _require(
+        speeds <= 10_000, f"[treadmill] v_step = {s.v_step!r} gives {speeds:.3g} speeds from v_start to v_stop: at most 10000"
+    )
     return s
 
 
@@ -272,17 +359,17 @@ class ContinuationSettings(_Settings):
     analytic or dense-fd.
     """
 
-    n_sections: int = setting(5, minimum=1)
+    n_sections: int = setting(5, minimum=1, below=1001)
     l_min: float = setting(0.1, minimum=0, why="caster length")
-    l_max: float = 0.3
+    l_max: float = setting(0.3, below=MAX_CASTER, why="m")
     v_min: float = setting(0.3, minimum=0, exclusive=True, why="towing speed V")
-    v_max: float = 1.6
-    intervals: int = setting(40, minimum=4)
+    v_max: float = setting(1.6, below=MAX_SPEED, why="m/s")
+    intervals: int = setting(40, minimum=4, below=1001)
     degree: int = setting(3, minimum=1, below=9)
     start_amplitude: float = setting(2e-3, minimum=0, exclusive=True, below=0.05, why="rad")
-    step: float = 0.5
-    step_max: float = 3.0
-    max_points: int = setting(200, minimum=2)
+    step: float = setting(0.5, minimum=0, exclusive=True)
+    step_max: float = setting(3.0, minimum=0, exclusive=True)
+    max_points: int = setting(200, minimum=2, below=100_001)
     jacobian: str = setting("analytic", choices=("analytic", "dense-fd"))
     caster_lengths: tuple[float, ...] | None = None
 
@@ -291,8 +378,11 @@ def continuation_settings(config: Config | None = None, **overrides) -> Continua
     s = _settings(ContinuationSettings, "continuation", config, overrides)
     _require(s.v_max > s.v_min, f"[continuation] v_max = {s.v_max!r} must be greater than v_min = {s.v_min!r}")
     _require(s.l_max >= s.l_min, f"[continuation] l_max = {s.l_max!r} must not be below l_min = {s.l_min!r}")
+    _require(s.step <= s.step_max, f"[continuation] step = {s.step!r} must not exceed step_max = {s.step_max!r}")
     for l in s.caster_lengths or ():
         _require(l >= 0, f"[continuation] caster_lengths: {l!r} must not be negative")
+        _require(l < MAX_CASTER, f"[continuation] caster_lengths: {l!r} m must be below {MAX_CASTER:g} m")
+    _require(len(s.caster_lengths or ()) <= 1000, "[continuation] caster_lengths: at most 1000 sections")
     return s
 
 
@@ -316,12 +406,12 @@ class LabelSettings(_Settings):
     the nonlinear chart.
     """
 
-    sample: int = setting(1, minimum=0)
-    periods: int = setting(25, minimum=8)
-    substeps: int = setting(2, minimum=1)
+    sample: int = setting(1, minimum=0, below=101)
+    periods: int = setting(25, minimum=8, below=10_001)
+    substeps: int = setting(2, minimum=1, below=101)
     kick: float = setting(2e-3, minimum=0, exclusive=True, below=0.1)
     margin: float = setting(5e-3, minimum=0, exclusive=True, below=0.5)
-    n_v: int = setting(1301, minimum=2)
+    n_v: int = setting(1301, minimum=2, below=1_000_001)
 
 
 def label_settings(config: Config | None = None, **overrides) -> LabelSettings:

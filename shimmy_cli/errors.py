@@ -3,3 +3,10 @@
 
 class ShimmyInputError(ValueError):
     """Bad user input (config, option, file): the message names the bad value."""
+
+
+def plain(value) -> str:
+    """A value as a user would type it: numpy scalars as plain numbers, strings quoted."""
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    return repr(value)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import signal
+import sys
 from dataclasses import dataclass
 
-from joblib import Parallel, delayed
+from joblib import Parallel, delayed, parallel_config
 
 from .errors import ShimmyInputError
 
@@ -36,9 +38,13 @@ class Executor:
         if self.backend == "dask":
             return _dask_map(func, items, self.scheduler)
         if self.jobs == 1 or len(items) <= 1:
-            iterator = map(func, items)
-        else:
+            return self._collect(map(func, items), len(items), description)
+        # Workers ignore Ctrl-C: the parent gets it, and joblib ends the workers on the way out.
+        with parallel_config(backend="loky", initializer=_ignore_sigint):
             iterator = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
+            return self._collect(iterator, len(items), description)
+
+    def _collect(self, iterator, total: int, description: str) -> list:
         if not self.progress:
             return list(iterator)
         from rich.console import Console
@@ -46,7 +52,7 @@ class Executor:
 
         results = []
         with Progress(console=Console(stderr=True), transient=True) as bar:
-            task = bar.add_task(description or "working", total=len(items))
+            task = bar.add_task(description or "working", total=total)
             for res in iterator:
                 results.append(res)
                 bar.advance(task)
@@ -54,6 +60,19 @@ class Executor:
 
 
 SERIAL = Executor(jobs=1, progress=False)
+
+
+def _ignore_sigint():
+    """Worker start-up: leave Ctrl-C to the parent, and (Linux) die with the parent even if it is
+    killed outright (PR_SET_PDEATHSIG)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
 
 
 def _dask_map(func, items, scheduler):

@@ -14,12 +14,15 @@ Speeds in m/s, or km/h with speed_unit="kmh" (converted to m/s on reading).
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
-from .errors import ShimmyInputError
+from .errors import ShimmyInputError, plain
 
 REQUIRED = ["l", "V_onset", "V_decay"]
 OPTIONAL = ["V_onset_std", "V_decay_std", "run"]
@@ -27,19 +30,56 @@ SPEED_COLUMNS = ["V_onset", "V_decay", "V_onset_std", "V_decay_std"]
 SPEED_UNITS = {"ms": 1.0, "kmh": 1.0 / 3.6}
 
 
+MAX_ROWS = 1_000_000
+
+
 def _load(path: Path) -> pd.DataFrame:
+    if path.is_dir():
+        raise ShimmyInputError(f"measurement file {str(path)!r} is a folder")
     if not path.is_file():
         raise ShimmyInputError(f"measurement file {str(path)!r} does not exist")
     try:
         if path.suffix.lower() == ".csv":
-            return pd.read_csv(path, comment="#", skipinitialspace=True)
+            return _load_csv(path)
         if path.suffix.lower() == ".parquet":
-            return pd.read_parquet(path)
+            table = pq.read_table(path)
+            names = table.column_names
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise ShimmyInputError(f"measurement file {str(path)!r} has the column {dup[0]} more than once")
+            for field in table.schema:
+                if pa.types.is_boolean(field.type):
+                    raise ShimmyInputError(f"measurement file {str(path)!r}: column {field.name} holds booleans, not numbers")
+            return table.to_pandas()
     except pd.errors.EmptyDataError:
         raise ShimmyInputError(f"measurement file {str(path)!r} is empty") from None
-    except (pd.errors.ParserError, OSError, ValueError) as exc:
+    except (pd.errors.ParserError, OSError, ValueError, pa.ArrowException) as exc:
+        if isinstance(exc, ShimmyInputError):
+            raise
         raise ShimmyInputError(f"measurement file {str(path)!r} cannot be read: {exc}") from None
     raise ShimmyInputError(f"measurement file {str(path)!r} must be .csv or .parquet")
+
+
+def _load_csv(path: Path) -> pd.DataFrame:
+    """The CSV as strings, refusing duplicated column names and rows with more or fewer fields
+    than the header (which would shift the columns), naming the line."""
+    lines = [(n, ln) for n, ln in enumerate(path.read_text(errors="replace").splitlines(), start=1)]
+    lines = [(n, ln) for n, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise pd.errors.EmptyDataError
+    header = [h.strip() for h in next(csv.reader([lines[0][1]]))]
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise ShimmyInputError(f"measurement file {str(path)!r} has the column {dup[0]} more than once")
+    if len(lines) - 1 > MAX_ROWS:
+        raise ShimmyInputError(f"measurement file {str(path)!r} has {len(lines) - 1} rows: at most {MAX_ROWS}")
+    rows = list(csv.reader([ln for _, ln in lines[1:]]))
+    for (n, _), row in zip(lines[1:], rows, strict=True):
+        if len(row) != len(header):
+            raise ShimmyInputError(
+                f"measurement file {str(path)!r}, line {n}: {len(row)} fields where the header has {len(header)}"
+            )
+    return pd.DataFrame([[v.strip() or None for v in r] for r in rows], columns=header)
 
 
 def read_measurements(path, speed_unit: str = "ms") -> pd.DataFrame:
@@ -64,12 +104,12 @@ def read_measurements(path, speed_unit: str = "ms") -> pd.DataFrame:
         bad = (values.isna() if col in REQUIRED else values.isna() & df[col].notna()).to_numpy()
         if bad.any():
             example = df[col].to_numpy()[bad][0]
-            raise ShimmyInputError(f"{name}: column {col} is not a number in row(s) {_list(rows[bad])} (e.g. {example!r})")
+            raise ShimmyInputError(f"{name}: column {col} is not a number in row(s) {_list(rows[bad])} (e.g. {plain(example)})")
         wrong = ((values < 0) | np.isinf(values)).to_numpy()
         if wrong.any():
             example = values.to_numpy()[wrong][0]
             raise ShimmyInputError(
-                f"{name}: column {col} must be finite and not negative; row(s) {_list(rows[wrong])} (e.g. {example!r})"
+                f"{name}: column {col} must be finite and not negative; row(s) {_list(rows[wrong])} (e.g. {plain(example)})"
             )
         out[col] = values.to_numpy(float)
     for col in ("V_onset", "V_decay"):

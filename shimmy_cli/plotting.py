@@ -167,10 +167,15 @@ def bifurcation_figure(branches, hopf, title=""):
 def _draw_labelled_section(ax, data):
     """ψ_max(V) of the branches of one section: stable solid, unstable dashed, folds dotted red."""
     for _, b in data.groupby("branch_id"):
-        V, psi, st = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["stable"].to_numpy()
-        for i in range(len(b) - 1):
-            solid = st[i] and st[i + 1]
-            ax.plot(V[i : i + 2], psi[i : i + 2], color="k", lw=1.2 if solid else 0.9, ls="-" if solid else "--")
+        V, psi, st = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["stable"].to_numpy(bool)
+        solid = st[:-1] & st[1:]  # a segment is stable where both its ends are
+        start = 0
+        for i in range(1, len(solid) + 1):  # one line per stretch, so that a dash pattern runs on
+            if i == len(solid) or solid[i] != solid[start]:
+                stretch = slice(start, i + 1)
+                ls, lw = ("-", 1.2) if solid[start] else ("--", 0.9)
+                ax.plot(V[stretch], psi[stretch], color="k", lw=lw, ls=ls)
+                start = i
         folds = b[b["kind"] == "fold"]
         ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4)
     ax.set_xlabel("V [m/s]")
@@ -261,8 +266,8 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
     m = model.sort_values("l")
     ax.plot(m["V_onset_model"], m["l"], "-", color="#b2182b", lw=1, label="model onset")
     ax.plot(m["V_decay_model"], m["l"], "-", color="#2166ac", lw=1, label="model decay (fold)")
-    ax.plot(comparison["V_onset"], comparison["l"], "+", color="#b2182b", ms=7, label="measured onset")
-    ax.plot(comparison["V_decay"], comparison["l"], "x", color="#2166ac", ms=6, label="measured decay")
+    ax.plot(comparison["V_onset"].to_numpy(), comparison["l"].to_numpy(), "+", color="#b2182b", ms=7, label="measured onset")
+    ax.plot(comparison["V_decay"].to_numpy(), comparison["l"].to_numpy(), "x", color="#2166ac", ms=6, label="measured decay")
     ax.set_xlabel("belt speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
     ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
@@ -272,10 +277,10 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
         axs = fig.add_subplot(grid[j + 1])
         _draw_labelled_section(axs, data[np.isclose(data["l"], l, rtol=0, atol=1e-12)])
         rows = comparison[np.isclose(comparison["l"], l, rtol=0, atol=1e-12)]
-        for v in rows["V_onset"]:
-            axs.axvline(v, color="#b2182b", lw=0.8, alpha=0.7)
-        for v in rows["V_decay"]:
-            axs.axvline(v, color="#2166ac", lw=0.8, alpha=0.7)
+        # one collection per kind (many runs at one caster length would otherwise be one line each)
+        for col, colour in (("V_onset", "#b2182b"), ("V_decay", "#2166ac")):
+            speeds = np.unique(rows[col].to_numpy())
+            axs.vlines(speeds, 0, 1, transform=axs.get_xaxis_transform(), color=colour, lw=0.8, alpha=0.7)
         axs.set_title(f"l = {l:.3g} m (lines: measured onset/decay)", fontsize=9)
     fig.tight_layout()
     return fig

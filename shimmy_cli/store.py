@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 from contextlib import contextmanager
 from datetime import UTC, datetime
@@ -43,10 +44,12 @@ def atomic_path(path):
     """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_leftovers(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     os.close(fd)
     try:
         yield Path(tmp)
+        _respect_umask(Path(tmp))
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -91,7 +94,42 @@ def default_cache_dir() -> Path:
 
 
 def memory(use_cache: bool = True, location=None) -> Memory:
-    """joblib Memory keyed on the arguments (config + settings + version); a no-op when disabled."""
+    """joblib Memory (a no-op when disabled). A cache holds pickles, which run code when loaded:
+    the folder must belong to this user and not be writable by others (ShimmyInputError)."""
     if not use_cache:
         return Memory(location=None, verbose=0)
-    return Memory(location=str(location or default_cache_dir()), verbose=0)
+    folder = Path(location or default_cache_dir())
+    check_cache_folder(folder)
+    return Memory(location=str(folder), verbose=0)
+
+
+def check_cache_folder(folder: Path):
+    """Refuse a cache folder (or its joblib subfolder) owned by someone else or writable by others."""
+    from .errors import ShimmyInputError
+
+    for f in (folder, folder / "joblib"):
+        if not f.exists():
+            continue
+        st = f.stat()
+        if hasattr(os, "getuid") and st.st_uid != os.getuid():
+            raise ShimmyInputError(f"cache folder {str(f)!r} belongs to another user: a cache is code, refusing to load it")
+        if st.st_mode & stat.S_IWOTH:
+            raise ShimmyInputError(
+                f"cache folder {str(f)!r} is writable by others: a cache is code, refusing to load it (chmod o-w, or use another)"
+            )
+
+
+def _respect_umask(path: Path):
+    """mkstemp makes files 0600; give the output the permissions an ordinary write would."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
+def remove_leftovers(path: Path):
+    """Remove temporary files of earlier writes of `path` that were killed before the rename."""
+    for leftover in Path(path).parent.glob(f".{Path(path).name}.*.part"):
+        try:
+            leftover.unlink()
+        except OSError:
+            pass

@@ -14,6 +14,9 @@ hashes, never clocks. The same hash keys the joblib cache.
 from __future__ import annotations
 
 import json
+import pickle
+import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -288,9 +291,20 @@ def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = Tr
         return compute(), False
     func = store.memory(True).cache(_keyed_value, ignore=["compute"])
     hit = bool(func.check_call_in_cache(stage, key, compute))
-    stored_stage, stored_key, value = func(stage, key, compute)
-    if (stored_stage, stored_key) != (stage, key):  # an entry that is not what it claims to be
-        return compute(), False
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            stored = func(stage, key, compute)
+        except (EOFError, pickle.UnpicklingError, ValueError, OSError):  # unreadable beyond joblib's own recovery
+            sys.stderr.write(f"note: the cached {stage} result was unreadable: recomputed\n")
+            return compute(), False
+    if any("loading results" in str(w.message).lower() or "load" in str(w.message).lower() for w in caught):
+        sys.stderr.write(f"note: the cached {stage} result was unreadable: recomputed\n")
+        hit = False
+    stored_stage, stored_key, value = stored if isinstance(stored, tuple) and len(stored) == 3 else (None, None, None)
+    if (stored_stage, stored_key) != (stage, key) or value is None:  # an entry that is not what it claims to be
+        sys.stderr.write(f"note: the cached {stage} result does not belong to this computation: recomputed\n")
+        value, hit = compute(), False
     return value, hit
 
 

@@ -1,0 +1,275 @@
+"""Every accepted input gives a right answer, every refused one a clear line (exit 2, no
+traceback, nothing written); the cache is checked before it is trusted; Ctrl-C ends cleanly."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from shimmy_cli import store
+from shimmy_cli.cli import app
+from shimmy_cli.config import load_config
+from shimmy_cli.executor import SERIAL
+from shimmy_cli.stages import graph
+
+ROOT = Path(__file__).resolve().parents[1]
+GOOD_MODEL = dict(mass=5.236, J_C=0.164, lC_over_l=1.0, k=240000.0, Fz=51.3651, mu=1.0, a=0.05, b_t=0.61)
+RUN = ["simulate", "--speed", "0.7", "--caster-length", "0.15", "--psi0", "0.01"]
+SMALL = ["--v-min", "0.5", "--v-max", "1.0", "--n-v", "6", "--l-min", "0.1", "--l-max", "0.2", "--n-l", "3", "--quiet"]
+
+
+def config_text(model=None, extra=""):
+    model = dict(GOOD_MODEL, **(model or {}))
+    return "[model]\n" + "".join(f"{k} = {v!r}\n" for k, v in model.items()) + extra
+
+
+def refused(result, words):
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output and "np.float64" not in result.output
+    for w in words:
+        assert w in result.output, result.output
+    assert len(result.output.strip().splitlines()) == 1, result.output
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        (config_text({"mass": 1e300}), ["mass = 1e+300 is outside"]),
+        (config_text({"lC_over_l": 1e300}), ["lC_over_l = 1e+300 is outside"]),
+        (config_text({"a": 1e-300}), ["a = 1e-300 is outside"]),
+        (config_text({"k": 1e300}), ["k = 1e+300 is outside"]),
+        (config_text({"b_t": 1e300}), ["b_t = 1e+300 is outside"]),
+        (config_text(extra="\n[charts]\nn_v = 10\n"), ["unknown table [charts]"]),
+        (config_text(extra="\n[bogus]\nx = 1\n"), ["unknown table [bogus]"]),
+        ("chart = 5\n" + config_text(), ["top-level key chart = 5"]),
+        (config_text(extra="\n[chart]\nsteps_per_period = 1e9\n"), ["steps_per_period = 1000000000 must be at most 2000"]),
+        (config_text(extra="\n[chart]\nn_v = 10000000\n"), ["n_v = 10000000 must be at most 20000"]),
+    ],
+)
+def test_bad_configs_are_refused(tmp_path, text, words):
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    refused(CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(out), "--quiet"]), words)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["chart", "--v-max", "1e300"], ["v_max = 1e+300 must be below 100"]),
+        (["chart", "--v-min", "1e-9"], ["semi-discretisation steps per delay", "raise v_min"]),
+        (["continue", "--caster-length", "inf"], ["--caster-length inf"]),
+        (
+            ["simulate", "--speed", "0.7", "--caster-length", "0.15", "--psi0", "0.01", "--dt", "100"],
+            ["dt = 100.0 s is too coarse"],
+        ),
+        (
+            ["simulate", "--speed", "0.7", "--caster-length", "0.15", "--psi0", "0.01", "--omega0", "1e10"],
+            ["omega0 = 10000000000.0 rad/s: a kick of a radian or more"],
+        ),
+        (["simulate", "--speed", "0.7", "--caster-length", "0.15", "--psi0", "0.01", "--t-end", "1e9"], ["time steps: at most"]),
+        (["treadmill", "--caster-length", "inf"], ["--caster-length inf"]),
+    ],
+)
+def test_bad_options_are_refused_before_anything_runs(tmp_path, args, words):
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text())
+    out = tmp_path / "out"
+    where = ["--out", str(out / "x.parquet")] if args[0] == "simulate" else ["--out", str(out)]
+    base = SMALL if args[0] == "chart" else ["--quiet"]
+    full = [args[0], "--config", str(cfg), *where, *[a for a in base if a not in args], *args[1:]]
+    if args[0] == "chart":  # the option given replaces the small grid's
+        full = [args[0], "--config", str(cfg), *where, *_replace(SMALL, args[1:])]
+    refused(CliRunner().invoke(app, full), words)
+    assert not out.exists()
+
+
+def _replace(base, new):
+    base = list(base)
+    for i in range(0, len(new), 2):
+        base[base.index(new[i]) + 1] = new[i + 1]
+    return base
+
+
+def test_out_must_be_a_writable_folder(tmp_path):
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text())
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    refused(CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(a_file), *SMALL]), ["is a file, not a folder"])
+    below_file = a_file / "sub"
+    refused(CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(below_file), *SMALL]), ["cannot be created"])
+    refused(CliRunner().invoke(app, ["chart", "--config", str(tmp_path), *SMALL]), ["is a directory"])
+
+
+@pytest.mark.parametrize(
+    "write, words",
+    [
+        (lambda p: pd.DataFrame(dict(l=[0.15], V_onset=[True], V_decay=[0.5])).to_parquet(p), ["V_onset holds booleans"]),
+        (lambda p: p.write_text("l,V_onset,V_decay,V_onset\n0.15,0.6,0.5,0.7\n"), ["column V_onset more than once"]),
+        (lambda p: p.write_text("l,V_onset,V_decay\n0.15,0.6,0.5\n0.2,0.7,0.6,0.9\n"), ["line 3: 4 fields"]),
+    ],
+)
+def test_bad_measurement_files_are_refused(tmp_path, write, words):
+    path = tmp_path / ("m.parquet" if "booleans" in words[0] else "m.csv")
+    write(path)
+    out = tmp_path / "out"
+    args = ["compare-measurements", "--config", str(ROOT / "configs/paper-damped.toml"), "--measurements", str(path)]
+    refused(CliRunner().invoke(app, [*args, "--out", str(out), "--quiet"]), words)
+    assert not out.exists()
+
+
+def test_pipeline_inputs(tmp_path):
+    def run(text, *extra):
+        path = tmp_path / "p.toml"
+        path.write_bytes(text) if isinstance(text, bytes) else path.write_text(text)
+        return CliRunner().invoke(app, ["run", str(path), *extra])
+
+    refused(run('[[step]]\ncommand = "chart"\noptions = 5\n'), ["options = 5 must be a table"])
+    refused(run("step = [1, 2]\n"), ["step must be [[step]] tables"])
+    refused(run(b"\x89PNG\r\n\x1a\n\x00\xff\xfe"), ["not a text (TOML) file"])
+    refused(run('[[step]]\ncommand = "chart"\nconfigs = ["../secret"]\n'), ["without '..'"])
+    refused(run('[[step]]\ncommand = "chart"\nconfigs = ["/etc/passwd"]\n'), ["relative path"])
+    # a typo in a later step is found before the first step runs, also with --dry-run
+    text = '[[step]]\ncommand = "chart"\nconfigs = ["paper-damped"]\n\n[[step]]\ncommand = "hopf"\noptions = { amplitud = 1 }\n'
+    refused(run(text, "--dry-run"), ["step 2", "No such option"])
+    step = '[[step]]\ncommand = "simulate"\nconfigs = ["paper-damped"]\n'
+    quoted = run(step + 'options = { speed = 0.7, caster-length = 0.15, psi0 = 0.01, out = "$(touch x).parquet" }\n', "--dry-run")
+    assert quoted.exit_code == 0 and "'$(touch x).parquet'" in quoted.output
+
+
+def test_help_shows_units_and_defaults():
+    out = CliRunner().invoke(app, ["chart", "--help"]).output
+    assert "[m/s]" in out and "[default: data/results/<config" in out
+    out = CliRunner().invoke(app, ["simulate", "--help"]).output
+    assert "[rad]" in out and "[rad/s]" in out and "[s]" in out
+
+
+def test_outputs_respect_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        path = store.write_table(pd.DataFrame({"x": [1.0]}), tmp_path / "t.parquet", {})
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
+
+
+def test_leftover_part_files_are_removed_by_the_next_write(tmp_path):
+    (tmp_path / ".t.parquet.abc123.part").write_text("killed mid-write")
+    store.write_table(pd.DataFrame({"x": [1.0]}), tmp_path / "t.parquet", {})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.parquet"]
+
+
+def _small_config(tmp_path):
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text(extra="\n[chart]\nv_min = 0.5\nv_max = 1.0\nn_v = 6\nl_min = 0.1\nl_max = 0.2\nn_l = 3\n"))
+    return load_config(cfg)
+
+
+def test_a_cache_writable_by_others_is_refused_before_loading(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    cache.chmod(0o777)
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(cache))
+    loaded = []
+    monkeypatch.setattr("joblib.memory.MemorizedFunc.__call__", lambda *a, **k: loaded.append(1))
+    result = CliRunner().invoke(
+        app, ["chart", "--config", str(_small_config(tmp_path).path), "--out", str(tmp_path / "o"), "--quiet"]
+    )
+    refused(result, ["writable by others", "a cache is code"])
+    assert not loaded
+
+
+def test_a_swapped_cache_entry_is_not_served(tmp_path, monkeypatch):
+    """The entry computed for one chart is put where another chart's entry is: recomputed."""
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
+    config = _small_config(tmp_path)
+    a = graph.ensure("chart", config, tmp_path / "a", SERIAL)
+    b = graph.ensure("chart", config, tmp_path / "b", SERIAL, overrides=dict(n_v=7))
+    func = store.memory(True).cache(graph._keyed_value, ignore=["compute"])
+    dirs = {
+        h: Path(func.store_backend.location) / func.func_id / func._get_args_id("chart", h, None)
+        for h in (a.input_hash, b.input_hash)
+    }
+    (dirs[b.input_hash] / "output.pkl").write_bytes((dirs[a.input_hash] / "output.pkl").read_bytes())
+    value, hit = graph.cached_compute("chart", b.input_hash, lambda: "recomputed")
+    assert value == "recomputed" and not hit
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="process groups and /proc")
+def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path):
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text())
+    env = dict(os.environ, SHIMMY_CACHE_DIR=str(tmp_path / "cache"))
+    args = [
+        sys.executable,
+        "-m",
+        "shimmy_cli.cli",
+        "chart",
+        "--config",
+        str(cfg),
+        "--out",
+        str(tmp_path / "o"),
+        "--jobs",
+        "2",
+        "--quiet",
+    ]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, start_new_session=True, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(_group(proc.pid)) < 3:  # the parent and its two workers
+        time.sleep(0.2)
+    assert len(_group(proc.pid)) >= 3, "the workers never started"
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().splitlines()[-1].startswith("interrupted")
+    deadline = time.time() + 20
+    while time.time() < deadline and _group(proc.pid):
+        time.sleep(0.2)
+    assert not _group(proc.pid), "worker processes outlived the command"
+
+
+def _group(pgid):
+    """Live (not zombie) processes of a process group."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                out.append(int(entry.name))
+    return out
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="process groups and /proc")
+def test_workers_die_with_a_killed_parent(tmp_path):
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text())
+    env = dict(os.environ, SHIMMY_CACHE_DIR=str(tmp_path / "cache"))
+    args = [sys.executable, "-m", "shimmy_cli.cli", "chart", "--config", str(cfg), "--out", str(tmp_path / "o"), "--quiet"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(_group(proc.pid)) < 3:
+        time.sleep(0.2)
+    assert len(_group(proc.pid)) >= 3, "the workers never started"
+    time.sleep(1.0)
+    proc.kill()
+    proc.wait(timeout=10)
+    deadline = time.time() + 20
+    while time.time() < deadline and _group(proc.pid):
+        time.sleep(0.2)
+    left = _group(proc.pid)
+    for pid in left:  # do not leave them behind even when the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert not left, "worker processes outlived their killed parent"
