@@ -273,3 +273,45 @@ def test_workers_die_with_a_killed_parent(tmp_path):
     for pid in left:  # do not leave them behind even when the test fails
         os.kill(pid, signal.SIGKILL)
     assert not left, "worker processes outlived their killed parent"
+
+
+def test_jobs_beyond_the_cores_are_capped_with_a_note(tmp_path):
+    config = _small_config(tmp_path).path
+    result = CliRunner().invoke(
+        app, ["chart", "--config", str(config), "--out", str(tmp_path / "o"), "--quiet", "--jobs", "1000"]
+    )
+    assert result.exit_code == 0, result.output
+    assert f"--jobs 1000 is more than the {os.cpu_count()} cores here" in result.output
+
+
+def test_an_unreadable_cache_entry_is_recomputed_with_a_note(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
+    value, hit = graph.cached_compute("chart", "k" * 20, lambda: {"x": 1})
+    assert value == {"x": 1} and not hit
+    func = store.memory(True).cache(graph._keyed_value, ignore=["compute"])
+    entry = Path(func.store_backend.location) / func.func_id / func._get_args_id("chart", "k" * 20, None) / "output.pkl"
+    entry.write_bytes(entry.read_bytes()[:10])  # truncated
+    value, hit = graph.cached_compute("chart", "k" * 20, lambda: {"x": 2})
+    assert value == {"x": 2} and not hit
+    err = capsys.readouterr().err
+    assert "unreadable: recomputed" in err and "Traceback" not in err
+
+
+def test_a_densely_sampled_unstable_branch_is_one_dashed_line():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from shimmy_cli.plotting import _draw_labelled_section
+
+    n = 60
+    stable = [False] * 40 + [True] * 20
+    data = pd.DataFrame(
+        dict(branch_id=0, V=[0.5 + 0.001 * i for i in range(n)], psi_max=[0.01] * n, kind="regular", stable=stable)
+    )
+    fig, ax = plt.subplots()
+    _draw_labelled_section(ax, data)
+    styles = [line.get_linestyle() for line in ax.get_lines() if len(line.get_xdata()) > 1]
+    assert styles == ["--", "-"]  # one line per stretch, so the dash pattern shows
+    plt.close(fig)

@@ -14,10 +14,11 @@ hashes, never clocks. The same hash keys the joblib cache.
 from __future__ import annotations
 
 import json
+import logging
 import pickle
 import sys
-import warnings
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -291,14 +292,13 @@ def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = Tr
         return compute(), False
     func = store.memory(True).cache(_keyed_value, ignore=["compute"])
     hit = bool(func.check_call_in_cache(stage, key, compute))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with _joblib_load_failures() as failures:
         try:
             stored = func(stage, key, compute)
         except (EOFError, pickle.UnpicklingError, ValueError, OSError):  # unreadable beyond joblib's own recovery
-            sys.stderr.write(f"note: the cached {stage} result was unreadable: recomputed\n")
-            return compute(), False
-    if any("loading results" in str(w.message).lower() or "load" in str(w.message).lower() for w in caught):
+            failures.append(True)
+            stored = (stage, key, compute())
+    if failures:  # joblib recomputed it; its traceback was swallowed
         sys.stderr.write(f"note: the cached {stage} result was unreadable: recomputed\n")
         hit = False
     stored_stage, stored_key, value = stored if isinstance(stored, tuple) and len(stored) == 3 else (None, None, None)
@@ -306,6 +306,28 @@ def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = Tr
         sys.stderr.write(f"note: the cached {stage} result does not belong to this computation: recomputed\n")
         value, hit = compute(), False
     return value, hit
+
+
+@contextmanager
+def _joblib_load_failures():
+    """Collect (and silence) joblib's 'Exception while loading results' reports, which it logs
+    with a traceback before recomputing."""
+    failures = []
+
+    class Catch(logging.Filter):
+        def filter(self, record):
+            if "Exception while loading results" in str(record.getMessage()):
+                failures.append(True)
+                return False
+            return True
+
+    logger = logging.getLogger("joblib")  # joblib's Logger.warn logs there
+    catch = Catch()
+    logger.addFilter(catch)
+    try:
+        yield failures
+    finally:
+        logger.removeFilter(catch)
 
 
 def _keyed_value(stage: str, key: str, compute: Callable):
