@@ -55,6 +55,7 @@ example-measurements: setup
 
 benchmark: setup
 	$(BIN)/python benchmarks/bench_chart.py
+	$(BIN)/python benchmarks/bench_chart_methods.py
 	$(BIN)/python benchmarks/bench_simulate.py
 	$(BIN)/python benchmarks/bench_continuation.py
 	$(BIN)/python benchmarks/bench_nonlinear_chart.py

@@ -152,6 +152,9 @@ def chart(
     n_l: Optional[int] = typer.Option(None, help="Number of caster lengths in the grid."),
     steps_per_period: Optional[int] = typer.Option(None, help="Semi-discretisation steps per natural period."),
     min_steps_per_delay: Optional[int] = typer.Option(None, help="Least semi-discretisation steps per delay 2a/V."),
+    method: Optional[str] = typer.Option(
+        None, help="Dominant eigenvalue of each map: fast (Newton, verified by the argument principle) or dense. [default: fast]"
+    ),
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
@@ -168,6 +171,7 @@ def chart(
         n_l=n_l,
         steps_per_period=steps_per_period,
         min_steps_per_delay=min_steps_per_delay,
+        method=method,
     )
     chart_settings(cfg, **overrides)  # validated before anything runs
     run = _stage("chart", cfg, out, _executor(jobs, quiet), overrides, no_cache)

@@ -208,7 +208,9 @@ class ChartSettings(_Settings):
     Towing speeds V in [v_min, v_max] m/s (n_v points), caster lengths l in [l_min, l_max] m
     (n_l points). The semi-discretisation step h is the smaller of delay / min_steps_per_delay
     and one steps_per_period-th of the period of the undelayed oscillation. Boundary points
-    are solved at refine_factor times that resolution.
+    are solved at refine_factor times that resolution. method: how the dominant eigenvalue of
+    each map is found, fast (Newton on the O(r) characteristic function, verified by the
+    argument principle) or dense (all eigenvalues; the reference).
     """
 
     v_min: float = setting(0.1, minimum=0, exclusive=True, why="towing speed V")
@@ -220,6 +222,7 @@ class ChartSettings(_Settings):
     steps_per_period: int = setting(24, minimum=2, below=2001)
     min_steps_per_delay: int = setting(20, minimum=2, below=2001)
     refine_factor: int = setting(4, minimum=1, below=101)
+    method: str = setting("fast", choices=("fast", "dense"))
 
 
 def chart_settings(config: Config | None = None, **overrides) -> ChartSettings:

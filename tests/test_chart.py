@@ -1,6 +1,7 @@
 """The chart stage against the exact characteristic function D(iω) = 0."""
 
 import numpy as np
+import pandas as pd
 import pytest
 from oracles import count_roots_right_of
 
@@ -89,3 +90,37 @@ def test_damped_unstable_domains_are_bounded(damped):
     assert len(unstable) > 0
     assert unstable["V"].max() < 2.5  # stable again at high speed: bounded in V
     assert chart.loc[np.isclose(chart["l"], 0.1), "stable"].all()  # stable section between them
+
+
+@pytest.mark.parametrize("cfg", ["undamped", "damped"])
+def test_fast_and_dense_eigenvalues_give_the_same_chart(cfg, request):
+    """The dominant eigenvalue by Newton on the characteristic function (verified by the
+    argument principle) against all eigenvalues of every map: same flags, radii to 1e-10."""
+    p = request.getfixturevalue(cfg).model
+    grids = {}
+    for method in ("fast", "dense"):
+        s = chart_settings(v_min=0.1, v_max=3.0, n_v=12, l_min=0.0, l_max=0.3, n_l=9, method=method)
+        grids[method] = chart_stage.compute_chart(p, s, Executor(jobs=2, progress=False))
+    fast, dense = grids["fast"][0], grids["dense"][0]
+    assert (fast["stable"] == dense["stable"]).all()
+    np.testing.assert_allclose(fast["spectral_radius"], dense["spectral_radius"], rtol=1e-10, atol=0)
+    pd.testing.assert_frame_equal(grids["fast"][1], grids["dense"][1], rtol=1e-8)
+
+
+def test_the_fast_root_is_refused_when_it_is_not_dominant(damped):
+    """Newton started next to a subdominant eigenvalue converges to it; the argument principle
+    then finds a root outside its circle and refuses it (the caller takes the dense path)."""
+    from shimmy_cli.model import linear
+    from shimmy_cli.numerics.semidiscretisation import ReducedCharacteristic, dominant_root, one_step_map
+
+    p, V, l = damped.model, 0.7, 0.15
+    r = int(linear.semi_discretisation_steps(p, V, l, 24, 20))
+    system = linear._state_space(p, V, l)
+    z = np.linalg.eigvals(one_step_map(*system, r))
+    order = np.argsort(-np.abs(z))
+    dominant = z[order[0]]
+    second = next(w for w in z[order] if abs(abs(w) - abs(dominant)) > 1e-6 and abs(w.imag) > 0)
+    chi = ReducedCharacteristic(*system, r)
+    assert dominant_root(chi, dominant * (1 + 1e-4))[0] == pytest.approx(dominant, rel=1e-12)
+    z, roots = dominant_root(chi, second * (1 + 1e-6))
+    assert z is None and roots == [pytest.approx(second, rel=1e-9)]

@@ -22,7 +22,12 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..numerics.newton import NewtonOptions, solve_complex
-from ..numerics.semidiscretisation import characteristic_value, one_step_map, rightmost_exponent
+from ..numerics.semidiscretisation import (
+    ReducedCharacteristic,
+    dominant_root,
+    one_step_map,
+    rightmost_exponent,
+)
 from .parameters import ModelParameters
 
 _SERIES_BELOW = 1e-4  # |z| below which g1, g2 and their derivatives use Taylor series
@@ -262,46 +267,86 @@ def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_le
     def residual(x):
         V, w = x
         h = 2.0 * p.a / V / steps
-        return characteristic_value(*_state_space(p, V, caster_length), steps, np.exp(1j * w * h))
+        return ReducedCharacteristic(*_state_space(p, V, caster_length), steps).value(np.exp(1j * w * h))
 
-    return solve_complex(residual, (towing_speed, omega))
+    def jacobian(x):  # ∂/∂ω analytic (dc/dz · i h z); ∂/∂V by a forward difference
+        V, w = x
+        h = 2.0 * p.a / V / steps
+        z = np.exp(1j * w * h)
+        f, df = ReducedCharacteristic(*_state_space(p, V, caster_length), steps).value(z, derivative=True)
+        dV = 1e-7 * V
+        h2 = 2.0 * p.a / (V + dV) / steps
+        f2 = ReducedCharacteristic(*_state_space(p, V + dV, caster_length), steps).value(np.exp(1j * w * h2))
+        return (f2 - f) / dV, df * 1j * h * z
+
+    return solve_complex(residual, (towing_speed, omega), jacobian)
 
 
-def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps) -> np.ndarray:
+LEADING_SEEDS = 4  # leading roots followed from one caster length to the next by the fast chart
+FAST_FROM_STEPS = 64  # below, a dense eigensolve of the small map is cheaper than Newton + check
+
+
+def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps, method: str = "dense") -> np.ndarray:
     """Rows (spectral radius, growth rate [1/s], frequency [rad/s]) of the semi-discretised map
     at one V and many l (steps: r per delay for each l).
 
-    Maps with equal step counts are stacked so that LAPACK sees them in one call.
+    dense: the eigenvalues of every map (maps with equal step counts stacked so that LAPACK sees
+    them in one call). fast: the dominant eigenvalue by Newton on the O(r) characteristic
+    function from the previous caster length's, verified by the argument principle
+    (`semidiscretisation.dominant_root`); the dense eigenvalues where that fails (the first l).
     """
     caster_lengths, steps = np.asarray(caster_lengths, float), np.asarray(steps, int)
     out = np.empty((caster_lengths.size, 3))
-    for r in np.unique(steps):
-        idx = np.flatnonzero(steps == r)
+    tracked = steps >= FAST_FROM_STEPS if method == "fast" else np.zeros(steps.size, bool)
+    seeds = None  # leading exponents λ [1/s] at the previous tracked caster length
+    for i in np.flatnonzero(tracked):
+        r = int(steps[i])
+        h = 2.0 * p.a / towing_speed / r
+        system = _state_space(p, towing_speed, caster_lengths[i])
+        z = None
+        if seeds is not None:
+            z, roots = dominant_root(ReducedCharacteristic(*system, r), np.exp(np.asarray(seeds) * h))
+        if z is None:
+            zs = np.linalg.eigvals(one_step_map(*system, r))
+            lead = zs[np.argsort(-np.abs(zs))]
+            z, roots = lead[0], [w for w in lead[: LEADING_SEEDS * 2] if w.imag >= 0][:LEADING_SEEDS]
+        seeds = [np.log(w) / h for w in roots]
+        out[i] = abs(z), np.log(abs(z)) / h, abs(np.angle(z)) / h
+    for r in np.unique(steps[~tracked]):
+        idx = np.flatnonzero((steps == r) & ~tracked)
         maps = np.stack([semi_discretised_map(p, towing_speed, caster_lengths[i], int(r))[0] for i in idx])
         radius, lam = rightmost_exponent(maps, 2.0 * p.a / towing_speed / r)
         out[idx, 0], out[idx, 1], out[idx, 2] = radius, lam.real, lam.imag
     return out
 
 
-def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, steps: int):
-    """Rightmost semi-discretised exponent λ (Im λ ≥ 0) at one (V, l) with r steps per delay."""
+def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, steps: int, guess=None):
+    """Rightmost semi-discretised exponent λ (Im λ ≥ 0) at one (V, l) with r steps per delay.
+    With a guess of λ [1/s]: the fast verified Newton from it (the dense eigenvalues if that fails)."""
+    if guess is not None and steps >= FAST_FROM_STEPS:
+        h = 2.0 * p.a / towing_speed / steps
+        system = _state_space(p, towing_speed, caster_length)
+        z, _ = dominant_root(ReducedCharacteristic(*system, int(steps)), np.exp(np.atleast_1d(guess) * h))
+        if z is not None:
+            return complex(np.log(abs(z)) / h, abs(np.angle(z)) / h)
     row = spectral_data(p, towing_speed, [caster_length], [steps])[0]
     return complex(row[1], row[2])
 
 
-def solve_crossing(p: ModelParameters, l, lo, hi, lam_lo, lam_hi, r, r_ref):
+def solve_crossing(p: ModelParameters, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast=False):
     """(V, ω, steps) of the stability crossing in [lo, hi] at caster length l, where the
     semi-discretised exponents at the ends are lam_lo, lam_hi (r steps per delay): Newton on
     the map at r_ref steps per delay from the interpolated guess; if that fails or leaves the
     bracket, Brent's method on the growth rate at r steps, then Newton at r_ref from there
-    (kept if it stays close)."""
+    (kept if it stays close). fast: growth rates by the verified Newton from the crossing mode."""
     frac = lam_lo.real / (lam_lo.real - lam_hi.real)
     omega = (lam_hi if lam_lo.real < 0 else lam_lo).imag  # the crossing mode is rightmost on the unstable side
     found = semi_discretised_boundary(p, lo + frac * (hi - lo), omega, l, r_ref)
     if found is not None and lo <= found[0] <= hi:
         return (*found, r_ref)
-    v_grid = brentq(lambda v: growth_rate(p, v, l, r).real, lo, hi, xtol=1e-10, rtol=1e-10)
-    omega_grid = growth_rate(p, v_grid, l, r).imag
+    seed = (lam_hi if lam_lo.real < 0 else lam_lo) if fast else None
+    v_grid = brentq(lambda v: growth_rate(p, v, l, r, guess=seed).real, lo, hi, xtol=1e-10, rtol=1e-10)
+    omega_grid = growth_rate(p, v_grid, l, r, guess=seed).imag
     found = semi_discretised_boundary(p, v_grid, omega_grid, l, r_ref)
     if found is not None and abs(found[0] / v_grid - 1) < 0.05:
         return (*found, r_ref)

@@ -36,7 +36,7 @@ class ColumnTask:
 def _column(task: ColumnTask):
     p, s = task.params, task.settings
     steps = linear.semi_discretisation_steps(p, task.V, task.ls, s.steps_per_period, s.min_steps_per_delay)
-    return linear.spectral_data(p, task.V, task.ls, steps), steps
+    return linear.spectral_data(p, task.V, task.ls, steps, s.method), steps
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,7 @@ class RowTask:
     g: np.ndarray
     steps: np.ndarray
     settings: ChartSettings
+    omega: np.ndarray | None = None  # the grid's frequencies [rad/s]: with g, guesses for the fast method
 
 
 def _refine_row(task: RowTask):
@@ -68,15 +69,25 @@ def _refine_row(task: RowTask):
     def r_at(v):  # the grid resolution at or below v
         return int(steps[max(np.searchsorted(V, v, side="right") - 1, 0)])
 
+    fast = task.settings.method == "fast" and task.omega is not None
+
+    def exponent(v, r):
+        """The grid point's nearest exponent seeds the fast method."""
+        guess = None
+        if fast:
+            k = int(np.argmin(np.abs(V - v)))
+            guess = complex(g[k], task.omega[k])
+        return linear.growth_rate(p, v, l, r, guess=guess)
+
     def rate(v):
-        return linear.growth_rate(p, v, l, r_at(v)).real
+        return exponent(v, r_at(v)).real
 
     for lo, hi in sign_change_brackets(V, g, rate, zero_tol=NEUTRAL_TOL):
         r = r_at(lo)
-        lam_lo, lam_hi = linear.growth_rate(p, lo, l, r), linear.growth_rate(p, hi, l, r)
+        lam_lo, lam_hi = exponent(lo, r), exponent(hi, r)
         if lam_lo.real * lam_hi.real >= 0:
             continue  # the sign change was an artefact of a change of resolution
-        v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r * task.settings.refine_factor)
+        v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r * task.settings.refine_factor, fast)
         exact = linear.polish_boundary(p, v_sd, omega_sd, l)
         v_ex, w_ex = exact if exact else (np.nan, np.nan)
         crossing = 1 if lam_lo.real < 0 else -1
@@ -123,7 +134,7 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
             steps_per_delay=steps.ravel(),
         )
     )
-    tasks = [RowTask(p, ls[i], V, data[i, :, 1], steps[i], settings) for i in range(settings.n_l)]
+    tasks = [RowTask(p, ls[i], V, data[i, :, 1], steps[i], settings, data[i, :, 2]) for i in range(settings.n_l)]
     rows = [r for row in executor.map(_refine_row, tasks, "boundaries") for r in row]
     cols_b = ["l", "V", "omega", "crossing", "V_exact", "omega_exact", "steps_per_delay"]
     b = pd.DataFrame(rows, columns=cols_b).sort_values(["l", "V"], ignore_index=True)
