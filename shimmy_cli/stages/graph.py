@@ -43,8 +43,9 @@ class Stage:
     compute(model, settings, inputs, executor) -> {file name: DataFrame} for every file of `writes`;
     draw(config, tables, inputs) -> {figure name: matplotlib Figure};
     describe(settings, inputs) -> extra settings recorded in the metadata (not hashed);
-    extra_inputs(settings, inputs) -> {key: {stage: overrides}}: further upstream results the
-    stage needs, computed beside the folder's (not written there), e.g. compare's extra sections;
+    extra_inputs(settings, inputs) -> {key: {"stage": name, "overrides": {stage: overrides}}}:
+    further upstream results the stage needs, computed beside the folder's (not read from or
+    written to it), e.g. compare's extra sections, handed to compute as inputs[key];
     content_hash(settings) -> a hash of files the settings name (e.g. a measurement file);
     unhashed: settings left out of the hash (a file's path, where its content is hashed).
     """
