@@ -315,3 +315,23 @@ def test_a_densely_sampled_unstable_branch_is_one_dashed_line():
     styles = [line.get_linestyle() for line in ax.get_lines() if len(line.get_xdata()) > 1]
     assert styles == ["--", "-"]  # one line per stretch, so the dash pattern shows
     plt.close(fig)
+
+
+def test_no_old_figure_is_left_beside_new_tables(tmp_path, monkeypatch):
+    """A run killed while drawing leaves no figure of the earlier tables; the next run draws it."""
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
+    config = _small_config(tmp_path)
+    out = tmp_path / "o"
+    graph.ensure("chart", config, out, SERIAL)
+    assert (out / "chart.png").is_file()
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(store, "save_figure", killed)
+        with pytest.raises(KeyboardInterrupt):
+            graph.ensure("chart", config, out, SERIAL, overrides=dict(n_v=7))
+    assert (out / "chart.parquet").is_file() and not (out / "chart.png").exists()
+    again = graph.ensure("chart", config, out, SERIAL, overrides=dict(n_v=7))
+    assert again.status == "current" and (out / "chart.png").is_file()

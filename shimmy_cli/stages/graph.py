@@ -238,6 +238,12 @@ class Resolver:
         }
 
     def _write(self, stage: Stage, out: StageOutput) -> list[Path]:
+        # Old figures go first: a run killed after the tables leaves no figure of the old
+        # tables beside them, and the next run redraws the missing ones from the current tables.
+        for fig_name in getattr(stage.draw, "names", ()):
+            for f in self.out.glob(f"{fig_name}.*"):
+                if f.suffix in (".png", ".pdf"):
+                    f.unlink()
         paths = [
             store.write_table(out[name], path, out.meta) for name, path in zip(stage.writes, stage.files(self.out), strict=True)
         ]
