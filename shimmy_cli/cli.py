@@ -374,12 +374,12 @@ def compare_measurements(
     Uses the label stage's sections in the output folder (computed first if missing or stale)
     and computes the measured caster lengths they lack beside them (continuation, Floquet,
     labels; cached, not written to the folder)."""
-    from .measurements import read_measurements
-    from .stages.compare import summary
+    from .config import compare_settings
+    from .stages.compare import measured_table, summary
 
     cfg = load_config(config)
-    read_measurements(measurements, speed_unit)  # validated before anything runs
     overrides = dict(measurements=str(measurements), speed_unit=speed_unit)
+    measured_table(compare_settings(cfg, **overrides))  # validated before anything runs
     run = _stage("compare", cfg, out, _executor(jobs, quiet), overrides, no_cache, no_upstream)
     s = summary(run["comparison"])
     model = run["comparison_model"]

@@ -433,6 +433,7 @@ class CompareSettings(_Settings):
 def compare_settings(config: Config | None = None, **overrides) -> CompareSettings:
     s = _settings(CompareSettings, "compare", config, overrides)
     _require(bool(s.measurements), "[compare] measurements: a measurement file is needed")
+    _require(not Path(s.measurements).is_dir(), f"measurement file {s.measurements!r} is a folder")
     _require(Path(s.measurements).is_file(), f"measurement file {s.measurements!r} does not exist")
     return s
 

@@ -264,26 +264,43 @@ def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_le
     Newton from (towing_speed, omega) on the map's O(r) characteristic value; None if it fails.
     """
 
+    def chi(V):
+        return ReducedCharacteristic(*_state_space(p, V, caster_length), steps)
+
     def residual(x):
         V, w = x
-        h = 2.0 * p.a / V / steps
-        return ReducedCharacteristic(*_state_space(p, V, caster_length), steps).value(np.exp(1j * w * h))
+        return chi(V).value(np.exp(1j * w * _step(p, V, steps)))
 
     def jacobian(x):  # ∂/∂ω analytic (dc/dz · i h z); ∂/∂V by a forward difference
         V, w = x
-        h = 2.0 * p.a / V / steps
+        h = _step(p, V, steps)
         z = np.exp(1j * w * h)
-        f, df = ReducedCharacteristic(*_state_space(p, V, caster_length), steps).value(z, derivative=True)
+        f, df = chi(V).value(z, derivative=True)
         dV = 1e-7 * V
-        h2 = 2.0 * p.a / (V + dV) / steps
-        f2 = ReducedCharacteristic(*_state_space(p, V + dV, caster_length), steps).value(np.exp(1j * w * h2))
-        return (f2 - f) / dV, df * 1j * h * z
+        return (residual((V + dV, w)) - f) / dV, df * 1j * h * z
 
     return solve_complex(residual, (towing_speed, omega), jacobian)
 
 
 LEADING_SEEDS = 4  # leading roots followed from one caster length to the next by the fast chart
 FAST_FROM_STEPS = 64  # below, a dense eigensolve of the small map is cheaper than Newton + check
+
+
+def _step(p: ModelParameters, towing_speed, steps) -> float:
+    """The semi-discretisation step h = (2a/V) / r [s]."""
+    return 2.0 * p.a / towing_speed / steps
+
+
+def _exponent(z: complex, h: float) -> complex:
+    """λ = ln z / h with Im λ ≥ 0 [1/s], for an eigenvalue z of the one-step map."""
+    return complex(np.log(abs(z)) / h, abs(np.angle(z)) / h)
+
+
+def _fast_dominant(p: ModelParameters, towing_speed, caster_length, steps: int, seeds):
+    """(dominant eigenvalue z or None, the roots found) of the map by the verified Newton
+    (`semidiscretisation.dominant_root`) from the exponents `seeds` [1/s]."""
+    chi = ReducedCharacteristic(*_state_space(p, towing_speed, caster_length), int(steps))
+    return dominant_root(chi, np.exp(np.atleast_1d(seeds) * _step(p, towing_speed, steps)))
 
 
 def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps, method: str = "dense") -> np.ndarray:
@@ -300,22 +317,21 @@ def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps
     tracked = steps >= FAST_FROM_STEPS if method == "fast" else np.zeros(steps.size, bool)
     seeds = None  # leading exponents λ [1/s] at the previous tracked caster length
     for i in np.flatnonzero(tracked):
-        r = int(steps[i])
-        h = 2.0 * p.a / towing_speed / r
-        system = _state_space(p, towing_speed, caster_lengths[i])
+        r, h = int(steps[i]), _step(p, towing_speed, steps[i])
         z = None
         if seeds is not None:
-            z, roots = dominant_root(ReducedCharacteristic(*system, r), np.exp(np.asarray(seeds) * h))
+            z, roots = _fast_dominant(p, towing_speed, caster_lengths[i], r, seeds)
         if z is None:
-            zs = np.linalg.eigvals(one_step_map(*system, r))
+            zs = np.linalg.eigvals(semi_discretised_map(p, towing_speed, caster_lengths[i], r)[0])
             lead = zs[np.argsort(-np.abs(zs))]
             z, roots = lead[0], [w for w in lead[: LEADING_SEEDS * 2] if w.imag >= 0][:LEADING_SEEDS]
         seeds = [np.log(w) / h for w in roots]
-        out[i] = abs(z), np.log(abs(z)) / h, abs(np.angle(z)) / h
+        lam = _exponent(z, h)
+        out[i] = abs(z), lam.real, lam.imag
     for r in np.unique(steps[~tracked]):
         idx = np.flatnonzero((steps == r) & ~tracked)
         maps = np.stack([semi_discretised_map(p, towing_speed, caster_lengths[i], int(r))[0] for i in idx])
-        radius, lam = rightmost_exponent(maps, 2.0 * p.a / towing_speed / r)
+        radius, lam = rightmost_exponent(maps, _step(p, towing_speed, r))
         out[idx, 0], out[idx, 1], out[idx, 2] = radius, lam.real, lam.imag
     return out
 
@@ -324,11 +340,9 @@ def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, s
     """Rightmost semi-discretised exponent λ (Im λ ≥ 0) at one (V, l) with r steps per delay.
     With a guess of λ [1/s]: the fast verified Newton from it (the dense eigenvalues if that fails)."""
     if guess is not None and steps >= FAST_FROM_STEPS:
-        h = 2.0 * p.a / towing_speed / steps
-        system = _state_space(p, towing_speed, caster_length)
-        z, _ = dominant_root(ReducedCharacteristic(*system, int(steps)), np.exp(np.atleast_1d(guess) * h))
+        z, _ = _fast_dominant(p, towing_speed, caster_length, steps, guess)
         if z is not None:
-            return complex(np.log(abs(z)) / h, abs(np.angle(z)) / h)
+            return _exponent(z, _step(p, towing_speed, steps))
     row = spectral_data(p, towing_speed, [caster_length], [steps])[0]
     return complex(row[1], row[2])
 

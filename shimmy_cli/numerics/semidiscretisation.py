@@ -86,16 +86,12 @@ def rightmost_exponent(Phi: np.ndarray, h):
 
 
 def characteristic_value(A, b, c, kernel, delay: float, steps: int, z) -> complex:
-    """det(z I - Φ) / z^r, evaluated in O(r) without forming Φ.
+    """det(z I - Φ) / z^r, evaluated in O(r) without forming Φ (see `ReducedCharacteristic`).
 
     An eigenvector of Φ has the history u_{i-j} = z^{-j} c·y, which reduces the eigenproblem
     to det(z I - P - (g_start + z g_end) S(z) cᵀ) = 0 with S(z) = Σ_{j=1}^r w_j z^{-j}.
     """
-    c, w, P, g_start, g_end = _blocks(A, b, c, kernel, delay, steps)
-    z = complex(z)
-    S = np.dot(w[1:], np.power(z, -np.arange(1, steps + 1)))  # Σ_j w_j z^{-j}
-    M = z * np.eye(P.shape[0]) - P - np.outer((g_start + z * g_end) * S, c)
-    return complex(np.linalg.det(M))
+    return complex(ReducedCharacteristic(A, b, c, kernel, delay, steps).value(z))
 
 
 class ReducedCharacteristic:

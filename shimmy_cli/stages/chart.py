@@ -154,8 +154,6 @@ def _draw(config, out, inputs):
     return {"chart": chart_figure(out["chart"], out["boundaries"], config.model, title=f"Linear stability chart: {config.name}")}
 
 
-_draw.names = ("chart",)
-
 STAGE = Stage(
     name="chart",
     reads=(),
@@ -163,4 +161,5 @@ STAGE = Stage(
     settings=chart_settings,
     compute=_compute,
     draw=_draw,
+    figures=("chart",),
 )

@@ -11,6 +11,8 @@ to the folder). Writes comparison.parquet, comparison_model.parquet and comparis
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pandas as pd
 
@@ -105,9 +107,20 @@ def summary(comparison: pd.DataFrame) -> dict:
     return out
 
 
+def measured_table(settings: CompareSettings) -> pd.DataFrame:
+    """The validated measurements [m/s], read once per file content (the stage's callbacks and
+    the command all ask for them)."""
+    return _read_once(settings.measurements, settings.speed_unit, file_hash(settings.measurements)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _read_once(path: str, speed_unit: str, content: str) -> pd.DataFrame:
+    return read_measurements(path, speed_unit)
+
+
 def _known_and_missing(settings: CompareSettings, label_output):
     """(measured table, the measured caster lengths that the label stage's sections lack)."""
-    measured = read_measurements(settings.measurements, settings.speed_unit)
+    measured = measured_table(settings)
     known = [float(v) for v in label_output.settings["sections"]]
     wanted = sorted(set(np.round(measured["l"].to_numpy(), 12)))
     return measured, wanted, [l for l in wanted if not np.any(np.isclose(known, l, rtol=0, atol=1e-12))]
@@ -147,9 +160,6 @@ def _draw(config, out, inputs):
     return {"comparison": fig}
 
 
-_draw.names = ("comparison",)
-
-
 def _describe(settings, inputs):
     _, _, missing = _known_and_missing(settings, inputs["label"])
     return {"sections_computed": missing}
@@ -162,6 +172,7 @@ STAGE = Stage(
     settings=compare_settings,
     compute=_compute,
     draw=_draw,
+    figures=("comparison",),
     describe=_describe,
     extra_inputs=_extra_inputs,
     content_hash=lambda s: file_hash(s.measurements),

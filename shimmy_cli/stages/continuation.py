@@ -215,8 +215,6 @@ def _draw(config, out, inputs):
     }
 
 
-_draw.names = ("surface", "sections")
-
 STAGE = Stage(
     name="continue",
     reads=("hopf",),
@@ -224,5 +222,6 @@ STAGE = Stage(
     settings=continuation_settings,
     compute=_compute,
     draw=_draw,
+    figures=("surface", "sections"),
     describe=lambda s, inputs: {"sections": section_lengths(s), "hopf_settings": hopf_settings_of(inputs["hopf"]).as_dict()},
 )

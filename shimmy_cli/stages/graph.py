@@ -41,7 +41,7 @@ class Stage:
 
     settings(config, **overrides) -> settings object (with as_dict());
     compute(model, settings, inputs, executor) -> {file name: DataFrame} for every file of `writes`;
-    draw(config, tables, inputs) -> {figure name: matplotlib Figure};
+    draw(config, tables, inputs) -> {figure name: matplotlib Figure}, one per name of `figures`;
     describe(settings, inputs) -> extra settings recorded in the metadata (not hashed);
     extra_inputs(settings, inputs) -> {key: {"stage": name, "overrides": {stage: overrides}}}:
     further upstream results the stage needs, computed beside the folder's (not read from or
@@ -60,6 +60,7 @@ class Stage:
     extra_inputs: Callable | None = None
     content_hash: Callable | None = None
     unhashed: tuple[str, ...] = ()
+    figures: tuple[str, ...] = ()
 
     def files(self, out_dir: Path) -> list[Path]:
         return [Path(out_dir) / f"{name}.parquet" for name in self.writes]
@@ -125,7 +126,7 @@ def _jsonable(overrides: dict) -> dict:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items() if v is not None}
 
 
-def _why_stale(stage: Stage, old: dict, new: dict, config: Config) -> str:
+def _why_stale(stage: Stage, old: dict, new: dict) -> str:
     """A short reason why the recorded metadata `old` does not match `new`."""
     if old.get("shimmy_version") != new["shimmy_version"]:
         return f"made by shimmy {old.get('shimmy_version')}"
@@ -166,7 +167,8 @@ class Resolver:
             return self.done[memo]
         inputs = {up: self.resolve(up, detached=detached) for up in stage.reads}
         files = stage.files(self.out)
-        old = file_metadata(files[0]) if not is_detached else None
+        metas = [None] * len(files) if is_detached else [file_metadata(f) for f in files]
+        old = metas[0]
         if is_detached and name in detached:
             ov = detached[name]
         elif target:
@@ -178,7 +180,6 @@ class Resolver:
             inputs[key] = self.resolve(extra["stage"], detached=extra["overrides"])
         meta = self._metadata(stage, settings, ov, inputs)
         if not is_detached:
-            metas = [file_metadata(f) for f in files]
             if all(m is not None and m.get("input_hash") == meta["input_hash"] for m in metas):
                 out = StageOutput(name, metas[0], "current", dict(zip(stage.writes, files, strict=True)), inputs)
                 self.plan[name] = "current"
@@ -191,7 +192,7 @@ class Resolver:
             elif old.get("input_hash") == meta["input_hash"]:  # the set is mixed: another file differs
                 reason = "stale: its files were written by different runs"
             else:
-                reason = f"stale: {_why_stale(stage, old, meta, self.config)}"
+                reason = f"stale: {_why_stale(stage, old, meta)}"
             culprit = missing or files[0]
             self.plan[name] = reason
             if self.dry:
@@ -240,23 +241,25 @@ class Resolver:
     def _write(self, stage: Stage, out: StageOutput) -> list[Path]:
         # Old figures go first: a run killed after the tables leaves no figure of the old
         # tables beside them, and the next run redraws the missing ones from the current tables.
-        for fig_name in getattr(stage.draw, "names", ()):
+        for fig_name in stage.figures:
             for f in self.out.glob(f"{fig_name}.*"):
                 if f.suffix in (".png", ".pdf"):
                     f.unlink()
         paths = [
             store.write_table(out[name], path, out.meta) for name, path in zip(stage.writes, stage.files(self.out), strict=True)
         ]
+        return paths + self._draw(stage, out)
+
+    def _draw(self, stage: Stage, out: StageOutput) -> list[Path]:
+        paths = []
         if stage.draw:
             for fig_name, fig in stage.draw(self.config, out, out.inputs).items():
                 paths += store.save_figure(fig, self.out / fig_name)
         return paths
 
     def _redraw_missing_figures(self, stage: Stage, out: StageOutput):
-        if stage.draw and getattr(stage.draw, "names", None):
-            if any(not (self.out / f"{n}.png").is_file() for n in stage.draw.names):
-                for fig_name, fig in stage.draw(self.config, out, out.inputs).items():
-                    out.paths += store.save_figure(fig, self.out / fig_name)
+        if any(not (self.out / f"{n}.png").is_file() for n in stage.figures):
+            out.paths += self._draw(stage, out)
 
 
 def _tuples(overrides: dict) -> dict:
@@ -281,15 +284,20 @@ def ensure(
     is told about every upstream stage that is recomputed, and why.
     """
     resolver = Resolver(config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None))
-    return resolver.resolve(name, {k: v for k, v in (overrides or {}).items() if v is not None}, target=True)
+    return resolver.resolve(name, _given(overrides), target=True)
 
 
 def plan(name: str, config: Config, out_dir, overrides: dict | None = None) -> dict[str, str]:
     """What `ensure` would do, computing nothing: {stage: 'current', 'missing' or 'stale: why'}
     for the stage and everything upstream of it."""
     resolver = Resolver(config, out_dir, Executor(jobs=1, progress=False), False, True, lambda msg: None, dry=True)
-    resolver.resolve(name, {k: v for k, v in (overrides or {}).items() if v is not None}, target=True)
+    resolver.resolve(name, _given(overrides), target=True)
     return resolver.plan
+
+
+def _given(overrides: dict | None) -> dict:
+    """The overrides actually given (a None option is not an override)."""
+    return {k: v for k, v in (overrides or {}).items() if v is not None}
 
 
 def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = True):

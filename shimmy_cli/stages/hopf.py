@@ -80,8 +80,6 @@ def _draw(config, out, inputs):
     return {"hopf": hopf_figure(chart, out["hopf"], config.model, title=f"Hopf criticality: {config.name}")}
 
 
-_draw.names = ("hopf",)
-
 STAGE = Stage(
     name="hopf",
     reads=("chart",),
@@ -89,5 +87,6 @@ STAGE = Stage(
     settings=hopf_settings,
     compute=_compute,
     draw=_draw,
+    figures=("hopf",),
     describe=lambda settings, inputs: {"chart_settings": inputs["chart"].settings},
 )

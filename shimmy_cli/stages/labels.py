@@ -281,9 +281,6 @@ def _draw(config, out, inputs):
     }
 
 
-_draw.names = ("sections_labelled", "nonlinear_chart")
-
-
 def _describe(settings, inputs):
     cs = inputs["continue"].settings
     return {"sections": cs["sections"], "v_window": [cs["v_min"], cs["v_max"]]}
@@ -296,5 +293,6 @@ STAGE = Stage(
     settings=label_settings,
     compute=_compute,
     draw=_draw,
+    figures=("sections_labelled", "nonlinear_chart"),
     describe=_describe,
 )
