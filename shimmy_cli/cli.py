@@ -14,6 +14,11 @@ import numpy as np
 import typer
 
 from .config import (
+    ChartSettings,
+    ContinuationSettings,
+    HopfSettings,
+    LabelSettings,
+    TreadmillSettings,
     chart_settings,
     continuation_settings,
     hopf_settings,
@@ -41,6 +46,13 @@ SchedulerOpt = typer.Option(None, help="Dask scheduler address, with --backend d
 NoUpstreamOpt = typer.Option(
     False, "--no-upstream", help="Refuse to recompute missing or stale upstream stages (exit 2, naming the file)."
 )
+
+
+def _default(cls, name: str) -> str:
+    """What an option left out means: the config's table, else the settings' default."""
+    table = {"ChartSettings": "chart", "HopfSettings": "hopf", "ContinuationSettings": "continuation"}
+    table |= {"LabelSettings": "labels", "TreadmillSettings": "treadmill"}
+    return f"[{table[cls.__name__]}] {name} of the config, else {getattr(cls(), name)!r}"
 
 
 def _executor(jobs: int = 2, quiet: bool = False, backend: str = "loky", scheduler: Optional[str] = None):
@@ -144,14 +156,24 @@ def _origin(result) -> str:
 @user_errors
 def chart(
     config: Path = ConfigOpt,
-    v_min: Optional[float] = typer.Option(None, help="Lowest towing speed [m/s]."),
-    v_max: Optional[float] = typer.Option(None, help="Highest towing speed [m/s]."),
-    n_v: Optional[int] = typer.Option(None, help="Number of speeds in the grid."),
-    l_min: Optional[float] = typer.Option(None, help="Shortest caster length [m]."),
-    l_max: Optional[float] = typer.Option(None, help="Longest caster length [m]."),
-    n_l: Optional[int] = typer.Option(None, help="Number of caster lengths in the grid."),
-    steps_per_period: Optional[int] = typer.Option(None, help="Semi-discretisation steps per natural period."),
-    min_steps_per_delay: Optional[int] = typer.Option(None, help="Least semi-discretisation steps per delay 2a/V."),
+    v_min: Optional[float] = typer.Option(None, show_default=_default(ChartSettings, "v_min"), help="Lowest towing speed [m/s]."),
+    v_max: Optional[float] = typer.Option(
+        None, show_default=_default(ChartSettings, "v_max"), help="Highest towing speed [m/s]."
+    ),
+    n_v: Optional[int] = typer.Option(None, show_default=_default(ChartSettings, "n_v"), help="Number of speeds in the grid."),
+    l_min: Optional[float] = typer.Option(
+        None, show_default=_default(ChartSettings, "l_min"), help="Shortest caster length [m]."
+    ),
+    l_max: Optional[float] = typer.Option(None, show_default=_default(ChartSettings, "l_max"), help="Longest caster length [m]."),
+    n_l: Optional[int] = typer.Option(
+        None, show_default=_default(ChartSettings, "n_l"), help="Number of caster lengths in the grid."
+    ),
+    steps_per_period: Optional[int] = typer.Option(
+        None, show_default=_default(ChartSettings, "steps_per_period"), help="Semi-discretisation steps per natural period."
+    ),
+    min_steps_per_delay: Optional[int] = typer.Option(
+        None, show_default=_default(ChartSettings, "min_steps_per_delay"), help="Least semi-discretisation steps per delay 2a/V."
+    ),
     method: Optional[str] = typer.Option(
         None, help="Dominant eigenvalue of each map: fast (Newton, verified by the argument principle) or dense. [default: fast]"
     ),
@@ -187,8 +209,12 @@ def chart(
 @user_errors
 def hopf(
     config: Path = ConfigOpt,
-    amplitude: Optional[float] = typer.Option(None, help="Amplitude [rad] of the critical mode used to evaluate δ."),
-    neutral_tol: Optional[float] = typer.Option(None, help="|δ| [1/(s rad)] below which a point counts as neutral."),
+    amplitude: Optional[float] = typer.Option(
+        None, show_default=_default(HopfSettings, "amplitude"), help="Amplitude [rad] of the critical mode used to evaluate δ."
+    ),
+    neutral_tol: Optional[float] = typer.Option(
+        None, show_default=_default(HopfSettings, "neutral_tol"), help="|δ| [1/(s rad)] below which a point counts as neutral."
+    ),
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
@@ -222,12 +248,26 @@ def hopf(
 def continue_(
     config: Path = ConfigOpt,
     caster_length: Optional[list[float]] = typer.Option(None, "--caster-length", help="Section caster length [m]; repeat."),
-    n_sections: Optional[int] = typer.Option(None, help="Number of sections in [l-min, l-max] (without --caster-length)."),
-    l_min: Optional[float] = typer.Option(None, help="Shortest section caster length [m]."),
-    l_max: Optional[float] = typer.Option(None, help="Longest section caster length [m]."),
-    v_min: Optional[float] = typer.Option(None, help="Lowest speed of the window [m/s]."),
-    v_max: Optional[float] = typer.Option(None, help="Highest speed of the window [m/s]."),
-    jacobian: Optional[str] = typer.Option(None, help="analytic (default) or dense-fd (the reference)."),
+    n_sections: Optional[int] = typer.Option(
+        None,
+        show_default=_default(ContinuationSettings, "n_sections"),
+        help="Number of sections in [l-min, l-max] (without --caster-length).",
+    ),
+    l_min: Optional[float] = typer.Option(
+        None, show_default=_default(ContinuationSettings, "l_min"), help="Shortest section caster length [m]."
+    ),
+    l_max: Optional[float] = typer.Option(
+        None, show_default=_default(ContinuationSettings, "l_max"), help="Longest section caster length [m]."
+    ),
+    v_min: Optional[float] = typer.Option(
+        None, show_default=_default(ContinuationSettings, "v_min"), help="Lowest speed of the window [m/s]."
+    ),
+    v_max: Optional[float] = typer.Option(
+        None, show_default=_default(ContinuationSettings, "v_max"), help="Highest speed of the window [m/s]."
+    ),
+    jacobian: Optional[str] = typer.Option(
+        None, show_default=_default(ContinuationSettings, "jacobian"), help="analytic (default) or dense-fd (the reference)."
+    ),
     backend: str = BackendOpt,
     scheduler: Optional[str] = SchedulerOpt,
     out: Optional[Path] = OutOpt,
@@ -302,7 +342,9 @@ def floquet(
 @user_errors
 def label(
     config: Path = ConfigOpt,
-    sample: Optional[int] = typer.Option(None, help="Simulated points per stretch of equal topology label."),
+    sample: Optional[int] = typer.Option(
+        None, show_default=_default(LabelSettings, "sample"), help="Simulated points per stretch of equal topology label."
+    ),
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     backend: str = BackendOpt,
@@ -438,13 +480,23 @@ def simulate(
 def treadmill(
     config: Path = ConfigOpt,
     caster_length: list[float] = typer.Option(..., "--caster-length", help="Caster length l [m]; repeat for several."),
-    v_start: Optional[float] = typer.Option(None, help="First belt speed [m/s]."),
-    v_stop: Optional[float] = typer.Option(None, help="Highest belt speed [m/s]."),
-    v_step: Optional[float] = typer.Option(None, help="Speed step [m/s]."),
-    dwell: Optional[float] = typer.Option(None, help="Time held at each speed [s]."),
-    disturbance: Optional[float] = typer.Option(None, help="Largest random yaw kick per step [rad]."),
-    threshold: Optional[float] = typer.Option(None, help="Late amplitude that counts as shimmy [rad]."),
-    seed: Optional[int] = typer.Option(None, help="Seed of the random kicks."),
+    v_start: Optional[float] = typer.Option(
+        None, show_default=_default(TreadmillSettings, "v_start"), help="First belt speed [m/s]."
+    ),
+    v_stop: Optional[float] = typer.Option(
+        None, show_default=_default(TreadmillSettings, "v_stop"), help="Highest belt speed [m/s]."
+    ),
+    v_step: Optional[float] = typer.Option(None, show_default=_default(TreadmillSettings, "v_step"), help="Speed step [m/s]."),
+    dwell: Optional[float] = typer.Option(
+        None, show_default=_default(TreadmillSettings, "dwell"), help="Time held at each speed [s]."
+    ),
+    disturbance: Optional[float] = typer.Option(
+        None, show_default=_default(TreadmillSettings, "disturbance"), help="Largest random yaw kick per step [rad]."
+    ),
+    threshold: Optional[float] = typer.Option(
+        None, show_default=_default(TreadmillSettings, "threshold"), help="Late amplitude that counts as shimmy [rad]."
+    ),
+    seed: Optional[int] = typer.Option(None, show_default=_default(TreadmillSettings, "seed"), help="Seed of the random kicks."),
     runs: int = typer.Option(1, min=1, help="Repeat the protocol with seeds seed, seed+1, ..."),
     export: Optional[Path] = typer.Option(
         None, help="Also write the results as a measurement CSV (marked as simulated) for compare-measurements."

@@ -155,12 +155,20 @@ def bifurcation_figure(branches, hopf, title=""):
             folds = b[b["kind"] == "fold"]
             ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4, label="fold")
         h = hopf[np.isclose(hopf["l"], l, rtol=0, atol=1e-12)]
+        sec = branches.loc[branches["l"] == l, "V"]
+        h = h[(h["V"] >= sec.min() - 1e-6) & (h["V"] <= sec.max() + 1e-6)]  # inside the continuation window
         ax.plot(h["V"], np.zeros(len(h)), "s", color="#4575b4", ms=4, label="Hopf")
         ax.set_title(f"l = {l:.3g} m", fontsize=9)
         ax.set_xlabel("V [m/s]")
         ax.set_ylabel("ψ_max [rad]")
-    fig.suptitle(f"Sections: {title}")
-    fig.tight_layout()
+    handles = [
+        Line2D([], [], color="k", label="limit cycles"),
+        Line2D([], [], marker="o", color="#d73027", ls="none", label="fold"),
+        Line2D([], [], marker="s", color="#4575b4", ls="none", label="Hopf point (sections on the chart grid)"),
+    ]
+    fig.suptitle(f"Sections: {title}", x=0.02, ha="left")
+    fig.legend(handles=handles, fontsize=7, ncol=3, loc="upper right", frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
     return fig
 
 
@@ -214,20 +222,67 @@ DOMAIN_STYLE = {
 
 
 def _draw_domains(ax, chart):
-    """The domains of each section as a horizontal strip reaching half-way to its neighbours."""
+    """The domains over (V, l) as filled regions: each domain's speed intervals at one section
+    are joined to the matching intervals of the next section by a quadrilateral (its edges move
+    linearly in l); an interval with no partner narrows to a point half-way. A single section
+    is drawn as a strip."""
     ls = np.sort(chart["l"].unique())
-    edges = np.concatenate([[ls[0] - 0.5 * (ls[1] - ls[0]) if len(ls) > 1 else ls[0] - 0.01], 0.5 * (ls[1:] + ls[:-1])])
-    edges = np.append(edges, ls[-1] + (ls[-1] - edges[-1]) if len(ls) > 1 else ls[0] + 0.01)
-    for i, l in enumerate(ls):
-        sec = chart[chart["l"] == l].sort_values("V")
-        V, dom = sec["V"].to_numpy(), sec["domain"].to_numpy()
-        dv = np.diff(V).mean() if len(V) > 1 else 0.01
-        for name, (colour, _) in DOMAIN_STYLE.items():
-            spans = [(v - dv / 2, dv) for v in V[dom == name]]
-            if spans and name != "stable":
-                ax.broken_barh(spans, (edges[i], edges[i + 1] - edges[i]), facecolors=colour, edgecolor="none")
-    ax.set_ylim(edges[0], edges[-1])
-    ax.set_xlim(chart["V"].min(), chart["V"].max())
+    if len(ls) < 2:
+        _draw_domain_strip(ax, chart, ls[0] - 0.01, ls[0] + 0.01)
+        return
+    sections = {l: sec.sort_values("V") for l, sec in chart.groupby("l")}
+    for name, (colour, _) in DOMAIN_STYLE.items():
+        if name == "stable":
+            continue
+        spans = [_intervals(sections[l]["V"].to_numpy(), sections[l]["domain"].to_numpy() == name) for l in ls]
+        for k in range(len(ls) - 1):
+            for quad in _join(spans[k], spans[k + 1], ls[k], ls[k + 1]):
+                ax.fill(*zip(*quad, strict=True), facecolor=colour, edgecolor=colour, lw=0.4)  # edges hide the seams
+    V = chart["V"]
+    ax.set_ylim(ls[0], ls[-1])
+    ax.set_xlim(V.min(), V.max())
+
+
+def _intervals(V, inside):
+    """[(V_lo, V_hi)] of the runs of `inside` on the grid V, half a grid step beyond the ends."""
+    if not inside.any():
+        return []
+    dv = np.diff(V).mean() if len(V) > 1 else 0.0
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+    return [(V[a] - dv / 2, V[b - 1] + dv / 2) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _join(lower, upper, l1, l2):
+    """Polygons (lists of (V, l)) joining the intervals at l1 to those at l2: pairs matched by
+    nearest centre, one to one, when their centres are within twice their widths; an interval
+    left over narrows to its centre half-way."""
+    pairs = sorted(
+        (abs(0.5 * (a[0] + a[1]) - 0.5 * (b[0] + b[1])), i, j) for i, a in enumerate(lower) for j, b in enumerate(upper)
+    )
+    used_i, used_j, polygons = set(), set(), []
+    for dist, i, j in pairs:
+        a, b = lower[i], upper[j]
+        if i in used_i or j in used_j or dist > 2.0 * ((a[1] - a[0]) + (b[1] - b[0])):
+            continue  # taken, or too far apart to be one band moving with l
+        used_i.add(i)
+        used_j.add(j)
+        polygons.append([(a[0], l1), (a[1], l1), (b[1], l2), (b[0], l2)])
+    mid = 0.5 * (l1 + l2)
+    polygons += [[(a[0], l1), (a[1], l1), (0.5 * (a[0] + a[1]), mid)] for i, a in enumerate(lower) if i not in used_i]
+    polygons += [[(b[0], l2), (b[1], l2), (0.5 * (b[0] + b[1]), mid)] for j, b in enumerate(upper) if j not in used_j]
+    return polygons
+
+
+def _draw_domain_strip(ax, chart, lo, hi):
+    sec = chart.sort_values("V")
+    V, dom = sec["V"].to_numpy(), sec["domain"].to_numpy()
+    dv = np.diff(V).mean() if len(V) > 1 else 0.01
+    for name, (colour, _) in DOMAIN_STYLE.items():
+        spans = [(v - dv / 2, dv) for v in V[dom == name]]
+        if spans and name != "stable":
+            ax.broken_barh(spans, (lo, hi - lo), facecolors=colour, edgecolor="none")
+    ax.set_ylim(lo, hi)
+    ax.set_xlim(V.min(), V.max())
 
 
 def _domain_legend(ax, extra=()):
