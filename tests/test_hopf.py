@@ -58,7 +58,8 @@ def test_cone_matches_the_simulated_stable_cycle_near_a_supercritical_boundary(d
     for dv, tol in ((0.005, 0.05), (0.01, 0.1)):
         V = Vc - dv
         r0 = point["cone_slope"] * (V - Vc)
-        run = sim.simulate(p, V, l, 60.0, psi0=1.5 * r0)
+        # half the default step: the default (40 tips per patch) makes the cycle ~10 % small here
+        run = sim.simulate(p, V, l, 60.0, dt=sim.default_time_step(p, V, l) / 2, psi0=1.5 * r0)
         assert sim.classify(run.t, run.psi, r0) == "cycle"
         assert sim.late_amplitude(run.t, run.psi) == pytest.approx(r0, rel=tol)
 

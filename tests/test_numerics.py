@@ -1,5 +1,7 @@
 """Generic numerics against closed forms: collocation and pseudo-arclength continuation."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,56 @@ def test_scaled_continuation_gives_the_same_curve():
     steps = np.hypot(np.diff(u[:, 0]) / 1e-3, np.diff(u[:, 1]))
     assert steps.max() < 0.11  # the step is measured in the scaled metric
     assert any(pt.kind == "fold" for pt in branch.points)
+
+
+def _corner_problem(F):
+    return cont.FunctionProblem(lambda u: np.array(F(u)))
+
+
+def test_continuation_passes_a_right_angle_corner():
+    # x2 = |x1|, λ = x1 + x2: λ = 0 for x1 < 0, then λ = 2 x1; the corner at the origin
+    # (directions (1, -1, 0) and (1, 1, 2): 90°). The hyperplane corrector cannot pass it.
+    def F(u):
+        return [u[1] - abs(u[0]), u[0] + u[1] - u[2]]
+
+    opts = cont.ContinuationOptions(step=0.05, step_max=0.1, max_points=80, p_max=1.5)
+    plain = cont.continue_branch(_corner_problem(F), [-0.5, 0.5], 0.0, [1, -1, 0], replace(opts, corners=False))
+    assert plain.status == cont.Status.STEP_TOO_SMALL and np.abs(plain.u[-1]).max() < 1e-3  # stuck at the corner
+    branch = cont.continue_branch(_corner_problem(F), [-0.5, 0.5], 0.0, [1, -1, 0], opts)
+    assert branch.status == cont.Status.WINDOW
+    kinks = [pt for pt in branch.points if pt.kind == "kink"]
+    assert len(kinks) == 1 and not kinks[0].smooth
+    assert np.linalg.norm(kinks[0].u) < 4 * opts.step_min  # located at the corner
+    after = branch.u[[i for i, pt in enumerate(branch.points) if pt.u[0] > 1e-9]]
+    np.testing.assert_allclose(after[:, 1], after[:, 0], atol=1e-8)  # on the second piece
+    np.testing.assert_allclose(after[:, 2], 2 * after[:, 0], atol=1e-8)
+    assert not any(pt.kind == "fold" for pt in branch.points)
+
+
+@pytest.mark.parametrize("sharpness", [1.0, 6.0])
+def test_continuation_turns_at_a_nonsmooth_fold(sharpness):
+    # x2 = c |x1|, λ = 1 - x2: λ rises to 1 at the corner x1 = 0 and falls again (a fold at a
+    # kink); c = 6 makes a hairpin (the two pieces 13° apart), as on the shimmy branches.
+    def F(u):
+        return [u[1] - sharpness * abs(u[0]), u[2] + u[1] - 1.0]
+
+    x1 = -0.3 / sharpness
+    opts = cont.ContinuationOptions(step=0.02, step_max=0.05, max_points=200, p_min=0.0)
+    branch = cont.continue_branch(_corner_problem(F), [x1, 0.3], 0.7, [1, -sharpness, sharpness], opts)
+    assert branch.status == cont.Status.WINDOW
+    folds = [pt for pt in branch.points if pt.kind == "fold"]
+    assert len(folds) == 1 and not folds[0].smooth
+    assert folds[0].p == pytest.approx(1.0, abs=4 * opts.step_min * sharpness)
+    assert branch.points[-1].x[0] > 0  # came down the other side
+    u = branch.u
+    np.testing.assert_allclose(u[:, 1], sharpness * np.abs(u[:, 0]), atol=1e-8)
+
+
+def test_corner_pass_finds_nothing_where_the_branch_just_ends():
+    # beyond x = 0.5 there are no solutions at all: the sphere corrector must not invent a branch
+    def F(u):
+        return np.array([u[0] - u[1]]) if u[0] < 0.5 else np.array([np.nan])
+
+    branch = cont.continue_branch(cont.FunctionProblem(F), [0.0], 0.0, [1.0, 1.0], cont.ContinuationOptions(step=0.1))
+    assert branch.status == cont.Status.STEP_TOO_SMALL and branch.points[-1].kind == "end"
+    assert 0.49 < branch.u[-1, 0] < 0.5

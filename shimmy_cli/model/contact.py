@@ -48,118 +48,221 @@ def clamp(p: ModelParameters, x, q):
     return qc, qc != q
 
 
-class _Scalar:
-    """The few numpy functions `_rear_edge` uses, for plain floats (the simulator's hot path)."""
+def _antiderivatives(p: ModelParameters, l, x, m, c, kind):
+    """(∫ (x - l) f dx, ∫ f dx) at x (antiderivatives) of f = m x + c (kind 0), f = +L (kind 1)
+    or f = -L (kind -1), L = N (a² - x²)."""
+    N, a2 = p.sliding_coefficient, p.a**2
+    lin_m = x * x * (m * x / 3 + (c - l * m) / 2) - l * c * x
+    lin_f = x * (m * x / 2 + c)
+    lim_m = N * (x * x * (a2 / 2 - x * x / 4 + l * x / 3) - l * a2 * x)
+    lim_f = N * x * (a2 - x * x / 3)
+    if np.isscalar(kind) and kind == 0:
+        return lin_m, lin_f
+    return np.where(kind == 0, lin_m, kind * lim_m), np.where(kind == 0, lin_f, kind * lim_f)
 
-    sign = staticmethod(lambda v: math.copysign(1.0, v) if v else 0.0)
-    minimum = staticmethod(min)
-    maximum = staticmethod(max)
-    sqrt = staticmethod(math.sqrt)
 
+def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_rear=None, gradients=False):
+    """Exact ∫ (x - l) q dx and ∫ q dx over segments [xa, xb] ∩ [-a, a] (arrays, one shape)
+    where q is the line g through (xa, ga), (xb, gb) clamped to the sliding limits ±L(x)
+    (sliding=False: the line itself). clip_rear: where False the segment is extended back to
+    x = -a (the rearmost segment when no tip has left the patch yet).
 
-def _rear_edge(p: ModelParameters, caster_length, x_prev, sigma_run, x1, q1, x2, q2, xp=np):
-    """Exact ∫ (x - l) q dx and ∫ q dx over the rear sliding zone, [-a, x1].
-
-    The sliding limit vanishes at the rear edge, so a sliding zone always runs from x = -a to
-    a front where the sticking deformation meets the limit; at small amplitude it is far
-    narrower than the tip spacing, and the trapezoid rule would make an error of first order
-    in the spacing there. Tip 1 is the rearmost sticking tip, x_prev the tip behind it (or -a):
-    on [-a, x_prev] the tips slide, q = σ_run N (a² - x²); on [x_prev, x1] the sticking
-    deformation g is the line through tips 2 and 1 and q = σ min(σ g, N (a² - x²)), σ the sign
-    of g at x_prev. Works on arrays (xp = numpy) and on floats (xp = _Scalar).
+    The line of trial deformations, clamped point by point, is continuous in the tips' states,
+    so the torque is too: a tip starting to slide changes no integral by a jump. With
+    gradients=True also returns ∂moment/∂(xa, ga, xb, gb).
     """
-    a, N, l = p.a, p.sliding_coefficient, caster_length
-    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-12)
-    g_prev = q1 + slope * (x_prev - x1)
-    sigma = xp.sign(g_prev) + (g_prev == 0) * xp.sign(q1)
-    m, c = sigma * slope, sigma * (q1 - slope * x1)  # σ g(x) = m x + c
-    # L - σg = -N x² - m x + C is positive between its roots: there σ g < L, the tips stick
-    C = N * a**2 - c
-    half = xp.sqrt(xp.maximum(m * m + 4 * N * C, 0.0)) / (2 * N)
-    centre = -m / (2 * N)
-    lo = xp.minimum(xp.maximum(centre - half, x_prev), x1)
-    hi = xp.minimum(xp.maximum(centre + half, x_prev), x1)
+    a, N = p.a, p.sliding_coefficient
+    width = xb - xa
+    ok = width > 1e-15
+    width = np.where(ok, width, 1.0)
+    m = (gb - ga) / width
+    c = ga - m * xa
+    lo = np.maximum(xa, -a) if clip_rear is None else np.where(clip_rear, np.maximum(xa, -a), -a)
+    hi = np.minimum(xb, a)
+    ok &= hi > lo
+    hi = np.where(ok, hi, lo)
+    mw, fw = _antiderivatives(p, l, hi, m, c, 0)
+    mu, fu = _antiderivatives(p, l, lo, m, c, 0)
+    moment, force = mw - mu, fw - fu
+    P1 = (hi * hi - lo * lo) / 2 - l * (hi - lo)  # ∫ (x - l) over the unclamped part
+    P2 = (hi**3 - lo**3) / 3 - l * (hi * hi - lo * lo) / 2  # ∫ x (x - l)
+    if sliding:
+        # L - |g| is concave on a segment: the clamp acts inside it only if it acts at an end
+        def outside(x):
+            return np.abs(m * x + c) > N * np.maximum(a * a - x * x, 0.0)
 
-    def limit_part(x):  # antiderivatives of (x - l) L and of L, L = N (a² - x²)
-        return x * x * (N * (a * a / 2 + l * x / 3) - N * x * x / 4) - N * l * a * a * x, N * x * (a * a - x * x / 3)
+        active = np.flatnonzero(ok & (outside(lo) | outside(hi)))
+        if active.size:
+            sub = _clamped_pieces(p, l, m.flat[active], c.flat[active], lo.flat[active], hi.flat[active])
+            for full, part in zip((moment, force, P1, P2), sub, strict=True):
+                full.flat[active] = part
+    moment, force = np.where(ok, moment, 0.0), np.where(ok, force, 0.0)
+    if not gradients:
+        return moment, force
+    # Only the unclamped pieces depend on the tips (the break points cost nothing: the
+    # integrand is continuous there); the ends add a boundary term where they are the tips.
+    d_ga = (xb * P1 - P2) / width
+    d_gb = (P2 - xa * P1) / width
+    d_xa, d_xb = -m * d_ga, -m * d_gb
 
-    def gap_part(x):  # antiderivatives of (x - l)(L - σg) and of (L - σg)
-        moment = x * (-l * C + x * ((C + l * m) / 2 + x * ((l * N - m) / 3 - N * x / 4)))
-        return moment, x * (C + x * (-m / 2 - N * x / 3))
+    def q_at(x):
+        g = m * x + c
+        L = N * np.maximum(a * a - x * x, 0.0)
+        return np.clip(g, -L, L) if sliding else g
 
-    (m1, f1), (mp, fp), (m0, f0) = limit_part(x1), limit_part(x_prev), limit_part(-a)
-    (mh, fh), (ml, fl) = gap_part(hi), gap_part(lo)
-    moment = sigma_run * (mp - m0) + sigma * (m1 - mp - (mh - ml))
-    force = sigma_run * (fp - f0) + sigma * (f1 - fp - (fh - fl))
-    return moment, force
+    d_xa = d_xa - np.where(lo == xa, (xa - l) * q_at(xa), 0.0)
+    d_xb = d_xb + np.where(hi == xb, (xb - l) * q_at(xb), 0.0)
+    grads = [np.where(ok, v, 0.0) for v in (d_xa, d_ga, d_xb, d_gb)]
+    return moment, force, grads
 
 
-def _rear_edge_no_sliding(p: ModelParameters, caster_length, x_prev, sigma_run, x1, q1, x2, q2, xp=np):
-    """Exact ∫_{-a}^{x1} (x - l) g dx and ∫ g dx, g the line through tips 2 and 1 (no clamp;
-    x_prev and sigma_run are unused: without sliding tip 1 is the rearmost inside)."""
-    a, l = p.a, caster_length
-    slope = (q1 - q2) / xp.minimum(x1 - x2, -1e-12)
-    g_edge = q1 + slope * (-a - x1)
-    w = x1 + a
-    force = w * (g_edge + q1) / 2
-    mid = -a + w / 2  # (x - l) g is quadratic: Simpson's rule is exact
-    moment = w / 6 * ((-a - l) * g_edge + 4 * (mid - l) * (g_edge + q1) / 2 + (x1 - l) * q1)
-    return moment, force
+def _clamped_pieces(p: ModelParameters, l, m, c, lo, hi):
+    """(moment, force, P1, P2) over [lo, hi] of the line m x + c clamped to ±L (1-D arrays of
+    segments): split where the line meets +L or -L, each piece integrated exactly; P1, P2 =
+    ∫ (x - l), ∫ x (x - l) over the unclamped pieces (for the gradients)."""
+    a, N = p.a, p.sliding_coefficient
+    pts = [lo, hi]
+    for sgn in (1.0, -1.0):  # m x + c = sgn L: N x² + sgn m x + sgn c - N a² = 0
+        disc = m * m - 4 * N * (sgn * c - N * a * a)
+        root = np.sqrt(np.maximum(disc, 0.0))
+        for r in ((-sgn * m - root) / (2 * N), (-sgn * m + root) / (2 * N)):
+            pts.append(np.where(disc > 0, np.clip(r, lo, hi), lo))
+    pts = np.sort(np.array(pts), axis=0)
+    u, w = pts[:-1], pts[1:]
+    mid = 0.5 * (u + w)
+    lim = N * np.maximum(a * a - mid * mid, 0.0)
+    g_mid = m * mid + c
+    kind = np.where(g_mid > lim, 1, np.where(g_mid < -lim, -1, 0))
+    mw, fw = _antiderivatives(p, l, w, m, c, kind)
+    mu, fu = _antiderivatives(p, l, u, m, c, kind)
+    on_line = kind == 0
+    P1 = np.sum(np.where(on_line, (w * w - u * u) / 2 - l * (w - u), 0.0), axis=0)
+    P2 = np.sum(np.where(on_line, (w**3 - u**3) / 3 - l * (w * w - u * u) / 2, 0.0), axis=0)
+    return np.sum(mw - mu, axis=0), np.sum(fw - fu, axis=0), P1, P2
+
+
+REAR_RAMP = 0.1  # the rear blend reaches the extrapolated line once r is 10 % of a spacing out
+
+
+def rear_values(p: ModelParameters, x, qt):
+    """The trial deformations with the rear tip's replaced for the integrals, and the indices.
+
+    x, qt: (rows, columns), oldest first, the leading edge last. In the rear segment, from the
+    last tip that left the patch (r) to the first inside (f), the value at r is blended from
+    r's own trial (its clamped history) towards the line through f and f + 1 extrapolated to
+    x_r (the sticking deformation beyond the rearmost tips, which locates a rear sliding zone
+    narrower than a tip spacing), with the weight β = share of the segment outside the patch
+    over REAR_RAMP (then 1): β = 0 when r has just left, so nothing jumps when a tip leaves. Returns (values, r, f,
+    columns with a rear segment, β, λ) with λ = (x_r - x_f) / (x_{f+1} - x_f).
+    """
+    a = p.a
+    rows, cols = x.shape
+    c = np.arange(cols)
+    f = np.argmax(x >= -a, axis=0)
+    has = f >= 1
+    f1 = np.minimum(f + 1, rows - 1)
+    r = np.maximum(f - 1, 0)
+    xr, xf, xf1 = x[r, c], x[f, c], x[f1, c]
+    span = np.where(has, xf - xr, 1.0)
+    beta = np.where(has, np.clip((-a - xr) / (REAR_RAMP * np.maximum(span, 1e-15)), 0.0, 1.0), 0.0)
+    lam = (xr - xf) / np.where(xf1 > xf, xf1 - xf, 1.0)
+    extrapolated = qt[f, c] + lam * (qt[f1, c] - qt[f, c])
+    values = qt.copy()
+    values[r[has], c[has]] = (qt[r, c] + beta * (extrapolated - qt[r, c]))[has]
+    return values, r, f, has, beta, lam
 
 
 def patch_integrals(p: ModelParameters, caster_length, x, q_trial, sliding=True):
     """(torque k ∫ (x - l) q dx [N m], lateral force k ∫ q dx [N]) over the patch.
 
     x, q_trial: tips (trial deformations, before the clamp) ordered oldest first along axis 0,
-    x increasing, any trailing shape. The trapezoid rule on the clamped deformation runs from
-    the rearmost sticking tip to the leading edge (a, 0); behind that tip, over the rear
-    sliding zone, the integral is exact (`_rear_edge`). sliding=False gives the same integrals without the clamp (the linear
-    contact on the same tips).
+    x increasing, any trailing shape; the tip that has last left the patch (x < -a), where
+    there is one, closes the rear segment (`rear_values`). Between tips q is the line through
+    their trial deformations clamped to the sliding limits, integrated exactly
+    (`segment_integrals`), up to the leading edge (a, 0). sliding=False: the same without the
+    clamp (the linear contact on the same tips).
     """
-    a = p.a
-    lead_shape = (1,) + x.shape[1:]
-    x = np.concatenate([x, np.full(lead_shape, a)], axis=0)
-    qt = np.concatenate([q_trial, np.zeros(lead_shape)], axis=0)
-    q = clamp(p, x, qt)[0] if sliding else qt
-    rear_edge = _rear_edge if sliding else _rear_edge_no_sliding
-    inside = x >= -a
-    # tip 1: the rearmost sticking tip inside (the leading edge (a, 0) sticks, so there is one)
-    sticking = inside & (q == qt) if sliding else inside
-    if x.ndim == 1:  # one instant (the simulator): plain floats are much faster
-        i1 = int(np.argmax(sticking))
-        i2 = min(i1 + 1, x.size - 1)
-        behind = i1 > 0 and inside[i1 - 1]
-        x_prev, sigma_run = (float(x[i1 - 1]), math.copysign(1.0, q[i1 - 1])) if behind else (-a, 0.0)
-        args = (x_prev, sigma_run, float(x[i1]), float(q[i1]), float(x[i2]), float(q[i2]))
-        rear_m, rear_f = rear_edge(p, caster_length, *args, xp=_Scalar)
-        seg = slice(i1, None)
-        xs, qs = x[seg], q[seg]
-        f = (xs - caster_length) * qs
-        dx = np.diff(xs)
-        torque = rear_m + float(np.dot(dx, f[:-1] + f[1:])) / 2
-        force = rear_f + float(np.dot(dx, qs[:-1] + qs[1:])) / 2
-        return p.k * torque, p.k * force
+    if x.ndim == 1:  # one instant (the simulator's hot path)
+        return _patch_integrals_1d(p, caster_length, x, q_trial, sliding)
     shape = x.shape[1:]
-    x2d, q2d, s2d, in2d = (v.reshape(x.shape[0], -1) for v in (x, q, sticking, inside))
-    cols = np.arange(x2d.shape[1])
-    i1 = np.argmax(s2d, axis=0)
-    i2 = np.minimum(i1 + 1, x2d.shape[0] - 1)
-    ib = np.maximum(i1 - 1, 0)
-    behind = (i1 > 0) & in2d[ib, cols]
-    x_prev = np.where(behind, x2d[ib, cols], -a)
-    sigma_run = np.where(behind, np.sign(q2d[ib, cols]), 0.0)
-    rear_m, rear_f = rear_edge(p, caster_length, x_prev, sigma_run, x2d[i1, cols], q2d[i1, cols], x2d[i2, cols], q2d[i2, cols])
-    front = np.arange(x2d.shape[0] - 1)[:, None] >= i1[None, :]  # segments ahead of tip 1
-    dx = np.where(front, np.diff(x2d, axis=0), 0.0)
-    f = (x2d - caster_length) * q2d
-    torque = (rear_m + 0.5 * np.sum(dx * (f[:-1] + f[1:]), axis=0)).reshape(shape)
-    force = (rear_f + 0.5 * np.sum(dx * (q2d[:-1] + q2d[1:]), axis=0)).reshape(shape)
-    return p.k * torque, p.k * force
+    x2 = np.concatenate([x.reshape(x.shape[0], -1), np.full((1, int(np.prod(shape))), p.a)], axis=0)
+    qt2 = np.concatenate([q_trial.reshape(x.shape[0], -1), np.zeros((1, x2.shape[1]))], axis=0)
+    values = rear_values(p, x2, qt2)[0]
+    clip_rear = np.ones(x2[:-1].shape, dtype=bool)
+    clip_rear[0] = x2[0] < -p.a  # no tip behind the patch yet: extend the rearmost segment to -a
+    moment, force = segment_integrals(p, caster_length, x2[:-1], values[:-1], x2[1:], values[1:], sliding, clip_rear)
+    return p.k * np.sum(moment, axis=0).reshape(shape), p.k * np.sum(force, axis=0).reshape(shape)
+
+
+def _clamped_piece(p: ModelParameters, l, xa, ga, xb, gb):
+    """(moment, force) of one segment, in floats: `_clamped_pieces` without arrays."""
+    a, N = p.a, p.sliding_coefficient
+    m = (gb - ga) / (xb - xa)
+    c = ga - m * xa
+    pts = [xa, xb]
+    for sgn in (1.0, -1.0):
+        disc = m * m - 4 * N * (sgn * c - N * a * a)
+        if disc > 0:
+            root = math.sqrt(disc)
+            pts += [min(max((-sgn * m - root) / (2 * N), xa), xb), min(max((-sgn * m + root) / (2 * N), xa), xb)]
+    pts.sort()
+    moment = force = 0.0
+    for u, w in zip(pts[:-1], pts[1:], strict=True):
+        if w <= u:
+            continue
+        mid = 0.5 * (u + w)
+        lim = N * max(a * a - mid * mid, 0.0)
+        g = m * mid + c
+        if abs(g) <= lim:  # on the line
+            moment += w * w * (m * w / 3 + (c - l * m) / 2) - l * c * w - (u * u * (m * u / 3 + (c - l * m) / 2) - l * c * u)
+            force += w * (m * w / 2 + c) - u * (m * u / 2 + c)
+        else:
+            sgn = 1.0 if g > 0 else -1.0
+            moment += sgn * N * (w * w * (a * a / 2 - w * w / 4 + l * w / 3) - l * a * a * w)
+            moment -= sgn * N * (u * u * (a * a / 2 - u * u / 4 + l * u / 3) - l * a * a * u)
+            force += sgn * N * (w * (a * a - w * w / 3) - u * (a * a - u * u / 3))
+    return moment, force
+
+
+def _patch_integrals_1d(p: ModelParameters, l, x, q_trial, sliding):
+    """`patch_integrals` at one instant, the same numbers in fewer array operations: the
+    segments that the clamp does not touch by Simpson's rule (exact for the line), the others by
+    `_clamped_pieces`."""
+    a, N = p.a, p.sliding_coefficient
+    xs, gs = np.append(x, a), np.append(q_trial, 0.0)
+    f = int(np.searchsorted(xs, -a))  # the first tip inside
+    if f >= 1 and f + 1 < xs.size:  # rear_values for one column, in floats
+        xr, xf, xf1 = float(xs[f - 1]), float(xs[f]), float(xs[f + 1])
+        tr, tf, tf1 = float(gs[f - 1]), float(gs[f]), float(gs[f + 1])
+        beta = min(max((-a - xr) / (REAR_RAMP * max(xf - xr, 1e-15)), 0.0), 1.0)
+        lam = (xr - xf) / (xf1 - xf) if xf1 > xf else 0.0
+        gs[f - 1] = tr + beta * (tf + lam * (tf1 - tf) - tr)
+    start = max(f - 1, 0)
+    xs, gs = xs[start:], gs[start:]
+    # the rear segment cut at (or extended to) x = -a along its own line
+    g_edge = gs[0] + (gs[1] - gs[0]) * (-a - xs[0]) / (xs[1] - xs[0]) if xs[1] > xs[0] else gs[0]
+    xs[0], gs[0] = -a, g_edge
+    xa, xb, ga, gb = xs[:-1], xs[1:], gs[:-1], gs[1:]
+    w = xb - xa
+    seg_m = w * ((xa - l) * (2 * ga + gb) + (xb - l) * (ga + 2 * gb)) / 6
+    seg_f = w * (ga + gb) / 2
+    if sliding:
+        out = np.abs(gs) > N * np.maximum(a * a - xs * xs, 0.0)
+        act = np.flatnonzero((out[:-1] | out[1:]) & (w > 1e-15))
+        if 0 < act.size <= 4:
+            for i in act.tolist():
+                seg_m[i], seg_f[i] = _clamped_piece(p, l, float(xa[i]), float(ga[i]), float(xb[i]), float(gb[i]))
+        elif act.size:
+            m = (gb[act] - ga[act]) / w[act]
+            c = ga[act] - m * xa[act]
+            seg_m[act], seg_f[act] = _clamped_pieces(p, l, m, c, xa[act], xb[act])[:2]
+    return p.k * float(np.sum(seg_m)), p.k * float(np.sum(seg_f))
 
 
 @dataclass
 class TipState:
-    """Tips in the patch for the simulator: anchors and travel since anchoring, oldest first."""
+    """Tips in the patch for the simulator: anchors and travel since anchoring, oldest first.
+    The tip that left the patch last is kept: it closes the rear segment of the integrals."""
 
     x0: np.ndarray
     q0: np.ndarray
@@ -180,7 +283,8 @@ class TipState:
 
     def advance(self, p: ModelParameters, caster_length, psi, ds):
         """Move on by ds at yaw ψ: re-anchor sliding tips, add a tip at the leading edge and
-        drop the tips that have left the patch. Returns (x, q clamped, sliding)."""
+        drop the tips that have left the patch but the last of them. Returns (x, q clamped,
+        sliding)."""
         x, qt = self.trial(caster_length, psi, ds)
         q, sliding = clamp(p, x, qt)
         sliding &= x >= -p.a
@@ -189,7 +293,7 @@ class TipState:
         q0 = np.where(sliding, q, self.q0)
         psi0 = np.where(sliding, psi, self.psi0)
         out = np.flatnonzero(x < -p.a)
-        keep = slice(out[-1] + 1 if out.size else 0, None)
+        keep = slice(out[-1] if out.size else 0, None)
         self.x0 = np.append(x0[keep], p.a)
         self.q0 = np.append(q0[keep], 0.0)
         self.psi0 = np.append(psi0[keep], psi)

@@ -4,64 +4,53 @@ For the torques M_i = M(t_i) of `periodic_contact` this gives ∂M_i/∂ψ_j (N 
 (ds = V T / N, the travel per mesh step), in one pass of forward-mode differentiation along the
 tips' lives: each tip carries the derivatives of its anchor (x0, q0) with respect to the yaw
 angles of its past (offsets 0..age from its entry), of ψ0 (one-hot at the anchor's offset) and
-of its travel s. The trapezoid weights and the exact rear-edge integral are differentiated per
-mesh time (the rear edge by central differences of its few inputs). The sliding mask is held
-fixed: the zero problem is piecewise smooth and this is its derivative on the current piece.
+of its travel s. The exact segment integrals of the clamped line through the trial
+deformations are differentiated in closed form (`segment_integrals(gradients=True)`). The
+sliding mask is held fixed: the zero problem is piecewise smooth (and continuous) and this is
+its derivative on the current piece.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .contact import _rear_edge, _rear_edge_no_sliding, clamp, periodic_contact, roll
+from .contact import REAR_RAMP, clamp, periodic_contact, rear_values, roll, segment_integrals
 from .parameters import ModelParameters
 
 
-def _integral_gradients(p: ModelParameters, l, x, q, qt):
-    """∂torque/∂x_r and ∂torque/∂q_r (rows r of the tips, oldest first, columns = mesh times),
-    torque/k, as `patch_integrals` computes it. x, q (clamped), qt (trial) include the leading
-    edge (a, 0) as their last row (held fixed)."""
-    a = p.a
-    R, n = x.shape
-    cols = np.arange(n)
-    inside = x >= -a
-    sticking = inside & (q == qt)
-    i1 = np.argmax(sticking, axis=0)
-    i2 = np.minimum(i1 + 1, R - 1)
-    ib = np.maximum(i1 - 1, 0)
-    behind = (i1 > 0) & inside[ib, cols]
-    f = (x - l) * q
-    valid = np.arange(R - 1)[:, None] >= i1[None, :]  # segment r (rows r, r+1) ahead of tip 1
-    w = np.diff(x, axis=0)
-    gx, gq = np.zeros((R, n)), np.zeros((R, n))
-    seg_f, seg_q = 0.5 * (f[:-1] + f[1:]), 0.5 * w
-    # segment r contributes to its left (r) and right (r + 1) rows
-    gx[:-1] += np.where(valid, -seg_f + seg_q * q[:-1], 0.0)
-    gx[1:] += np.where(valid, seg_f + seg_q * q[1:], 0.0)
-    gq[:-1] += np.where(valid, seg_q * (x[:-1] - l), 0.0)
-    gq[1:] += np.where(valid, seg_q * (x[1:] - l), 0.0)
-    # rear edge: central differences in its inputs (x_prev, x1, q1, x2, q2)
-    args = [
-        np.where(behind, x[ib, cols], -a),
-        np.where(behind, np.sign(q[ib, cols]), 0.0),
-        x[i1, cols],
-        q[i1, cols],
-        x[i2, cols],
-        q[i2, cols],
-    ]
-    # On the rectilinear motion (q ≡ 0) the sliding zone has zero width and the derivative is
-    # the limit of small amplitude: the rear edge without sliding.
-    edge = _rear_edge if np.any(q) else _rear_edge_no_sliding
-    rows = [ib, None, i1, i1, i2, i2]
-    kinds = [gx, None, gx, gq, gx, gq]
-    for k in (0, 2, 3, 4, 5):
-        h = 1e-7 * max(p.a, 1e-12) if k in (0, 2, 4) else 1e-7 * max(np.max(np.abs(q)), 1e-12)
-        up, down = list(args), list(args)
-        up[k], down[k] = args[k] + h, args[k] - h
-        d = (edge(p, l, *up)[0] - edge(p, l, *down)[0]) / (2 * h)
-        if k == 0:
-            d = np.where(behind, d, 0.0)
-        np.add.at(kinds[k], (rows[k], cols), d)
+def _integral_gradients(p: ModelParameters, l, x, qt):
+    """∂torque/∂x_r and ∂torque/∂qt_r (rows r of the tips, oldest first, columns = mesh times),
+    torque/k, as `patch_integrals` computes it: x and the trial deformations qt include the
+    leading edge (a, 0) as their last row (held fixed)."""
+    values, r, f, has, beta, lam = rear_values(p, x, qt)
+    clip_rear = np.ones(x[:-1].shape, dtype=bool)
+    clip_rear[0] = x[0] < -p.a
+    _, _, (d_xa, d_ga, d_xb, d_gb) = segment_integrals(p, l, x[:-1], values[:-1], x[1:], values[1:], True, clip_rear, True)
+    gx, gq = np.zeros(x.shape), np.zeros(x.shape)
+    gx[:-1] += d_xa
+    gq[:-1] += d_ga
+    gx[1:] += d_xb
+    gq[1:] += d_gb
+    # the rear value v_r = t_r + β (e - t_r), e = t_f + λ (t_f1 - t_f): the chain rule
+    c = np.flatnonzero(has)
+    rc, fc = r[c], f[c]
+    f1 = np.minimum(fc + 1, x.shape[0] - 1)
+    G = gq[rc, c].copy()
+    b, lm = beta[c], lam[c]
+    t_r, t_f, t_f1 = qt[rc, c], qt[fc, c], qt[f1, c]
+    x_r, x_f, x_f1 = x[rc, c], x[fc, c], x[f1, c]
+    e = t_f + lm * (t_f1 - t_f)
+    span, D = x_f - x_r, np.where(x_f1 > x_f, x_f1 - x_f, np.inf)
+    inner = (b > 0) & (b < 1)
+    db_dxr = np.where(inner, (-p.a - x_f) / span**2, 0.0) / REAR_RAMP
+    db_dxf = np.where(inner, (p.a + x_r) / span**2, 0.0) / REAR_RAMP
+    slope = t_f1 - t_f
+    gq[rc, c] = G * (1 - b)
+    np.add.at(gq, (fc, c), G * b * (1 - lm))
+    np.add.at(gq, (f1, c), G * b * lm)
+    np.add.at(gx, (rc, c), G * (db_dxr * (e - t_r) + b * slope / D))
+    np.add.at(gx, (fc, c), G * (db_dxf * (e - t_r) + b * slope * (x_r - x_f1) / D**2))
+    np.add.at(gx, (f1, c), G * (-b * slope * (x_r - x_f) / D**2))
     gx[-1] = gq[-1] = 0.0  # the leading edge is fixed
     return gx, gq
 
@@ -89,9 +78,8 @@ def torque_delay_jacobian(p: ModelParameters, towing_speed, caster_length, psi, 
     rows = field.x.shape[0]  # tip rows, oldest first: row r holds age rows - 1 - r
     lead = (1, n)
     xg = np.concatenate([field.x, np.full(lead, p.a)])
-    qg = np.concatenate([field.q, np.zeros(lead)])
     qtg = np.concatenate([field.q_trial, np.zeros(lead)])
-    gx, gq = _integral_gradients(p, l, xg, qg, qtg)
+    gx, gq = _integral_gradients(p, l, xg, qtg)
     gx, gq = p.k * gx[:rows][::-1], p.k * gq[:rows][::-1]  # now indexed by age j, column i
 
     k = np.arange(n)
@@ -122,21 +110,21 @@ def torque_delay_jacobian(p: ModelParameters, towing_speed, caster_length, psi, 
         slides &= x >= -p.a
         sl = np.flatnonzero(slides)
         slope = np.sign(qc[sl]) * (-2 * p.sliding_coefficient * x[sl])
-        dq_ds[sl] = slope * dx_ds[sl]
-        # this tip's share of the torque at mesh time i = k + j (a permutation of k):
-        # cx dx + cq dq, formed without the rotated vectors themselves (the costly part)
+        # this tip's share of the torque at mesh time i = k + j (a permutation of k): the
+        # integrals depend on the trial deformation, sliding or not: cx dx + cq dqt, formed
+        # without the rotated vectors themselves (the costly part)
         i = (k + j) % n
         cx, cq = gx[j, i], gq[j, i]
         share = (cx * cd - cq * sd)[:, None] * dx0[:, :w] + (cx * sd + cq * cd)[:, None] * dq0[:, :w]
         share[:, j] += cx * direct_x + cq * direct_q
         share[rows_n, anchor] += -cx * A + cq * B
-        if sl.size:  # sliding tips: dq = slope dx, and dx is their new anchor derivative
+        by_delay[i, :w] += share[:, ::-1]  # delay j - offset
+        dM_ds[i] += cx * dx_ds + cq * dq_ds
+        if sl.size:  # sliding tips are re-anchored on the limit: dq = slope dx
             dx_sl = cd[sl, None] * dx0[sl, :w] + sd[sl, None] * dq0[sl, :w]
             dx_sl[:, j] += direct_x[sl]
             dx_sl[np.arange(sl.size), anchor[sl]] -= A[sl]
-            share[sl] = (cx[sl] + cq[sl] * slope)[:, None] * dx_sl
-        by_delay[i, :w] += share[:, ::-1]  # delay j - offset
-        dM_ds[i] += cx * dx_ds + cq * dq_ds
+            dq_ds[sl] = slope * dx_ds[sl]
         # re-anchor the tips that slide
         s_count += 1
         x0[sl], q0[sl], psi0[sl], anchor[sl], s_count[sl] = x[sl], qc[sl], psi_now[sl], j, 0

@@ -128,10 +128,13 @@ def classify(t, psi, kick_scale, rest_ratio=0.01, cycle_tol=0.05):
 
 def state_on_orbit(p: ModelParameters, towing_speed, caster_length, psi, Omega, period) -> CasterState:
     """The simulator's state at t = 0 on a periodic orbit given on a uniform mesh (ψ, Ω at
-    t_i = i T/N): the tips of the periodic contact at t_0, each anchored where it is now."""
+    t_i = i T/N): the tips of the periodic contact at t_0 (the patch and the last tip behind
+    it), each anchored where it is now."""
     f = periodic_contact(p, towing_speed, caster_length, psi, period)
-    inside = f.x[:, 0] >= -p.a
-    x, q = f.x[inside, 0].copy(), f.q[inside, 0].copy()
+    keep = f.x[:, 0] >= -p.a
+    keep[max(int(np.argmax(keep)) - 1, 0)] = True
+    x = f.x[keep, 0].copy()
+    q = np.where(x < -p.a, f.q_trial[keep, 0], f.q[keep, 0])  # behind the patch: unclamped
     tips = TipState(x0=x, q0=q, psi0=np.full(x.size, float(psi[0])), s=np.zeros(x.size))
     return CasterState(t=0.0, psi=float(psi[0]), Omega=float(Omega[0]), tips=tips)
 

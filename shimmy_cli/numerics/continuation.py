@@ -7,6 +7,14 @@ zero at a Hopf point). `continue_branch` predicts along the secant (the tangent 
 step), corrects by Newton on F together with the arclength condition, adapts the step, and
 records events: a fold (turning point in p), leaving the window, the stop condition, or the end
 after repeated Newton failures. The `Branch` it returns says why it ended (`Status`).
+
+Piecewise-smooth problems: where the branch has a corner (the Jacobian jumps), or a small gap
+(the residual jumps across a switching surface that the branch meets almost tangentially), the
+hyperplane corrector fails at every step once the predictor is past the corner. Then
+`_pass_corner` intersects the solution set with spheres |v - v_k| = h of growing radius, the
+branch behind deflated away (Farrell's deflation), so that it finds the branch beyond the corner
+whatever its angle; the last point before it is recorded as a `kink`, or as a non-smooth `fold`
+(smooth = False) when p turns there.
 """
 
 from __future__ import annotations
@@ -69,6 +77,13 @@ class ContinuationOptions:
     p_max: float = math.inf
     grow: float = 1.5  # step growth after an easy correction
     easy_iterations: int = 4
+    corners: bool = True  # pass corners and small gaps of piecewise-smooth problems (sphere corrector)
+    # a correction that moves further than max_correction × step from the predictor has jumped
+    # (to another branch, or across a sharp corner to the branch beyond it): the step is halved
+    max_correction: float = 0.5
+    # a step after which the tangent has turned by more than max_turn [rad] is halved: near a
+    # sharp corner it would land on the branch beyond the corner and be oriented back to it
+    max_turn: float = math.pi / 6
     scale: tuple[float, ...] | None = None
     newton: NewtonOptions = field(default_factory=lambda: NewtonOptions(tol=1e-9, max_iter=8))
 
@@ -85,6 +100,10 @@ class ContinuationOptions:
             raise ValueError(f"ContinuationOptions: max_points = {self.max_points!r} must be an integer of at least 2")
         if not self.p_min < self.p_max:
             raise ValueError(f"ContinuationOptions: p_min = {self.p_min} must be below p_max = {self.p_max}")
+        if not 0 < self.max_turn <= math.pi:
+            raise ValueError(f"ContinuationOptions: max_turn = {self.max_turn} must be in (0, pi]")
+        if not 0 < self.max_correction <= 1:
+            raise ValueError(f"ContinuationOptions: max_correction = {self.max_correction} must be in (0, 1]")
         if not self.grow >= 1:
             raise ValueError(f"ContinuationOptions: grow = {self.grow} must be at least 1")
 
@@ -102,10 +121,11 @@ class Status(StrEnum):
 @dataclass
 class BranchPoint:
     u: np.ndarray  # (x, p)
-    kind: str  # start, regular, fold, stop, boundary, end
+    kind: str  # start, regular, fold, kink, stop, boundary, end
     newton_iterations: int
     residual: float
     data: dict = field(default_factory=dict)  # the problem's record(x, p)
+    smooth: bool = True  # False for a kink, and a fold at a kink (p turns at a corner)
 
     @property
     def x(self) -> np.ndarray:
@@ -169,7 +189,7 @@ class _Scaled:
 
 def _corrector(curve: _Scaled, v, t, h, o: ContinuationOptions):
     """Newton from the predictor v + h t on the hyperplane normal to t: (v, its, res, ok, J_F).
-    A correction that lands further from the predictor than the step itself has jumped to
+    A correction that lands further than max_correction × h from the predictor has jumped to
     another branch: it counts as a failure (and the step is halved)."""
     v_pred = v + h * t
 
@@ -180,34 +200,103 @@ def _corrector(curve: _Scaled, v, t, h, o: ContinuationOptions):
         return np.vstack([curve.jac(w), t])
 
     r = newton(augmented, augmented_jac, v_pred, o.newton)
-    ok = r.converged and np.linalg.norm(r.x - v_pred) <= h
+    ok = r.converged and np.linalg.norm(r.x - v_pred) <= o.max_correction * h
     J_F = None if r.jacobian is None else r.jacobian[:-1]
     return r.x, r.iterations, r.residual, ok, J_F
 
 
-def _locate_fold(curve, v, t, h, t_p_end, o, iterations=12):
-    """(v, its, res) between v (tangent t) and the step h where the p-component of the tangent
-    vanishes, by the secant method on the step length, kept inside the bracket [h0, h1] where
-    that component changes sign (bisection where the secant leaves it). None if a correction
-    fails."""
-    h0, g0, h1, g1 = 0.0, t[-1], h, t_p_end
+def _locate_fold(curve, v, t, h, t_end, o, iterations=12):
+    """(v, its, res, smooth) between v (tangent t) and the step h (tangent t_end there) where
+    the p-component of the tangent vanishes, by the secant method on the step length, kept
+    inside the bracket [h0, h1] where that component changes sign (bisection where the secant
+    leaves it). smooth = False where the tangents at the ends of the final bracket still differ
+    by more than max_turn (the bracket shrank onto a corner: a fold at a kink). None if a
+    correction fails."""
+    h0, t0, h1, t1 = 0.0, t, h, t_end
     best = None
     for _ in range(iterations):
+        g0, g1 = t0[-1], t1[-1]
         hm = h1 - g1 * (h1 - h0) / (g1 - g0) if g1 != g0 else 0.5 * (h0 + h1)
         if not h0 + 1e-3 * (h1 - h0) < hm < h1 - 1e-3 * (h1 - h0):
             hm = 0.5 * (h0 + h1)
         vm, its, res, ok, Jm = _corrector(curve, v, t, hm, o)
         if not ok:
-            return best
-        gm = tangent_at(Jm, t)[-1]
-        best = (vm, its, res)
-        if abs(gm) < 1e-8:
             break
-        if gm * g0 > 0:
-            h0, g0 = hm, gm
+        tm = tangent_at(Jm, t)
+        best = [vm, its, res, True]
+        if abs(tm[-1]) < 1e-8:
+            return tuple(best)
+        if tm[-1] * g0 > 0:
+            h0, t0 = hm, tm
         else:
-            h1, g1 = hm, gm
-    return best
+            h1, t1 = hm, tm
+    if best is not None:
+        best[3] = bool(t0 @ t1 >= math.cos(o.max_turn))
+    return None if best is None else tuple(best)
+
+
+def _sphere_newton(curve: _Scaled, centre, h, w0, o: ContinuationOptions, avoid=()):
+    """Newton on F(w) = 0, |w - centre| = h from w0, deflated at the known solutions `avoid`:
+    the residual is multiplied by m(w) = Π (1 + h²/|w - a|²), which keeps Newton away from
+    them (the deflated step is the plain step δ times 1 / (1 - δ·∇log m)).
+    Returns (w, iterations, residual, Jacobian of F) or None."""
+    w = np.array(w0, dtype=float)
+    try:
+        for it in range(1, o.newton.max_iter + 3):
+            G = np.append(curve.F(w), (np.sum((w - centre) ** 2) - h * h) / (2 * h))
+            dx = np.linalg.solve(np.vstack([curve.jac(w), (w - centre) / h]), -G)
+            grad_log_m = np.zeros_like(w)
+            for a in avoid:
+                d = w - a
+                r2 = float(d @ d)
+                if r2 < (1e-6 * h) ** 2:
+                    return None  # drawn into a removed root
+                grad_log_m -= 2.0 * h * h * d / (r2 * (r2 + h * h))
+            w = w + dx / (1.0 - float(grad_log_m @ dx))
+            if not np.all(np.isfinite(w)):
+                return None
+            res = float(np.max(np.abs(curve.F(w))))
+            if res <= o.newton.tol and np.max(np.abs(dx)) < o.newton.effective_step_tol * max(1.0, np.max(np.abs(w))):
+                return w, it, res, curve.jac(w)
+    except (Inadmissible, np.linalg.LinAlgError):
+        return None
+    return None
+
+
+def _distance_to_polyline(w, points):
+    """Distance from w to the polyline through points (rows)."""
+    a, ab = points[:-1], np.diff(points, axis=0)
+    s = np.clip(np.einsum("ij,ij->i", w - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(w - a - s[:, None] * ab, axis=1)))
+
+
+def _pass_corner(curve: _Scaled, past, t, o: ContinuationOptions):
+    """The first point of the branch beyond a corner or gap just ahead of v = past[-1] (tangent
+    t), past: the branch so far (scaled points, oldest first). On spheres around v of
+    radius 4 step_min, doubling up to step_max, a solution that is not on the branch behind:
+    Newton from guesses along the one-sided tangent of the piece just past v (both ways) and
+    along t, deflated at every point of the past it converges to. Returns (w, iterations,
+    residual, Jacobian) or None (no branch beyond)."""
+    v = past[-1]
+    h = 4 * o.step_min
+    while h <= o.step_max:
+        try:  # the piece beyond: its one-sided tangent at a probe just past the corner
+            n = tangent_at(curve.jac(v + h * t))
+        except (Inadmissible, np.linalg.LinAlgError, ValueError):
+            n = t
+        avoid = []
+        for guess in (v + h * n, v - h * n, v + h * t, v - h * t):
+            for _ in range(3):
+                if any(np.linalg.norm(guess - a) < 1e-3 * h for a in avoid):
+                    break  # deflation cannot start on a root it removes
+                found = _sphere_newton(curve, v, h, guess, o, avoid)
+                if found is None:
+                    break
+                if _distance_to_polyline(found[0], past) > 0.02 * h:
+                    return found
+                avoid.append(found[0])  # on the past: remove it and try again
+        h *= 2.0
+    return None
 
 
 def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | None = None) -> Branch:
@@ -223,9 +312,9 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
     record = getattr(problem, "record", None)
     stop = getattr(problem, "stop", None)
 
-    def point(v, kind, its, res):
+    def point(v, kind, its, res, smooth=True):
         u = v * scale
-        return BranchPoint(u, kind, its, res, record(u[:-1], u[-1]) if record else {})
+        return BranchPoint(u, kind, its, res, record(u[:-1], u[-1]) if record else {}, smooth)
 
     start = newton(curve.F, curve.jac, u0 / scale, o.newton)
     if not start.converged:
@@ -237,21 +326,35 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
     t = tangent_at(curve.jac(v), np.asarray(direction, float) / scale)
     h = o.step
     for _ in range(o.max_points - 1):
+        corner = False
         while True:
             v_new, its, res, ok, J_new = _corrector(curve, v, t, h, o)
             if ok:
-                break
+                t_new = tangent_at(J_new, v_new - v)
+                if t_new @ t >= math.cos(o.max_turn):
+                    break
             h /= 2.0
             if h < o.step_min:
-                branch.points[-1].kind = "end"
-                branch.status = Status.STEP_TOO_SMALL
-                branch.message = f"Newton failed below the smallest step at p = {v[-1] * scale[-1]:.6g}"
-                return branch
-        t_new = tangent_at(J_new, v_new - v)
-        if t_new[-1] * t[-1] < 0:  # p turned: locate the fold between v and v_new
-            fold = _locate_fold(curve, v, t, h, t_new[-1], o)
+                past = branch.u / scale
+                passed = _pass_corner(curve, past, t, o) if o.corners and len(past) > 1 else None
+                if passed is None:
+                    branch.points[-1].kind = "end"
+                    branch.status = Status.STEP_TOO_SMALL
+                    branch.message = f"Newton failed below the smallest step at p = {v[-1] * scale[-1]:.6g}"
+                    return branch
+                v_new, its, res, J_new = passed
+                h, corner = float(np.linalg.norm(v_new - v)), True
+                t_new = tangent_at(J_new, v_new - v)
+                break
+        if corner:  # the last point is (within step_min of) the corner: p may turn there
+            last = branch.points[-1]
+            if last.kind == "regular":
+                last.kind = "fold" if (v_new[-1] - v[-1]) * t[-1] < 0 else "kink"
+                last.smooth = False
+        elif t_new[-1] * t[-1] < 0:  # p turned: locate the fold between v and v_new
+            fold = _locate_fold(curve, v, t, h, t_new, o)
             if fold is not None:
-                branch.points.append(point(fold[0], "fold", fold[1], fold[2]))
+                branch.points.append(point(fold[0], "fold", fold[1], fold[2], smooth=fold[3]))
         if not (p_lo <= v_new[-1] <= p_hi):
             branch.points.append(point(v_new, "boundary", its, res))
             branch.status, branch.message = Status.WINDOW, f"left the window at p = {v_new[-1] * scale[-1]:.6g}"

@@ -25,7 +25,15 @@ from ..numerics.linking import link_nearest
 from ..numerics.newton import NewtonOptions
 from .graph import Stage
 
-KIND = {"start": "hopf", "regular": "regular", "fold": "fold", "stop": "hopf", "boundary": "end", "end": "end"}
+KIND = {
+    "start": "hopf",
+    "regular": "regular",
+    "fold": "fold",
+    "kink": "kink",
+    "stop": "hopf",
+    "boundary": "window",
+    "end": "end",
+}
 BRANCH_COLUMNS = [
     "l",
     "branch_id",
@@ -33,7 +41,8 @@ BRANCH_COLUMNS = [
     "V",
     "T",
     "psi_max",
-    "kind",
+    "kind",  # hopf, regular, fold, kink (a corner of the branch), window (left it), end (failed)
+    "smooth",  # False at a kink, and at a non-smooth fold (the branch turns in V at a kink)
     "newton_iterations",
     "residual",
     "converged",
@@ -141,9 +150,7 @@ def continue_section(task: SectionTask):
             V_end = branch.points[-1].p
             nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - V_end))
             end = points[nearest][3]
-            others = [i for i in range(len(points)) if not covered[i]]
-            if others:
-                covered[min(others, key=lambda i: abs(points[i][0] - V_end))] = True
+            covered[nearest] = True  # (a branch may also return to the point it left)
         for k, pt in enumerate(branch.points):
             Om, psi, T = problem.split(pt.x)
             branch_rows.append(
@@ -155,6 +162,7 @@ def continue_section(task: SectionTask):
                     T=T,
                     psi_max=float(np.max(np.abs(psi))),
                     kind=KIND[pt.kind],
+                    smooth=bool(pt.smooth),
                     newton_iterations=pt.newton_iterations,
                     residual=pt.residual,
                     converged=bool(np.isfinite(pt.residual) and pt.residual < 1e-6),
@@ -190,7 +198,7 @@ def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSetting
         if orbit_frames
         else pd.DataFrame(columns=["l", "branch_id", "point", "t", "psi", "Omega"])
     )
-    folds = branches[branches["kind"] == "fold"][["l", "V", "psi_max"]].reset_index(drop=True)
+    folds = branches[branches["kind"] == "fold"][["l", "V", "psi_max", "smooth"]].reset_index(drop=True)
     folds["fold_id"] = link_folds(folds)
     return branches, orbits, folds
 
