@@ -1,3 +1,3 @@
 """shimmy: nonlinear dynamics of a towed caster wheel (wheel shimmy)."""
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"

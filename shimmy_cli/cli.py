@@ -16,6 +16,7 @@ import typer
 from .config import (
     ChartSettings,
     ContinuationSettings,
+    FloquetSettings,
     HopfSettings,
     LabelSettings,
     TreadmillSettings,
@@ -50,7 +51,12 @@ NoUpstreamOpt = typer.Option(
 
 def _default(cls, name: str) -> str:
     """What an option left out means: the config's table, else the settings' default."""
-    table = {"ChartSettings": "chart", "HopfSettings": "hopf", "ContinuationSettings": "continuation"}
+    table = {
+        "ChartSettings": "chart",
+        "HopfSettings": "hopf",
+        "ContinuationSettings": "continuation",
+        "FloquetSettings": "floquet",
+    }
     table |= {"LabelSettings": "labels", "TreadmillSettings": "treadmill"}
     return f"[{table[cls.__name__]}] {name} of the config, else {getattr(cls(), name)!r}"
 
@@ -314,27 +320,50 @@ def floquet(
     no_cache: bool = NoCacheOpt,
     no_upstream: bool = NoUpstreamOpt,
     quiet: bool = QuietOpt,
+    trivial_tol: Optional[float] = typer.Option(
+        None,
+        show_default=_default(FloquetSettings, "trivial_tol"),
+        help="Refine the mesh where the trivial multiplier is further than this from 1.",
+    ),
+    max_intervals: Optional[int] = typer.Option(
+        None, show_default=_default(FloquetSettings, "max_intervals"), help="Finest mesh of the refinement [intervals]."
+    ),
 ):
     """Floquet multipliers of every limit cycle of the continuation (monodromy matrix from the
-    extended Jacobian of the collocated variational equation). Reads the continuation's outputs."""
-    from .stages.floquet import TRIVIAL_WARN, inaccurate_points
+    extended Jacobian of the collocated variational equation), on meshes refined until the
+    trivial multiplier is within --trivial-tol of 1; the cycles' own bifurcations (a multiplier
+    crossing the unit circle: fold, period doubling, torus). Reads the continuation's outputs."""
+    import numpy as np
+
+    from .stages.floquet import AT_STAKE, inaccurate_points
 
     cfg = load_config(config)
-    run = _stage("floquet", cfg, out, _executor(jobs, quiet, backend, scheduler), {}, no_cache, no_upstream)
-    t = run["floquet"]
+    overrides = dict(trivial_tol=trivial_tol, max_intervals=max_intervals)
+    run = _stage("floquet", cfg, out, _executor(jobs, quiet, backend, scheduler), overrides, no_cache, no_upstream)
+    t, bif = run["floquet"], run["cycle_bifurcations"]
+    kinds = ", ".join(f"{n} {k}" for k, n in bif["kind"].value_counts().items()) or "none"
     typer.echo(
-        f"floquet {cfg.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable"
-        + _origin(run)
+        f"floquet {cfg.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable; "
+        f"cycle bifurcations: {kinds}" + _origin(run)
     )
-    inaccurate = inaccurate_points(t)
+    tol, cap = run.settings["trivial_tol"], run.settings["max_intervals"]
+    inaccurate = inaccurate_points(t, tol)
     if len(inaccurate):
+        uncertain = inaccurate[~(np.abs(inaccurate["mu_max"] - 1) >= AT_STAKE * inaccurate["trivial_error"])]
         worst = inaccurate.sort_values("trivial_error", ascending=False).iloc[0]
         typer.echo(
-            f"warning: {len(inaccurate)} points have their trivial multiplier further than {TRIVIAL_WARN:g} from 1 "
+            f"note: {len(inaccurate)} points have their trivial multiplier further than {tol:g} from 1 "
             f"(worst {worst['trivial_error']:.3g} at l = {worst['l']:.4g} m, branch {int(worst['branch_id'])}, "
-            f"point {int(worst['point'])}): their stability is uncertain",
+            f"point {int(worst['point'])}); {int((t['intervals'] > t['intervals'].min()).sum())} points were solved "
+            f"again on finer meshes (up to {cap} intervals) where the error could change the verdict",
             err=True,
         )
+        if len(uncertain):
+            typer.echo(
+                f"warning: {len(uncertain)} points have |mu_max - 1| below {AT_STAKE:g} times their trivial error "
+                f"even on {cap} intervals: their stability is uncertain (raise --max-intervals)",
+                err=True,
+            )
     _report_written(run.paths)
 
 

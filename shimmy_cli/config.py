@@ -391,7 +391,12 @@ def continuation_settings(config: Config | None = None, **overrides) -> Continua
 
 @dataclass(frozen=True)
 class FloquetSettings(_Settings):
-    """The Floquet stage has no settings of its own: it uses the continuation's mesh."""
+    """Multipliers on the continuation's mesh; where the trivial multiplier is further than
+    trivial_tol from 1 and that error could change the verdict (|μ_max - 1| < 5 × the error),
+    the orbit is solved again on meshes of twice as many intervals, up to max_intervals."""
+
+    trivial_tol: float = setting(1e-3, minimum=0, exclusive=True, below=1)
+    max_intervals: int = setting(80, minimum=4, below=1001)
 
 
 def floquet_settings(config: Config | None = None, **overrides) -> FloquetSettings:

@@ -197,17 +197,39 @@ STABILITY_HANDLES = [
 ]
 
 
-def labelled_sections_figure(branches, labels, title="", max_sections=9):
-    """ψ_max(V) per section with stable cycles solid and unstable dashed (seed Fig. 8a-b)."""
+CYCLE_BIFURCATION_STYLE = {
+    "fold": ("s", "#1a9850", "multiplier through +1"),
+    "period_doubling": ("D", "#762a83", "period doubling (-1)"),
+    "torus": ("*", "#e08214", "torus (complex pair)"),
+}
+
+
+def labelled_sections_figure(branches, labels, title="", max_sections=9, bifurcations=None):
+    """ψ_max(V) per section with stable cycles solid and unstable dashed (seed Fig. 8a-b);
+    kinks marked, and the cycles' own bifurcations (cycle_bifurcations.parquet) where given."""
     data = branches.merge(labels[["l", "branch_id", "point", "stable"]], on=["l", "branch_id", "point"])
     ls = np.sort(data["l"].unique())
     if len(ls) > max_sections:
         ls = ls[np.unique(np.linspace(0, len(ls) - 1, max_sections).round().astype(int))]
     fig, axes = _section_grid(len(ls))
+    handles = list(STABILITY_HANDLES)
+    handles.append(Line2D([], [], marker="v", color="#4d4d4d", ls="none", label="kink"))
     for ax, l in zip(axes, ls, strict=False):
-        _draw_labelled_section(ax, data[data["l"] == l])
+        sec = data[data["l"] == l]
+        _draw_labelled_section(ax, sec)
+        kinks = sec[sec["kind"] == "kink"]
+        ax.plot(kinks["V"], kinks["psi_max"], "v", color="#4d4d4d", ms=4)
+        if bifurcations is not None:
+            at = bifurcations[np.isclose(bifurcations["l"], l)]
+            for kind, (marker, colour, _) in CYCLE_BIFURCATION_STYLE.items():
+                pts = at[at["kind"] == kind]
+                ax.plot(pts["V"], pts["psi_max"], marker, color=colour, ms=6, mfc="none")
         ax.set_title(f"l = {l:.3g} m", fontsize=9)
-    axes[0].legend(handles=STABILITY_HANDLES, fontsize=7)
+    if bifurcations is not None:
+        for kind, (marker, colour, text) in CYCLE_BIFURCATION_STYLE.items():
+            if (bifurcations["kind"] == kind).any():
+                handles.append(Line2D([], [], marker=marker, color=colour, mfc="none", ls="none", label=text))
+    axes[0].legend(handles=handles, fontsize=7)
     fig.suptitle(f"Limit cycles and their stability: {title}")
     fig.tight_layout()
     return fig

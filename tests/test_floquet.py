@@ -10,6 +10,7 @@ from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.model import linear
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.orbit import OrbitProblem
+from shimmy_cli.numerics import floquet as fq
 from shimmy_cli.numerics.collocation import PeriodicMesh
 from shimmy_cli.numerics.floquet import monodromy, multipliers
 from shimmy_cli.stages import continuation as cstage
@@ -113,3 +114,59 @@ def test_floquet_and_labels_run_the_same_on_a_dask_cluster(damped, section_with_
     pd.testing.assert_frame_equal(table, dask_table)
     for a, b in zip(local, dask_labels, strict=True):
         pd.testing.assert_frame_equal(a, b)
+
+
+def _mathieu_multipliers(alpha, c=0.1, beta=0.2, mesh=PeriodicMesh(40, 3)):
+    """Multipliers of x'' + c x' + (α + β cos t) x = 0 (period 2π) from our monodromy."""
+    N = mesh.size
+    t = 2 * np.pi * np.arange(N) / N
+    B = np.zeros((N, 1, 2, 2))
+    B[:, 0, 0, 1] = 1.0
+    B[:, 0, 1, 0] = -(alpha + beta * np.cos(t))
+    B[:, 0, 1, 1] = -c
+    return fq.multipliers(fq.monodromy(mesh, 2 * np.pi, B), trivial=False)
+
+
+def _mathieu_pd_oracle(c=0.1, beta=0.2):
+    """α where a multiplier is -1, by scipy's integrator (independent of the collocation):
+    det(M + I) = 0 on both edges of the first instability tongue near α = 1/4."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    def g(alpha):
+        def rhs(t, y):
+            x = y.reshape(2, 2)
+            A = np.array([[0.0, 1.0], [-(alpha + beta * np.cos(t)), -c]])
+            return (A @ x).ravel()
+
+        M = solve_ivp(rhs, (0, 2 * np.pi), np.eye(2).ravel(), rtol=1e-11, atol=1e-12).y[:, -1].reshape(2, 2)
+        return np.linalg.det(M + np.eye(2))
+
+    return brentq(g, 0.01, 0.25), brentq(g, 0.25, 0.5)
+
+
+def test_period_doubling_detected_where_a_multiplier_passes_minus_one():
+    """A damped Mathieu oscillator: its first tongue is bounded by period doublings at known α."""
+    alphas = np.arange(0.01, 0.5, 0.01)
+    lead = [fq.leading(_mathieu_multipliers(a)) for a in alphas]
+    events = fq.crossings(lead)
+    assert [e.kind for e in events] == ["period_doubling", "period_doubling"]
+    found = [alphas[e.point] + e.fraction * 0.01 for e in events]
+    for a_found, a_true in zip(found, _mathieu_pd_oracle(), strict=True):
+        assert a_found == pytest.approx(a_true, abs=2e-3)
+    for e in events:
+        assert e.multiplier == pytest.approx(-1.0, abs=1e-9)
+
+
+def test_crossings_classify_fold_and_torus():
+    # a real multiplier through +1 at a third of the step, a complex pair out at half of the next
+    lead = [
+        np.array([0.97, 0.9 * np.exp(1j), 0.9 * np.exp(-1j)]),
+        np.array([1.06, 0.95 * np.exp(1j), 0.95 * np.exp(-1j)]),
+        np.array([1.1, 1.05 * np.exp(1.1j), 1.05 * np.exp(-1.1j)]),
+    ]
+    events = fq.crossings(lead)
+    assert [(e.kind, e.point) for e in events] == [("fold", 0), ("torus", 1)]
+    assert events[0].fraction == pytest.approx(0.03 / 0.09)
+    assert events[1].fraction == pytest.approx(0.5)
+    assert events[1].multiplier.imag > 0 and np.angle(events[1].multiplier) == pytest.approx(1.05, abs=0.01)

@@ -70,3 +70,52 @@ def multipliers(M: np.ndarray, trivial=True) -> Multipliers:
     k = int(np.argmin(np.abs(mu - 1.0)))
     rest = np.delete(mu, k)
     return Multipliers(mu, float(abs(mu[k] - 1.0)), float(np.abs(rest).max()) if rest.size else 0.0)
+
+
+def leading(m: Multipliers, count: int = 6) -> np.ndarray:
+    """The `count` largest non-trivial multipliers by modulus (complex; fewer if there are fewer)."""
+    mu = m.values
+    if np.isfinite(m.trivial_error) and mu.size:
+        mu = np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+    return mu[:count]
+
+
+@dataclass(frozen=True)
+class CycleBifurcation:
+    """A multiplier crossing the unit circle between branch points k and k + 1, at the
+    fraction s of the way (linear interpolation of its modulus): kind 'fold' (through +1),
+    'period_doubling' (through -1) or 'torus' (a complex pair)."""
+
+    point: int
+    fraction: float
+    kind: str
+    multiplier: complex
+
+
+def crossings(leading_multipliers, arg_tol: float = 0.1) -> list[CycleBifurcation]:
+    """Unit-circle crossings along a branch from the leading non-trivial multipliers of its
+    points (a sequence of complex arrays sorted by decreasing modulus).
+
+    Between neighbours with n and n' multipliers outside the circle, the one that crossed is
+    the (min(n, n') + 1)-th largest at both. It is classified by its argument where its
+    modulus passes 1: within arg_tol [rad] of 0 a fold (near a fold the discretisation splits
+    the double multiplier 1 into a pair of tiny argument), within arg_tol of π a period
+    doubling, else a torus (Neimark-Sacker) bifurcation.
+    """
+    out = []
+    for k in range(len(leading_multipliers) - 1):
+        a, b = np.asarray(leading_multipliers[k]), np.asarray(leading_multipliers[k + 1])
+        na, nb = int(np.sum(np.abs(a) > 1)), int(np.sum(np.abs(b) > 1))
+        if na == nb:
+            continue
+        i = min(na, nb)
+        if i >= a.size or i >= b.size:
+            continue
+        ma, mb = a[i], b[i]
+        s = float((1 - abs(ma)) / (abs(mb) - abs(ma))) if abs(mb) != abs(ma) else 0.5
+        mu = complex(ma + s * (mb - ma))
+        mu = complex(mu.real, abs(mu.imag)) / abs(mu)
+        arg = np.angle(mu)
+        kind = "fold" if arg < arg_tol else "period_doubling" if arg > np.pi - arg_tol else "torus"
+        out.append(CycleBifurcation(k, s, kind, mu))
+    return out

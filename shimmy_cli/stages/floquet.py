@@ -3,34 +3,88 @@
 Reads branches.parquet and orbits.parquet of the continuation stage (and its collocation mesh
 from their metadata); for each branch point builds the variational equation on the orbit
 (analytic contact derivative by delay) and the monodromy matrix from its extended Jacobian.
-Writes floquet.parquet: l, branch_id, point, mu_max (largest non-trivial multiplier modulus),
-trivial_error (distance of the closest multiplier to 1), stable (mu_max < 1).
+Where the trivial multiplier is further than [floquet] trivial_tol from 1 and that error could
+change the stability verdict, the orbit is solved again on finer meshes (up to max_intervals)
+and the multipliers taken there. Writes
+floquet.parquet: l, branch_id, point, mu_max (largest non-trivial multiplier modulus),
+trivial_error (distance of the closest multiplier to 1), stable (mu_max < 1), intervals (the
+mesh used), n_unstable, mu_re / mu_im (the leading multipliers), and cycle_bifurcations.parquet:
+where a multiplier crosses the unit circle along a branch (fold, period_doubling, torus).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
 
-from ..config import floquet_settings
+from ..config import FloquetSettings, floquet_settings
 from ..executor import Executor
 from ..model.orbit import OrbitProblem
 from ..model.parameters import ModelParameters
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.floquet import monodromy, multipliers
+from ..numerics.floquet import crossings, leading, monodromy, multipliers
 from ..numerics.newton import Inadmissible
 from .graph import Stage
 
-COLUMNS = ["l", "branch_id", "point", "mu_max", "trivial_error", "stable"]
-TRIVIAL_WARN = 1e-2  # a trivial multiplier further than this from 1 flags an inaccurate orbit
+COLUMNS = [
+    "l",
+    "branch_id",
+    "point",
+    "mu_max",
+    "trivial_error",
+    "stable",
+    "intervals",  # collocation intervals of the orbit the multipliers come from
+    "n_unstable",  # non-trivial multipliers outside the unit circle
+    "mu_re",  # the leading non-trivial multipliers (up to 6, by decreasing modulus)
+    "mu_im",
+]
+BIFURCATION_COLUMNS = ["l", "V", "psi_max", "kind", "multiplier_re", "multiplier_im", "branch_id", "point"]
 
 
 def orbit_multipliers(problem: OrbitProblem, u, towing_speed):
     """`Multipliers` of the orbit u = (Ω, ψ, T) at towing speed V."""
     T = u[-1]
     return multipliers(monodromy(problem.mesh, T, problem.variational_blocks(u, towing_speed)))
+
+
+def refined_orbit(problem: OrbitProblem, u, towing_speed, intervals: int):
+    """The orbit solved again at the same V on `intervals` intervals of the same degree, from
+    the coarse one interpolated: (problem, u) or None if Newton fails."""
+    fine = OrbitProblem(problem.params, problem.caster_length, PeriodicMesh(intervals, problem.mesh.degree))
+    Om, psi, T = problem.split(u)
+    theta = fine.mesh.points
+    guess = np.concatenate([problem.mesh.evaluate(Om, theta), problem.mesh.evaluate(psi, theta), [T]])
+    u_fine, ok = fine.solve(towing_speed, guess)
+    return (fine, u_fine) if ok else None
+
+
+AT_STAKE = 5.0  # refine where |μ_max - 1| < AT_STAKE × trivial error: the verdict could flip
+
+
+def at_stake(m) -> bool:
+    """Whether the multipliers' error, as the trivial multiplier shows it, could change the
+    stability verdict (or hide a crossing of the unit circle)."""
+    return bool(abs(m.mu_max - 1.0) < AT_STAKE * m.trivial_error)
+
+
+def trusted_multipliers(problem: OrbitProblem, u, towing_speed, tol: float, max_intervals: int):
+    """(Multipliers, intervals): on the orbit's own mesh, then, while the trivial multiplier
+    is further than tol from 1 and that error could change the verdict (`at_stake`), on meshes
+    of twice the intervals up to max_intervals."""
+    m, used = orbit_multipliers(problem, u, towing_speed), problem.mesh.intervals
+    intervals = 2 * problem.mesh.intervals
+    while not m.trivial_error <= tol and at_stake(m) and intervals <= max_intervals:
+        refined = refined_orbit(problem, u, towing_speed, intervals)
+        if refined is None:
+            break
+        problem, u = refined
+        finer = orbit_multipliers(problem, u, towing_speed)
+        if finer.trivial_error < m.trivial_error:
+            m, used = finer, intervals
+        intervals *= 2
+    return m, used
 
 
 @dataclass(frozen=True)
@@ -41,6 +95,8 @@ class FloquetTask:
     l: float
     mesh: PeriodicMesh
     points: tuple
+    trivial_tol: float = 1e-3
+    max_intervals: int = 80
 
 
 def _section(task: FloquetTask):
@@ -48,11 +104,24 @@ def _section(task: FloquetTask):
     rows = []
     for bid, k, V, u in task.points:
         try:
-            m = orbit_multipliers(problem, u, V)
-            mu, err = m.mu_max, m.trivial_error
+            m, used = trusted_multipliers(problem, u, V, task.trivial_tol, task.max_intervals)
+            mu, err, lead = m.mu_max, m.trivial_error, leading(m)
         except (Inadmissible, np.linalg.LinAlgError):
-            mu, err = np.nan, np.nan
-        rows.append(dict(l=task.l, branch_id=bid, point=k, mu_max=mu, trivial_error=err, stable=bool(mu < 1.0)))
+            mu, err, used, lead = np.nan, np.nan, task.mesh.intervals, np.zeros(0, complex)
+        rows.append(
+            dict(
+                l=task.l,
+                branch_id=bid,
+                point=k,
+                mu_max=mu,
+                trivial_error=err,
+                stable=bool(mu < 1.0),
+                intervals=int(used),
+                n_unstable=int(np.sum(np.abs(lead) > 1)),
+                mu_re=[float(v) for v in lead.real],
+                mu_im=[float(v) for v in lead.imag],
+            )
+        )
     return rows
 
 
@@ -69,31 +138,63 @@ def section_tasks(p: ModelParameters, branches: pd.DataFrame, orbits: pd.DataFra
     return tasks
 
 
-def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor | None = None):
+def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor | None = None, settings=None):
     """floquet DataFrame (COLUMNS) for every branch point. Pure: no files."""
     executor = executor or Executor()
-    tasks = section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
+    fs = settings or FloquetSettings()
+    tasks = [
+        replace(t, trivial_tol=fs.trivial_tol, max_intervals=fs.max_intervals)
+        for t in section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
+    ]
     tasks.sort(key=lambda t: -len(t.points))  # longest first, for load balance
     parts = executor.map(_section, tasks, "floquet")
     table = pd.DataFrame([r for part in parts for r in part], columns=COLUMNS)
     return table.sort_values(["l", "branch_id", "point"], ignore_index=True)
 
 
-def inaccurate_points(table: pd.DataFrame) -> pd.DataFrame:
-    """Points whose trivial multiplier is further than TRIVIAL_WARN from 1 (or unknown)."""
-    return table[~(table["trivial_error"] <= TRIVIAL_WARN)]
+def cycle_bifurcations(branches: pd.DataFrame, floquet: pd.DataFrame) -> pd.DataFrame:
+    """The branches' own bifurcations (BIFURCATION_COLUMNS) where a multiplier crosses the unit
+    circle between neighbouring points, located by linear interpolation along the branch; point
+    is the branch point before the crossing. Points without multipliers are skipped."""
+    rows = []
+    merged = branches.merge(floquet, on=["l", "branch_id", "point"], how="inner")
+    for (l, bid), b in merged.groupby(["l", "branch_id"], sort=True):
+        b = b[np.isfinite(b["mu_max"])].sort_values("point")
+        lead = [np.asarray(re) + 1j * np.asarray(im) for re, im in zip(b["mu_re"], b["mu_im"], strict=True)]
+        V, psi, pts = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["point"].to_numpy()
+        for c in crossings(lead):
+            k, s = c.point, c.fraction
+            rows.append(
+                dict(
+                    l=l,
+                    V=V[k] + s * (V[k + 1] - V[k]),
+                    psi_max=psi[k] + s * (psi[k + 1] - psi[k]),
+                    kind=c.kind,
+                    multiplier_re=c.multiplier.real,
+                    multiplier_im=c.multiplier.imag,
+                    branch_id=int(bid),
+                    point=int(pts[k]),
+                )
+            )
+    return pd.DataFrame(rows, columns=BIFURCATION_COLUMNS)
+
+
+def inaccurate_points(table: pd.DataFrame, tol: float) -> pd.DataFrame:
+    """Points whose trivial multiplier is still further than tol from 1 (or unknown)."""
+    return table[~(table["trivial_error"] <= tol)]
 
 
 def _compute(model, settings, inputs, executor):
     c = inputs["continue"]
     s = c.settings
-    return {"floquet": compute_floquet(model, c["branches"], c["orbits"], s["intervals"], s["degree"], executor)}
+    table = compute_floquet(model, c["branches"], c["orbits"], s["intervals"], s["degree"], executor, settings)
+    return {"floquet": table, "cycle_bifurcations": cycle_bifurcations(c["branches"], table)}
 
 
 STAGE = Stage(
     name="floquet",
     reads=("continue",),
-    writes=("floquet",),
+    writes=("floquet", "cycle_bifurcations"),
     settings=floquet_settings,
     compute=_compute,
     describe=lambda s, inputs: {k: inputs["continue"].settings[k] for k in ("intervals", "degree")},

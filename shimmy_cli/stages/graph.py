@@ -13,6 +13,8 @@ hashes, never clocks. The same hash keys the joblib cache.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import logging
 import pickle
@@ -122,6 +124,18 @@ def file_metadata(path: Path) -> dict | None:
     return json.loads(raw) if raw else {}
 
 
+@functools.cache
+def code_fingerprint() -> str:
+    """Hash of the package's source files: a result made by other code (a development edit
+    between two runs of one version) is stale."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def _jsonable(overrides: dict) -> dict:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items() if v is not None}
 
@@ -130,6 +144,8 @@ def _why_stale(stage: Stage, old: dict, new: dict) -> str:
     """A short reason why the recorded metadata `old` does not match `new`."""
     if old.get("shimmy_version") != new["shimmy_version"]:
         return f"made by shimmy {old.get('shimmy_version')}"
+    if old.get("shimmy_code") != new["shimmy_code"]:
+        return "made by other shimmy code (the source files changed)"
     if old.get("model") != new["model"]:
         keys = [k for k in new["model"] if (old.get("model") or {}).get(k) != new["model"][k]]
         return "the [model] table changed" + (f" ({', '.join(keys)})" if keys else "")
@@ -221,7 +237,7 @@ class Resolver:
         content = stage.content_hash(settings) if stage.content_hash else None
         model = self.config.model.as_dict()
         input_hashes = {k: v.input_hash for k, v in inputs.items()}
-        input_hash = stable_hash([stage.name, model, hashed, input_hashes, content, __version__])
+        input_hash = stable_hash([stage.name, model, hashed, input_hashes, content, __version__, code_fingerprint()])
         described = stage.describe(settings, inputs) if stage.describe else {}
         return {
             "stage": stage.name,
@@ -235,6 +251,7 @@ class Resolver:
             "content": content,
             "input_hash": input_hash,
             "shimmy_version": __version__,
+            "shimmy_code": code_fingerprint(),
             "created": datetime.now(UTC).isoformat(timespec="seconds"),
         }
 

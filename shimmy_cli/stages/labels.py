@@ -7,8 +7,9 @@ Three indicators per branch point:
   the label it arrives with is checked against that point's criticality.
 - Floquet: the largest non-trivial multiplier (floquet.parquet).
 - simulation: the simulator started on the orbit with a small kick
-  (`simulate.perturbation_factor`), on every point where topology and Floquet disagree and on
-  a sample of the others, fold points excepted (their cycle is neutral). It decides
+  (`simulate.perturbation_factor`), on every point where topology and Floquet disagree, on
+  both sides of every kink and on a sample of the others, fold points excepted (their cycle is
+  neutral). It decides
   disagreements; it is undecided near 1.
 
 Writes labels.parquet, nonlinear_chart.parquet (V, l, domain: stable, unstable, bistable,
@@ -159,8 +160,11 @@ def label_section(task: LabelTask):
         disagree = np.isfinite(mu) & (floq != topo)
         # A fold point carries a neutral cycle (a multiplier at 1, with μ - 1 ~ √(V - V_fold)
         # nearby): neither Floquet nor a simulated growth factor can decide it; topology labels it.
-        at_fold = b["kind"].to_numpy() == "fold"
-        judged = (set(np.flatnonzero(disagree)) | set(sample_points(topo, s.sample))) - set(np.flatnonzero(at_fold))
+        kinds = b["kind"].to_numpy()
+        at_fold = kinds == "fold"
+        # both sides of every corner: stability may change there without a fold
+        kink_sides = {j for k in np.flatnonzero(kinds == "kink") for j in (k - 1, k + 1) if 0 < j < len(b) - 1}
+        judged = (set(np.flatnonzero(disagree)) | set(sample_points(topo, s.sample)) | kink_sides) - set(np.flatnonzero(at_fold))
         for k, r in enumerate(b.itertuples()):
             verdict_sim = None
             if k in judged:
@@ -276,7 +280,9 @@ def _draw(config, out, inputs):
 
     branches, folds = inputs["continue"]["branches"], inputs["continue"]["folds"]
     return {
-        "sections_labelled": labelled_sections_figure(branches, out["labels"], config.name),
+        "sections_labelled": labelled_sections_figure(
+            branches, out["labels"], config.name, bifurcations=inputs["floquet"]["cycle_bifurcations"]
+        ),
         "nonlinear_chart": nonlinear_chart_figure(out["nonlinear_chart"], folds, config.model, config.name),
     }
 
