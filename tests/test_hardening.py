@@ -220,6 +220,8 @@ def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path)
         "--jobs",
         "2",
         "--quiet",
+        "--method",
+        "dense",  # ~20 s: still running when the interrupt comes
     ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, start_new_session=True, text=True)
     deadline = time.time() + 60

@@ -95,7 +95,8 @@ def test_a_refined_orbit_matches_the_simulated_cycle_within_one_percent(undamped
     s, branches, orbits = lobes
     table, labels, _ = judged
     p = undamped.model
-    data = branches.merge(table, on=["l", "branch_id", "point"]).merge(labels, on=["l", "branch_id", "point"])
+    data = branches.merge(table.drop(columns="stable"), on=["l", "branch_id", "point"])
+    data = data.merge(labels[["l", "branch_id", "point", "stable"]], on=["l", "branch_id", "point"])
     # a clearly stable cycle at low speed, refined to twice the intervals
     row = data[(data["mu_max"] < 0.9) & data["stable"] & (data["V"] < 0.3)].sort_values("V").iloc[0]
     o = orbits[(orbits["l"] == row["l"]) & (orbits["branch_id"] == row["branch_id"]) & (orbits["point"] == row["point"])]
