@@ -223,7 +223,16 @@ def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path)
         "--method",
         "dense",  # ~20 s: still running when the interrupt comes
     ]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, start_new_session=True, text=True)
+    proc = subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+        start_new_session=True,
+        text=True,
+        # as from a terminal: Ctrl-C not ignored, whatever an earlier test left in this process
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.time() + 60
     while time.time() < deadline and len(_group(proc.pid)) < 3:  # the parent and its two workers
         time.sleep(0.2)
