@@ -346,3 +346,13 @@ def test_no_old_figure_is_left_beside_new_tables(tmp_path, monkeypatch):
     assert (out / "chart.parquet").is_file() and not (out / "chart.png").exists()
     again = graph.ensure("chart", config, out, SERIAL, overrides=dict(n_v=7))
     assert again.status == "current" and (out / "chart.png").is_file()
+
+
+@pytest.mark.parametrize("option", [["--trivial-tol", "0"], ["--max-intervals", "3"], ["--trivial-tol", "nan"]])
+def test_bad_floquet_settings_are_refused_before_any_upstream_work(tmp_path, option):
+    out = tmp_path / "o"
+    result = CliRunner().invoke(
+        app, ["floquet", "--config", str(ROOT / "configs" / "paper-damped.toml"), "--out", str(out), *option]
+    )
+    refused(result, ["[floquet]", option[0].lstrip("-").replace("-", "_")])
+    assert not out.exists()  # not even the chart was computed

@@ -181,6 +181,8 @@ class Resolver:
         memo = (name, stable_hash(detached) if is_detached else "", target)
         if memo in self.done:
             return self.done[memo]
+        if target and not (is_detached and name in detached):
+            stage.settings(self.config, **_tuples(overrides or {}))  # refuse bad settings before any upstream work
         inputs = {up: self.resolve(up, detached=detached) for up in stage.reads}
         files = stage.files(self.out)
         metas = [None] * len(files) if is_detached else [file_metadata(f) for f in files]
