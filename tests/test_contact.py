@@ -164,3 +164,35 @@ def test_periodic_caller_matches_the_step_by_step_caller(damped, periods_per_del
         assert torque[i] == pytest.approx(tips_torque, rel=1e-12)
         assert force[i] == pytest.approx(tips_force, rel=1e-12)
     assert field.sliding.any()
+
+
+@pytest.mark.parametrize("caster_length, speed, amplitude", [(0.3, 0.13, 0.004), (0.15, 0.58, 0.02)])
+def test_contact_jacobian_equals_central_differences(undamped, caster_length, speed, amplitude):
+    """∂M/∂ψ and ∂M/∂ds of the forward-mode pass against central differences of the torque:
+    in the low-speed lobes (a tip lives ~8 periods: the derivatives are kept folded onto the
+    mesh) and on the main branch (a tip lives about one period: kept by delay), with sliding."""
+    from shimmy_cli.model.contact_jacobian import torque_jacobian
+
+    p, n = undamped.model, 48
+    th = np.arange(n) / n
+    psi = amplitude * (np.sin(2 * np.pi * th) + 0.3 * np.sin(6 * np.pi * th + 1.0))
+    period = 2 * np.pi / 60.0 if caster_length == 0.3 else 2 * np.pi / 42.0
+
+    def torque(psi, period):
+        return contact.periodic_contact(p, speed, caster_length, psi, period).integrals(p, caster_length)[0]
+
+    field = contact.periodic_contact(p, speed, caster_length, psi, period)
+    assert field.sliding.any()
+    assert (field.x.shape[0] > 4 * n) == (caster_length == 0.3)
+    M, dM_dpsi, dM_dds = torque_jacobian(p, speed, caster_length, psi, period)
+    h = 1e-7 * amplitude
+    fd = np.empty((n, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h
+        fd[:, j] = (torque(psi + e, period) - torque(psi - e, period)) / (2 * h)
+    assert np.max(np.abs(dM_dpsi - fd)) < 1e-6 * np.max(np.abs(fd))
+    hT = 1e-7 * period
+    fd_ds = (torque(psi, period + hT) - torque(psi, period - hT)) / (2 * hT) * n / speed
+    assert np.max(np.abs(dM_dds - fd_ds)) < 1e-6 * np.max(np.abs(fd_ds))
+    assert np.array_equal(M, torque(psi, period))

@@ -118,27 +118,31 @@ def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_
 
 def _clamped_pieces(p: ModelParameters, l, m, c, lo, hi):
     """(moment, force, P1, P2) over [lo, hi] of the line m x + c clamped to ±L (1-D arrays of
-    segments): split where the line meets +L or -L, each piece integrated exactly; P1, P2 =
-    ∫ (x - l), ∫ x (x - l) over the unclamped pieces (for the gradients)."""
+    segments), each piece integrated exactly; P1, P2 = ∫ (x - l), ∫ x (x - l) over the unclamped
+    piece (for the gradients).
+
+    g - L = N x² + m x + c - N a² is negative between its roots and g + L positive between its
+    roots, so the line lies within ±L on one interval (the intersection), clamped to one sign
+    before it and to one sign after it: three pieces at most."""
     a, N = p.a, p.sliding_coefficient
-    pts = [lo, hi]
-    for sgn in (1.0, -1.0):  # m x + c = sgn L: N x² + sgn m x + sgn c - N a² = 0
-        disc = m * m - 4 * N * (sgn * c - N * a * a)
-        root = np.sqrt(np.maximum(disc, 0.0))
-        for r in ((-sgn * m - root) / (2 * N), (-sgn * m + root) / (2 * N)):
-            pts.append(np.where(disc > 0, np.clip(r, lo, hi), lo))
-    pts = np.sort(np.array(pts), axis=0)
-    u, w = pts[:-1], pts[1:]
-    mid = 0.5 * (u + w)
-    lim = N * np.maximum(a * a - mid * mid, 0.0)
-    g_mid = m * mid + c
-    kind = np.where(g_mid > lim, 1, np.where(g_mid < -lim, -1, 0))
-    mw, fw = _antiderivatives(p, l, w, m, c, kind)
-    mu, fu = _antiderivatives(p, l, u, m, c, kind)
-    on_line = kind == 0
-    P1 = np.sum(np.where(on_line, (w * w - u * u) / 2 - l * (w - u), 0.0), axis=0)
-    P2 = np.sum(np.where(on_line, (w**3 - u**3) / 3 - l * (w * w - u * u) / 2, 0.0), axis=0)
-    return np.sum(mw - mu, axis=0), np.sum(fw - fu, axis=0), P1, P2
+    d_up = m * m - 4 * N * (c - N * a * a)
+    d_dn = m * m + 4 * N * (c + N * a * a)
+    r_up, r_dn = np.sqrt(np.maximum(d_up, 0.0)), np.sqrt(np.maximum(d_dn, 0.0))
+    start = np.maximum(-m - r_up, m - r_dn) / (2 * N)
+    end = np.minimum(-m + r_up, m + r_dn) / (2 * N)
+    empty = (d_up <= 0) | (d_dn <= 0) | (start >= end)
+    p1 = np.where(empty, hi, np.clip(start, lo, hi))
+    p2 = np.where(empty, hi, np.clip(end, lo, hi))
+    moment = force = 0.0
+    for u, w, kind in ((lo, p1, None), (p1, p2, 0), (p2, hi, None)):
+        if kind is None:  # the clamp's sign from the line at the piece's middle
+            kind = np.where(m * (0.5 * (u + w)) + c > 0, 1, -1)
+        mw, fw = _antiderivatives(p, l, w, m, c, kind)
+        mu, fu = _antiderivatives(p, l, u, m, c, kind)
+        moment, force = moment + (mw - mu), force + (fw - fu)
+    P1 = (p2 * p2 - p1 * p1) / 2 - l * (p2 - p1)
+    P2 = (p2**3 - p1**3) / 3 - l * (p2 * p2 - p1 * p1) / 2
+    return moment, force, P1, P2
 
 
 REAR_RAMP = 0.1  # the rear blend reaches the extrapolated line once r is 10 % of a spacing out
