@@ -18,11 +18,11 @@ history, `TipState`) and the collocation (a periodic yaw history, `periodic_cont
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import contact_kernels as kernels
 from .parameters import ModelParameters
 
 
@@ -48,19 +48,6 @@ def clamp(p: ModelParameters, x, q):
     return qc, qc != q
 
 
-def _antiderivatives(p: ModelParameters, l, x, m, c, kind):
-    """(∫ (x - l) f dx, ∫ f dx) at x (antiderivatives) of f = m x + c (kind 0), f = +L (kind 1)
-    or f = -L (kind -1), L = N (a² - x²)."""
-    N, a2 = p.sliding_coefficient, p.a**2
-    lin_m = x * x * (m * x / 3 + (c - l * m) / 2) - l * c * x
-    lin_f = x * (m * x / 2 + c)
-    lim_m = N * (x * x * (a2 / 2 - x * x / 4 + l * x / 3) - l * a2 * x)
-    lim_f = N * x * (a2 - x * x / 3)
-    if np.isscalar(kind) and kind == 0:
-        return lin_m, lin_f
-    return np.where(kind == 0, lin_m, kind * lim_m), np.where(kind == 0, lin_f, kind * lim_f)
-
-
 def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_rear=None, gradients=False):
     """Exact ∫ (x - l) q dx and ∫ q dx over segments [xa, xb] ∩ [-a, a] (arrays, one shape)
     where q is the line g through (xa, ga), (xb, gb) clamped to the sliding limits ±L(x)
@@ -69,80 +56,19 @@ def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_
 
     The line of trial deformations, clamped point by point, is continuous in the tips' states,
     so the torque is too: a tip starting to slide changes no integral by a jump. With
-    gradients=True also returns ∂moment/∂(xa, ga, xb, gb).
+    gradients=True also returns ∂moment/∂(xa, ga, xb, gb). The loop over segments is compiled
+    (`contact_kernels.segment_integrals`).
     """
-    a, N = p.a, p.sliding_coefficient
-    width = xb - xa
-    ok = width > 1e-15
-    width = np.where(ok, width, 1.0)
-    m = (gb - ga) / width
-    c = ga - m * xa
-    lo = np.maximum(xa, -a) if clip_rear is None else np.where(clip_rear, np.maximum(xa, -a), -a)
-    hi = np.minimum(xb, a)
-    ok &= hi > lo
-    hi = np.where(ok, hi, lo)
-    mw, fw = _antiderivatives(p, l, hi, m, c, 0)
-    mu, fu = _antiderivatives(p, l, lo, m, c, 0)
-    moment, force = mw - mu, fw - fu
-    P1 = (hi * hi - lo * lo) / 2 - l * (hi - lo)  # ∫ (x - l) over the unclamped part
-    P2 = (hi**3 - lo**3) / 3 - l * (hi * hi - lo * lo) / 2  # ∫ x (x - l)
-    if sliding:
-        # L - |g| is concave on a segment: the clamp acts inside it only if it acts at an end
-        def outside(x):
-            return np.abs(m * x + c) > N * np.maximum(a * a - x * x, 0.0)
-
-        active = np.flatnonzero(ok & (outside(lo) | outside(hi)))
-        if active.size:
-            sub = _clamped_pieces(p, l, m.flat[active], c.flat[active], lo.flat[active], hi.flat[active])
-            for full, part in zip((moment, force, P1, P2), sub, strict=True):
-                full.flat[active] = part
-    moment, force = np.where(ok, moment, 0.0), np.where(ok, force, 0.0)
+    xa, ga, xb, gb = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (xa, ga, xb, gb)))
+    shape = xa.shape
+    clip = np.ones(shape, dtype=bool) if clip_rear is None else np.broadcast_to(clip_rear, shape)
+    flat = [np.ascontiguousarray(v).ravel() for v in (xa, ga, xb, gb)]
+    moment, force, *grads = kernels.segment_integrals(
+        p.a, p.sliding_coefficient, float(l), *flat, bool(sliding), np.ascontiguousarray(clip).ravel(), bool(gradients)
+    )
     if not gradients:
-        return moment, force
-    # Only the unclamped pieces depend on the tips (the break points cost nothing: the
-    # integrand is continuous there); the ends add a boundary term where they are the tips.
-    d_ga = (xb * P1 - P2) / width
-    d_gb = (P2 - xa * P1) / width
-    d_xa, d_xb = -m * d_ga, -m * d_gb
-
-    def q_at(x):
-        g = m * x + c
-        L = N * np.maximum(a * a - x * x, 0.0)
-        return np.clip(g, -L, L) if sliding else g
-
-    d_xa = d_xa - np.where(lo == xa, (xa - l) * q_at(xa), 0.0)
-    d_xb = d_xb + np.where(hi == xb, (xb - l) * q_at(xb), 0.0)
-    grads = [np.where(ok, v, 0.0) for v in (d_xa, d_ga, d_xb, d_gb)]
-    return moment, force, grads
-
-
-def _clamped_pieces(p: ModelParameters, l, m, c, lo, hi):
-    """(moment, force, P1, P2) over [lo, hi] of the line m x + c clamped to ±L (1-D arrays of
-    segments), each piece integrated exactly; P1, P2 = ∫ (x - l), ∫ x (x - l) over the unclamped
-    piece (for the gradients).
-
-    g - L = N x² + m x + c - N a² is negative between its roots and g + L positive between its
-    roots, so the line lies within ±L on one interval (the intersection), clamped to one sign
-    before it and to one sign after it: three pieces at most."""
-    a, N = p.a, p.sliding_coefficient
-    d_up = m * m - 4 * N * (c - N * a * a)
-    d_dn = m * m + 4 * N * (c + N * a * a)
-    r_up, r_dn = np.sqrt(np.maximum(d_up, 0.0)), np.sqrt(np.maximum(d_dn, 0.0))
-    start = np.maximum(-m - r_up, m - r_dn) / (2 * N)
-    end = np.minimum(-m + r_up, m + r_dn) / (2 * N)
-    empty = (d_up <= 0) | (d_dn <= 0) | (start >= end)
-    p1 = np.where(empty, hi, np.clip(start, lo, hi))
-    p2 = np.where(empty, hi, np.clip(end, lo, hi))
-    moment = force = 0.0
-    for u, w, kind in ((lo, p1, None), (p1, p2, 0), (p2, hi, None)):
-        if kind is None:  # the clamp's sign from the line at the piece's middle
-            kind = np.where(m * (0.5 * (u + w)) + c > 0, 1, -1)
-        mw, fw = _antiderivatives(p, l, w, m, c, kind)
-        mu, fu = _antiderivatives(p, l, u, m, c, kind)
-        moment, force = moment + (mw - mu), force + (fw - fu)
-    P1 = (p2 * p2 - p1 * p1) / 2 - l * (p2 - p1)
-    P2 = (p2**3 - p1**3) / 3 - l * (p2 * p2 - p1 * p1) / 2
-    return moment, force, P1, P2
+        return moment.reshape(shape), force.reshape(shape)
+    return moment.reshape(shape), force.reshape(shape), [g.reshape(shape) for g in grads]
 
 
 REAR_RAMP = 0.1  # the rear blend reaches the extrapolated line once r is 10 % of a spacing out
@@ -198,41 +124,10 @@ def patch_integrals(p: ModelParameters, caster_length, x, q_trial, sliding=True)
     return p.k * np.sum(moment, axis=0).reshape(shape), p.k * np.sum(force, axis=0).reshape(shape)
 
 
-def _clamped_piece(p: ModelParameters, l, xa, ga, xb, gb):
-    """(moment, force) of one segment, in floats: `_clamped_pieces` without arrays."""
-    a, N = p.a, p.sliding_coefficient
-    m = (gb - ga) / (xb - xa)
-    c = ga - m * xa
-    pts = [xa, xb]
-    for sgn in (1.0, -1.0):
-        disc = m * m - 4 * N * (sgn * c - N * a * a)
-        if disc > 0:
-            root = math.sqrt(disc)
-            pts += [min(max((-sgn * m - root) / (2 * N), xa), xb), min(max((-sgn * m + root) / (2 * N), xa), xb)]
-    pts.sort()
-    moment = force = 0.0
-    for u, w in zip(pts[:-1], pts[1:], strict=True):
-        if w <= u:
-            continue
-        mid = 0.5 * (u + w)
-        lim = N * max(a * a - mid * mid, 0.0)
-        g = m * mid + c
-        if abs(g) <= lim:  # on the line
-            moment += w * w * (m * w / 3 + (c - l * m) / 2) - l * c * w - (u * u * (m * u / 3 + (c - l * m) / 2) - l * c * u)
-            force += w * (m * w / 2 + c) - u * (m * u / 2 + c)
-        else:
-            sgn = 1.0 if g > 0 else -1.0
-            moment += sgn * N * (w * w * (a * a / 2 - w * w / 4 + l * w / 3) - l * a * a * w)
-            moment -= sgn * N * (u * u * (a * a / 2 - u * u / 4 + l * u / 3) - l * a * a * u)
-            force += sgn * N * (w * (a * a - w * w / 3) - u * (a * a - u * u / 3))
-    return moment, force
-
-
 def _patch_integrals_1d(p: ModelParameters, l, x, q_trial, sliding):
-    """`patch_integrals` at one instant, the same numbers in fewer array operations: the
-    segments that the clamp does not touch by Simpson's rule (exact for the line), the others by
-    `_clamped_pieces`."""
-    a, N = p.a, p.sliding_coefficient
+    """`patch_integrals` at one instant, the same numbers with the rear blend in floats (the
+    simulator's hot path: a handful of array operations a step)."""
+    a = p.a
     xs, gs = np.append(x, a), np.append(q_trial, 0.0)
     f = int(np.searchsorted(xs, -a))  # the first tip inside
     if f >= 1 and f + 1 < xs.size:  # rear_values for one column, in floats
@@ -243,24 +138,12 @@ def _patch_integrals_1d(p: ModelParameters, l, x, q_trial, sliding):
         gs[f - 1] = tr + beta * (tf + lam * (tf1 - tf) - tr)
     start = max(f - 1, 0)
     xs, gs = xs[start:], gs[start:]
-    # the rear segment cut at (or extended to) x = -a along its own line
-    g_edge = gs[0] + (gs[1] - gs[0]) * (-a - xs[0]) / (xs[1] - xs[0]) if xs[1] > xs[0] else gs[0]
-    xs[0], gs[0] = -a, g_edge
-    xa, xb, ga, gb = xs[:-1], xs[1:], gs[:-1], gs[1:]
-    w = xb - xa
-    seg_m = w * ((xa - l) * (2 * ga + gb) + (xb - l) * (ga + 2 * gb)) / 6
-    seg_f = w * (ga + gb) / 2
-    if sliding:
-        out = np.abs(gs) > N * np.maximum(a * a - xs * xs, 0.0)
-        act = np.flatnonzero((out[:-1] | out[1:]) & (w > 1e-15))
-        if 0 < act.size <= 4:
-            for i in act.tolist():
-                seg_m[i], seg_f[i] = _clamped_piece(p, l, float(xa[i]), float(ga[i]), float(xb[i]), float(gb[i]))
-        elif act.size:
-            m = (gb[act] - ga[act]) / w[act]
-            c = ga[act] - m * xa[act]
-            seg_m[act], seg_f[act] = _clamped_pieces(p, l, m, c, xa[act], xb[act])[:2]
-    return p.k * float(np.sum(seg_m)), p.k * float(np.sum(seg_f))
+    clip = np.ones(xs.size - 1, dtype=bool)
+    clip[0] = start > 0  # no tip behind the patch yet: extend the rearmost segment to -a
+    moment, force, *_ = kernels.segment_integrals(
+        a, p.sliding_coefficient, float(l), xs[:-1], gs[:-1], xs[1:], gs[1:], bool(sliding), clip, False
+    )
+    return p.k * float(np.sum(moment)), p.k * float(np.sum(force))
 
 
 @dataclass
@@ -337,26 +220,10 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     psi = np.asarray(psi, dtype=float)
     n = psi.size
     ds = towing_speed * period / n
-    k = np.arange(n)  # entry index of each tip followed
-    x0, q0, psi0, s = np.full(n, p.a), np.zeros(n), psi.copy(), np.zeros(n)
-    xs, qts = [np.full(n, p.a)], [np.zeros(n)]
     # Follow until every tip has left. Yawing about the joint moves tips along x too, so the
     # number of steps is not simply 2a/ds.
-    for j in range(1, 10 * int(np.ceil(2 * p.a / ds)) + 10):
-        psi_now = psi[(k + j) % n]
-        x, qt = roll(caster_length, x0, q0, psi0, s + ds, psi_now)
-        if sliding:
-            qc, slides = clamp(p, x, qt)
-            slides &= x >= -p.a
-            s = np.where(slides, 0.0, s + ds)
-            x0, q0, psi0 = np.where(slides, x, x0), np.where(slides, qc, q0), np.where(slides, psi_now, psi0)
-        else:
-            s = s + ds
-        xs.append(x)
-        qts.append(qt)
-        if np.all(x < -p.a):
-            break
-    xs, qts = np.array(xs), np.array(qts)
+    max_steps = 10 * int(np.ceil(2 * p.a / ds)) + 10
+    xs, qts = kernels.follow_tips(p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), bool(sliding), max_steps)
     ages = len(xs)
     # At mesh time i the tip of age j entered at i - j: gather, oldest (largest age) first.
     j = np.arange(ages)[::-1, None]

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contact import REAR_RAMP, clamp, periodic_contact, rear_values, roll, segment_integrals
+from .contact import REAR_RAMP, periodic_contact, rear_values, segment_integrals
+from .contact_kernels import forward_derivatives
 from .parameters import ModelParameters
 
 
@@ -60,8 +61,9 @@ def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period
     the delays of `torque_delay_jacobian` wrapped around the period.
 
     Where a tip lives longer than a period (ages > N: low speed, long patch delay) the tips'
-    derivative vectors are kept folded onto the N mesh points from the start, so each step costs
-    N² instead of N × age: the cost grows like N² × ages, not N × ages²."""
+    derivative vectors are kept folded onto the N mesh points from the start (N numbers a tip,
+    not one per age); a tip that has not slid yet has none to carry. The cost is about
+    N × ages × (1 + the sliding tips' share × min(N, ages)), not N × ages²."""
     n = np.asarray(psi).size
     torque, jac, dM_ds = _forward_derivatives(p, towing_speed, caster_length, psi, period, wrap=True)
     if jac.shape[1] == n:
@@ -94,65 +96,10 @@ def _forward_derivatives(p: ModelParameters, towing_speed, caster_length, psi, p
     qtg = np.concatenate([field.q_trial, np.zeros(lead)])
     torque, gx, gq = _integral_gradients(p, l, xg, qtg)  # the torque as `field.integrals` gives it
     torque = p.k * torque
-    gx, gq = p.k * gx[:rows][::-1], p.k * gq[:rows][::-1]  # now indexed by age j, column i
+    gx = np.ascontiguousarray(p.k * gx[:rows][::-1])  # now indexed by age j, column i
+    gq = np.ascontiguousarray(p.k * gq[:rows][::-1])
 
-    k = np.arange(n)
-    ages = rows
-    folded = wrap and ages > n
-    width = n if folded else ages
-    out = np.zeros((n, width))  # folded: ∂M_i/∂ψ_m; else by delay: out[i, d] = ∂M_i/∂ψ_{i-d}
-    dM_ds = np.zeros(n)
-    x0, q0, s_count = np.full(n, p.a), np.zeros(n), np.zeros(n)
-    anchor = np.zeros(n, dtype=int)  # column of ψ0's derivative (its offset, or its mesh index)
-    if folded:
-        anchor = k.copy()
-    dx0, dq0 = np.zeros((n, width)), np.zeros((n, width))
-    dx0_ds, dq0_ds = np.zeros(n), np.zeros(n)
-    psi0 = psi.copy()
-    rows_n = np.arange(n)
-    for j in range(1, ages):
-        psi_now = psi[(k + j) % n]
-        S = (s_count + 1) * ds
-        x, qt = roll(l, x0, q0, psi0, S, psi_now)
-        d = psi_now - psi0
-        cd, sd = np.cos(d), np.sin(d)
-        A = qt - S * np.sin(psi_now)  # -rel sin d + q0 cos d
-        B = x - l + S * np.cos(psi_now)  # rel cos d + q0 sin d
-        w = width if folded else j + 1  # columns that can be non-zero
-        now = (k + j) % n if folded else j  # column of ψ now
-        # d(x, q)/dψ of a sticking tip: its anchor's derivatives rotated by Δ, plus the direct
-        # terms at ψ now and at the anchor's ψ0
-        direct_x, direct_q = S * np.sin(psi_now) + A, S * np.cos(psi_now) - B
-        dx_ds = cd * dx0_ds + sd * dq0_ds - np.cos(psi_now) * (s_count + 1)
-        dq_ds = -sd * dx0_ds + cd * dq0_ds + np.sin(psi_now) * (s_count + 1)
-        qc, slides = clamp(p, x, qt)
-        slides &= x >= -p.a
-        sl = np.flatnonzero(slides)
-        slope = np.sign(qc[sl]) * (-2 * p.sliding_coefficient * x[sl])
-        # this tip's share of the torque at mesh time i = k + j (a permutation of k): the
-        # integrals depend on the trial deformation, sliding or not: cx dx + cq dqt, formed
-        # without the rotated vectors themselves (the costly part)
-        i = (k + j) % n
-        cx, cq = gx[j, i], gq[j, i]
-        share = (cx * cd - cq * sd)[:, None] * dx0[:, :w] + (cx * sd + cq * cd)[:, None] * dq0[:, :w]
-        share[rows_n, now] += cx * direct_x + cq * direct_q
-        share[rows_n, anchor] += -cx * A + cq * B
-        if folded:
-            out[i] += share
-        else:
-            out[i, :w] += share[:, ::-1]  # delay j - offset
-        dM_ds[i] += cx * dx_ds + cq * dq_ds
-        if sl.size:  # sliding tips are re-anchored on the limit: dq = slope dx
-            dx_sl = cd[sl, None] * dx0[sl, :w] + sd[sl, None] * dq0[sl, :w]
-            dx_sl[np.arange(sl.size), now[sl] if folded else now] += direct_x[sl]
-            dx_sl[np.arange(sl.size), anchor[sl]] -= A[sl]
-            dq_ds[sl] = slope * dx_ds[sl]
-        # re-anchor the tips that slide
-        s_count += 1
-        x0[sl], q0[sl], psi0[sl], s_count[sl] = x[sl], qc[sl], psi_now[sl], 0
-        anchor[sl] = now[sl] if folded else j
-        if sl.size:
-            dx0[sl, :w], dq0[sl, :w] = dx_sl, slope[:, None] * dx_sl
-        dx0_ds[sl], dq0_ds[sl] = dx_ds[sl], dq_ds[sl]
+    folded = wrap and rows > n
+    out, dM_ds = forward_derivatives(p.a, p.sliding_coefficient, float(l), psi, float(ds), gx, gq, folded)
     # age 0 (the tip entering at t_i sits at x = a, q = 0 whatever ψ): no contribution
     return torque, out, dM_ds

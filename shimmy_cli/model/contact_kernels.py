@@ -1,0 +1,229 @@
+"""Compiled inner loops of the contact model (numba): the tips' lives over a periodic yaw
+history and the forward-mode derivative along them.
+
+One tip and one step at a time, the arithmetic of `contact.roll` / `contact.clamp` and of the
+derivative rules documented in `contact_jacobian`; the array code around them (the gather by
+age, the segment integrals and their gradients) stays in numpy. Why compiled: a tip lives
+hundreds of mesh steps in the low-speed lobes, and a Python loop over steps with array
+operations over tips spends most of its time in per-operation overhead; a tip that has never
+slid has zero anchor derivatives, which a loop can skip and an array operation cannot.
+Lengths in m, angles in rad.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def follow_tips(a, N, l, psi, ds, sliding, max_steps):
+    """(x, trial q) of the tip that entered at mesh time k, j steps later (row j, column k),
+    rows 0.. until the step at which every tip has left the patch (x < -a), at most max_steps.
+
+    a: contact half-length, N: sliding coefficient (s±(x) = ±N (a² - x²)), l: caster length,
+    psi: the periodic yaw history on the mesh, ds: travel per mesh step. sliding=False: no clamp.
+    """
+    n = psi.size
+    xs = np.empty((max_steps, n))
+    qts = np.empty((max_steps, n))
+    x0 = np.full(n, a)
+    q0 = np.zeros(n)
+    psi0 = psi.copy()
+    s = np.zeros(n)
+    xs[0, :] = a
+    qts[0, :] = 0.0
+    steps = max_steps
+    for j in range(1, max_steps):
+        all_out = True
+        for k in range(n):
+            pn = psi[(k + j) % n]
+            sk = s[k] + ds
+            d = pn - psi0[k]
+            cd, sd = math.cos(d), math.sin(d)
+            rel = x0[k] - l
+            x = l - sk * math.cos(pn) + rel * cd + q0[k] * sd
+            q = sk * math.sin(pn) - rel * sd + q0[k] * cd
+            xs[j, k] = x
+            qts[j, k] = q
+            s[k] = sk
+            if sliding:
+                lim = N * max(a * a - x * x, 0.0)
+                qc = min(max(q, -lim), lim)
+                if qc != q and x >= -a:  # slides: re-anchored on the limit
+                    s[k], x0[k], q0[k], psi0[k] = 0.0, x, qc, pn
+            if not x < -a:
+                all_out = False
+        if all_out:
+            steps = j + 1
+            break
+    return xs[:steps], qts[:steps]
+
+
+@njit(cache=True)
+def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
+    """(∂M/∂ψ, ∂M/∂ds) from the integrals' gradients gx, gq (ages × n: row = age j, column =
+    mesh time i; torque per unit x and trial q of the tip of that age at that time).
+
+    folded: out[i, m] = ∂M_i/∂ψ_m (n × n, delays wrapped); else out[i, d] = ∂M_i/∂ψ_{i-d}
+    (n × ages, by delay). Each tip carries the derivatives of its anchor (x0, q0) with respect
+    to the yaw angles of its past, stored by offset from its entry (or by mesh index, folded);
+    they are zero until the tip first slides.
+    """
+    ages, n = gx.shape
+    width = n if folded else ages
+    out = np.zeros((n, width))
+    dM_ds = np.zeros(n)
+    dx0 = np.zeros(width)
+    dq0 = np.zeros(width)
+    for k in range(n):
+        x0, q0, psi0, s_count = a, 0.0, psi[k], 0.0
+        anchor = k if folded else 0  # column of ψ0
+        dx0[:] = 0.0
+        dq0[:] = 0.0
+        dx0_ds, dq0_ds = 0.0, 0.0
+        slid = False
+        for j in range(1, ages):
+            i = (k + j) % n
+            pn = psi[i]
+            cp, sp = math.cos(pn), math.sin(pn)
+            S = (s_count + 1) * ds
+            d = pn - psi0
+            cd, sd = math.cos(d), math.sin(d)
+            rel = x0 - l
+            x = l - S * cp + rel * cd + q0 * sd
+            qt = S * sp - rel * sd + q0 * cd
+            A = qt - S * sp  # -rel sin d + q0 cos d
+            B = x - l + S * cp  # rel cos d + q0 sin d
+            w = width if folded else j + 1
+            now = i if folded else j  # column of ψ now
+            direct_x, direct_q = S * sp + A, S * cp - B
+            dx_ds = cd * dx0_ds + sd * dq0_ds - cp * (s_count + 1)
+            dq_ds = -sd * dx0_ds + cd * dq0_ds + sp * (s_count + 1)
+            cx, cq = gx[j, i], gq[j, i]
+            if slid:  # the anchor's derivatives rotated by Δ, weighted by the gradients
+                alpha, beta = cx * cd - cq * sd, cx * sd + cq * cd
+                if folded:
+                    for o in range(w):
+                        out[i, o] += alpha * dx0[o] + beta * dq0[o]
+                else:
+                    for o in range(w):
+                        out[i, j - o] += alpha * dx0[o] + beta * dq0[o]
+            out[i, now if folded else 0] += cx * direct_x + cq * direct_q
+            out[i, anchor if folded else j - anchor] += -cx * A + cq * B
+            dM_ds[i] += cx * dx_ds + cq * dq_ds
+            lim = N * max(a * a - x * x, 0.0)
+            qc = min(max(qt, -lim), lim)
+            if qc != qt and x >= -a:  # slides: re-anchored on the limit, dq = slope dx
+                sign = 1.0 if qc > 0 else (-1.0 if qc < 0 else 0.0)
+                slope = sign * (-2.0 * N * x)
+                for o in range(w):
+                    dx0[o] = cd * dx0[o] + sd * dq0[o]
+                dx0[now] += direct_x
+                dx0[anchor] -= A
+                for o in range(w):
+                    dq0[o] = slope * dx0[o]
+                x0, q0, psi0, s_count, anchor = x, qc, pn, 0.0, now
+                dx0_ds, dq0_ds = dx_ds, slope * dx_ds
+                slid = True
+            else:
+                s_count += 1
+    return out, dM_ds
+
+
+@njit(cache=True, inline="always")
+def _line_antiderivatives(l, m, c, x):
+    """(∫ (x - l) (m x + c) dx, ∫ (m x + c) dx) at x."""
+    return x * x * (m * x / 3 + (c - l * m) / 2) - l * c * x, x * (m * x / 2 + c)
+
+
+@njit(cache=True, inline="always")
+def _limit_antiderivatives(a, N, l, x):
+    """(∫ (x - l) L dx, ∫ L dx) at x, L = N (a² - x²)."""
+    a2 = a * a
+    return N * (x * x * (a2 / 2 - x * x / 4 + l * x / 3) - l * a2 * x), N * x * (a2 - x * x / 3)
+
+
+@njit(cache=True)
+def _clamped_segment(a, N, l, m, c, lo, hi):
+    """(moment, force, P1, P2) over [lo, hi] of the line m x + c clamped to ±L: g - L =
+    N x² + m x + c - N a² is negative between its roots and g + L positive between its roots,
+    so the line lies within ±L on one interval (the intersection), clamped to one sign before
+    and to one sign after it. P1, P2 = ∫ (x - l), ∫ x (x - l) over the unclamped piece."""
+    d_up = m * m - 4 * N * (c - N * a * a)
+    d_dn = m * m + 4 * N * (c + N * a * a)
+    r_up, r_dn = math.sqrt(max(d_up, 0.0)), math.sqrt(max(d_dn, 0.0))
+    start = max(-m - r_up, m - r_dn) / (2 * N)
+    end = min(-m + r_up, m + r_dn) / (2 * N)
+    if d_up <= 0 or d_dn <= 0 or start >= end:
+        p1 = p2 = hi
+    else:
+        p1 = min(max(start, lo), hi)
+        p2 = min(max(end, lo), hi)
+    moment = force = 0.0
+    for u, w in ((lo, p1), (p2, hi)):  # the clamped pieces, the sign from the line's middle
+        sign = 1.0 if m * (0.5 * (u + w)) + c > 0 else -1.0
+        mw, fw = _limit_antiderivatives(a, N, l, w)
+        mu, fu = _limit_antiderivatives(a, N, l, u)
+        moment += sign * (mw - mu)
+        force += sign * (fw - fu)
+    mw, fw = _line_antiderivatives(l, m, c, p2)
+    mu, fu = _line_antiderivatives(l, m, c, p1)
+    moment += mw - mu
+    force += fw - fu
+    P1 = (p2 * p2 - p1 * p1) / 2 - l * (p2 - p1)
+    P2 = (p2**3 - p1**3) / 3 - l * (p2 * p2 - p1 * p1) / 2
+    return moment, force, P1, P2
+
+
+@njit(cache=True)
+def segment_integrals(a, N, l, xa, ga, xb, gb, sliding, clip_rear, gradients):
+    """Exact ∫ (x - l) q dx and ∫ q dx over segments [xa, xb] ∩ [-a, a] (1-D arrays) of the
+    line g through (xa, ga), (xb, gb) clamped to ±L(x) (sliding=False: the line itself);
+    where clip_rear is False the segment is extended back to x = -a. With gradients, also
+    ∂moment/∂(xa, ga, xb, gb) (else those arrays are empty)."""
+    size = xa.size
+    moment, force = np.zeros(size), np.zeros(size)
+    g_size = size if gradients else 0
+    d_xa, d_ga, d_xb, d_gb = np.zeros(g_size), np.zeros(g_size), np.zeros(g_size), np.zeros(g_size)
+    for s in range(size):
+        width = xb[s] - xa[s]
+        if not width > 1e-15:
+            continue
+        m = (gb[s] - ga[s]) / width
+        c = ga[s] - m * xa[s]
+        lo = max(xa[s], -a) if clip_rear[s] else -a
+        hi = min(xb[s], a)
+        if not hi > lo:
+            continue
+        mw, fw = _line_antiderivatives(l, m, c, hi)
+        mu, fu = _line_antiderivatives(l, m, c, lo)
+        M, F = mw - mu, fw - fu
+        P1 = (hi * hi - lo * lo) / 2 - l * (hi - lo)
+        P2 = (hi**3 - lo**3) / 3 - l * (hi * hi - lo * lo) / 2
+        # L - |g| is concave on a segment: the clamp acts inside it only if it acts at an end
+        if sliding and (abs(m * lo + c) > N * max(a * a - lo * lo, 0.0) or abs(m * hi + c) > N * max(a * a - hi * hi, 0.0)):
+            M, F, P1, P2 = _clamped_segment(a, N, l, m, c, lo, hi)
+        moment[s], force[s] = M, F
+        if gradients:
+            # only the unclamped piece depends on the tips; the ends add a boundary term where
+            # they are the tips themselves
+            d_ga[s] = (xb[s] * P1 - P2) / width
+            d_gb[s] = (P2 - xa[s] * P1) / width
+            d_xa[s], d_xb[s] = -m * d_ga[s], -m * d_gb[s]
+            if lo == xa[s]:
+                d_xa[s] -= (xa[s] - l) * _q_at(a, N, m, c, xa[s], sliding)
+            if hi == xb[s]:
+                d_xb[s] += (xb[s] - l) * _q_at(a, N, m, c, xb[s], sliding)
+    return moment, force, d_xa, d_ga, d_xb, d_gb
+
+
+@njit(cache=True, inline="always")
+def _q_at(a, N, m, c, x, sliding):
+    g = m * x + c
+    if not sliding:
+        return g
+    L = N * max(a * a - x * x, 0.0)
+    return min(max(g, -L), L)
