@@ -125,25 +125,10 @@ def patch_integrals(p: ModelParameters, caster_length, x, q_trial, sliding=True)
 
 
 def _patch_integrals_1d(p: ModelParameters, l, x, q_trial, sliding):
-    """`patch_integrals` at one instant, the same numbers with the rear blend in floats (the
-    simulator's hot path: a handful of array operations a step)."""
-    a = p.a
-    xs, gs = np.append(x, a), np.append(q_trial, 0.0)
-    f = int(np.searchsorted(xs, -a))  # the first tip inside
-    if f >= 1 and f + 1 < xs.size:  # rear_values for one column, in floats
-        xr, xf, xf1 = float(xs[f - 1]), float(xs[f]), float(xs[f + 1])
-        tr, tf, tf1 = float(gs[f - 1]), float(gs[f]), float(gs[f + 1])
-        beta = min(max((-a - xr) / (REAR_RAMP * max(xf - xr, 1e-15)), 0.0), 1.0)
-        lam = (xr - xf) / (xf1 - xf) if xf1 > xf else 0.0
-        gs[f - 1] = tr + beta * (tf + lam * (tf1 - tf) - tr)
-    start = max(f - 1, 0)
-    xs, gs = xs[start:], gs[start:]
-    clip = np.ones(xs.size - 1, dtype=bool)
-    clip[0] = start > 0  # no tip behind the patch yet: extend the rearmost segment to -a
-    moment, force, *_ = kernels.segment_integrals(
-        a, p.sliding_coefficient, float(l), xs[:-1], gs[:-1], xs[1:], gs[1:], bool(sliding), clip, False
-    )
-    return p.k * float(np.sum(moment)), p.k * float(np.sum(force))
+    """`patch_integrals` at one instant (the simulator's hot path), compiled."""
+    x, g = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(q_trial, dtype=float)
+    moment, force = kernels.instant_integrals(p.a, p.sliding_coefficient, float(l), x, g, bool(sliding), REAR_RAMP)
+    return p.k * moment, p.k * force
 
 
 @dataclass
@@ -172,25 +157,18 @@ class TipState:
         """Move on by ds at yaw ψ: re-anchor sliding tips, add a tip at the leading edge and
         drop the tips that have left the patch but the last of them. Returns (x, q clamped,
         sliding)."""
-        x, qt = self.trial(caster_length, psi, ds)
-        q, sliding = clamp(p, x, qt)
-        sliding &= x >= -p.a
-        s = np.where(sliding, 0.0, self.s + ds)
-        x0 = np.where(sliding, x, self.x0)
-        q0 = np.where(sliding, q, self.q0)
-        psi0 = np.where(sliding, psi, self.psi0)
-        out = np.flatnonzero(x < -p.a)
-        keep = slice(out[-1] if out.size else 0, None)
-        self.x0 = np.append(x0[keep], p.a)
-        self.q0 = np.append(q0[keep], 0.0)
-        self.psi0 = np.append(psi0[keep], psi)
-        self.s = np.append(s[keep], 0.0)
-        return np.append(x[keep], p.a), np.append(q[keep], 0.0), np.append(sliding[keep], False)
+        self.x0, self.q0, self.psi0, self.s, x, q, sliding = kernels.advance_tips(
+            p.a, p.sliding_coefficient, float(caster_length), self.x0, self.q0, self.psi0, self.s, float(psi), float(ds)
+        )
+        return x, q, sliding
 
     def torque(self, p: ModelParameters, caster_length, psi, ds=0.0) -> float:
         """Contact torque about the joint [N m] after a further travel ds at yaw ψ."""
-        x, qt = self.trial(caster_length, psi, ds)
-        return float(patch_integrals(p, caster_length, x, qt)[0])
+        l, travel = float(caster_length), self.s + ds
+        moment = kernels.tips_torque(
+            p.a, p.sliding_coefficient, l, self.x0, self.q0, self.psi0, travel, float(psi), True, REAR_RAMP
+        )
+        return p.k * moment
 
 
 @dataclass

@@ -179,6 +179,30 @@ def _clamped_segment(a, N, l, m, c, lo, hi):
 
 
 @njit(cache=True)
+def _segment(a, N, l, xa, ga, xb, gb, sliding, clip_rear):
+    """One segment of `segment_integrals`: (ok, moment, force, m, c, lo, hi, P1, P2), ok False
+    where the segment is empty (or outside the patch)."""
+    width = xb - xa
+    if not width > 1e-15:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    m = (gb - ga) / width
+    c = ga - m * xa
+    lo = max(xa, -a) if clip_rear else -a
+    hi = min(xb, a)
+    if not hi > lo:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    # L - |g| is concave on a segment: the clamp acts inside it only if it acts at an end
+    if sliding and (abs(m * lo + c) > N * max(a * a - lo * lo, 0.0) or abs(m * hi + c) > N * max(a * a - hi * hi, 0.0)):
+        M, F, P1, P2 = _clamped_segment(a, N, l, m, c, lo, hi)
+        return True, M, F, m, c, lo, hi, P1, P2
+    mw, fw = _line_antiderivatives(l, m, c, hi)
+    mu, fu = _line_antiderivatives(l, m, c, lo)
+    P1 = (hi * hi - lo * lo) / 2 - l * (hi - lo)
+    P2 = (hi**3 - lo**3) / 3 - l * (hi * hi - lo * lo) / 2
+    return True, mw - mu, fw - fu, m, c, lo, hi, P1, P2
+
+
+@njit(cache=True)
 def segment_integrals(a, N, l, xa, ga, xb, gb, sliding, clip_rear, gradients):
     """Exact ∫ (x - l) q dx and ∫ q dx over segments [xa, xb] ∩ [-a, a] (1-D arrays) of the
     line g through (xa, ga), (xb, gb) clamped to ±L(x) (sliding=False: the line itself);
@@ -189,27 +213,14 @@ def segment_integrals(a, N, l, xa, ga, xb, gb, sliding, clip_rear, gradients):
     g_size = size if gradients else 0
     d_xa, d_ga, d_xb, d_gb = np.zeros(g_size), np.zeros(g_size), np.zeros(g_size), np.zeros(g_size)
     for s in range(size):
-        width = xb[s] - xa[s]
-        if not width > 1e-15:
+        ok, M, F, m, c, lo, hi, P1, P2 = _segment(a, N, l, xa[s], ga[s], xb[s], gb[s], sliding, clip_rear[s])
+        if not ok:
             continue
-        m = (gb[s] - ga[s]) / width
-        c = ga[s] - m * xa[s]
-        lo = max(xa[s], -a) if clip_rear[s] else -a
-        hi = min(xb[s], a)
-        if not hi > lo:
-            continue
-        mw, fw = _line_antiderivatives(l, m, c, hi)
-        mu, fu = _line_antiderivatives(l, m, c, lo)
-        M, F = mw - mu, fw - fu
-        P1 = (hi * hi - lo * lo) / 2 - l * (hi - lo)
-        P2 = (hi**3 - lo**3) / 3 - l * (hi * hi - lo * lo) / 2
-        # L - |g| is concave on a segment: the clamp acts inside it only if it acts at an end
-        if sliding and (abs(m * lo + c) > N * max(a * a - lo * lo, 0.0) or abs(m * hi + c) > N * max(a * a - hi * hi, 0.0)):
-            M, F, P1, P2 = _clamped_segment(a, N, l, m, c, lo, hi)
         moment[s], force[s] = M, F
         if gradients:
             # only the unclamped piece depends on the tips; the ends add a boundary term where
             # they are the tips themselves
+            width = xb[s] - xa[s]
             d_ga[s] = (xb[s] * P1 - P2) / width
             d_gb[s] = (P2 - xa[s] * P1) / width
             d_xa[s], d_xb[s] = -m * d_ga[s], -m * d_gb[s]
@@ -220,6 +231,51 @@ def segment_integrals(a, N, l, xa, ga, xb, gb, sliding, clip_rear, gradients):
     return moment, force, d_xa, d_ga, d_xb, d_gb
 
 
+@njit(cache=True)
+def instant_integrals(a, N, l, x, g, sliding, rear_ramp):
+    """(∫ (x - l) q dx, ∫ q dx) at one instant: tips x (increasing, oldest first, the tip that
+    last left the patch possibly first) with trial deformations g, closed by the leading edge
+    (a, 0); the rear value blended as `contact.rear_values` does."""
+    n = x.size + 1
+    xs, gs = np.empty(n), np.empty(n)
+    xs[:-1], gs[:-1] = x, g
+    xs[-1], gs[-1] = a, 0.0
+    f = 0
+    while f < n and xs[f] < -a:  # the first tip inside
+        f += 1
+    if f >= 1 and f + 1 < n:
+        xr, xf, xf1 = xs[f - 1], xs[f], xs[f + 1]
+        tr, tf, tf1 = gs[f - 1], gs[f], gs[f + 1]
+        beta = min(max((-a - xr) / (rear_ramp * max(xf - xr, 1e-15)), 0.0), 1.0)
+        lam = (xr - xf) / (xf1 - xf) if xf1 > xf else 0.0
+        gs[f - 1] = tr + beta * (tf + lam * (tf1 - tf) - tr)
+    start = max(f - 1, 0)
+    moment = force = 0.0
+    for s in range(start, n - 1):
+        # no tip behind the patch yet (start = 0): the rearmost segment is extended to -a
+        ok, M, F, _, _, _, _, _, _ = _segment(a, N, l, xs[s], gs[s], xs[s + 1], gs[s + 1], sliding, s > 0 or start > 0)
+        if ok:
+            moment += M
+            force += F
+    return moment, force
+
+
+@njit(cache=True)
+def tips_torque(a, N, l, x0, q0, psi0, s, psi, sliding, rear_ramp):
+    """∫ (x - l) q dx of tips with anchors (x0, q0, ψ0) and travel s since, at yaw ψ (the
+    simulator's `TipState.torque` without the factor k)."""
+    n = x0.size
+    x, g = np.empty(n), np.empty(n)
+    cp, sp = math.cos(psi), math.sin(psi)
+    for k in range(n):
+        d = psi - psi0[k]
+        cd, sd = math.cos(d), math.sin(d)
+        rel = x0[k] - l
+        x[k] = l - s[k] * cp + rel * cd + q0[k] * sd
+        g[k] = s[k] * sp - rel * sd + q0[k] * cd
+    return instant_integrals(a, N, l, x, g, sliding, rear_ramp)[0]
+
+
 @njit(cache=True, inline="always")
 def _q_at(a, N, m, c, x, sliding):
     g = m * x + c
@@ -227,3 +283,39 @@ def _q_at(a, N, m, c, x, sliding):
         return g
     L = N * max(a * a - x * x, 0.0)
     return min(max(g, -L), L)
+
+
+@njit(cache=True)
+def advance_tips(a, N, l, x0, q0, psi0, s, psi, ds):
+    """The simulator's step of the tips (`TipState.advance`): roll by ds at yaw ψ, re-anchor
+    the sliding ones on the limit, drop those that have left the patch but the last of them and
+    add a tip at the leading edge. Returns the new (x0, q0, ψ0, s) and (x, q clamped, sliding)."""
+    n = x0.size
+    x, q, slides = np.empty(n), np.empty(n), np.zeros(n, dtype=np.bool_)
+    cp, sp = math.cos(psi), math.sin(psi)
+    keep = 0
+    for k in range(n):
+        sk = s[k] + ds
+        d = psi - psi0[k]
+        cd, sd = math.cos(d), math.sin(d)
+        rel = x0[k] - l
+        x[k] = l - sk * cp + rel * cd + q0[k] * sd
+        qt = sk * sp - rel * sd + q0[k] * cd
+        lim = N * max(a * a - x[k] * x[k], 0.0)
+        q[k] = min(max(qt, -lim), lim)
+        slides[k] = q[k] != qt and x[k] >= -a
+        if x[k] < -a:
+            keep = k  # the last tip that has left
+    m = n - keep + 1
+    nx0, nq0, npsi0, ns = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    ox, oq, osl = np.empty(m), np.empty(m), np.zeros(m, dtype=np.bool_)
+    for r in range(m - 1):
+        k = keep + r
+        if slides[k]:
+            nx0[r], nq0[r], npsi0[r], ns[r] = x[k], q[k], psi, 0.0
+        else:
+            nx0[r], nq0[r], npsi0[r], ns[r] = x0[k], q0[k], psi0[k], s[k] + ds
+        ox[r], oq[r], osl[r] = x[k], q[k], slides[k]
+    nx0[-1], nq0[-1], npsi0[-1], ns[-1] = a, 0.0, psi, 0.0
+    ox[-1], oq[-1] = a, 0.0
+    return nx0, nq0, npsi0, ns, ox, oq, osl
