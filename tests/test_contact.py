@@ -168,9 +168,9 @@ def test_periodic_caller_matches_the_step_by_step_caller(damped, periods_per_del
 
 @pytest.mark.parametrize("caster_length, speed, amplitude", [(0.3, 0.13, 0.004), (0.15, 0.58, 0.02)])
 def test_contact_jacobian_equals_central_differences(undamped, caster_length, speed, amplitude):
-    """∂M/∂ψ and ∂M/∂ds of the forward-mode pass against central differences of the torque:
-    in the low-speed lobes (a tip lives ~8 periods: the derivatives are kept folded onto the
-    mesh) and on the main branch (a tip lives about one period: kept by delay), with sliding."""
+    """∂M/∂ψ and ∂M/∂ds of the forward-mode pass (derivatives folded onto the mesh) against
+    central differences of the torque, with sliding: in the low-speed lobes (a tip lives ~8
+    periods) and on the main branch (a tip lives about one period)."""
     from shimmy_cli.model.contact_jacobian import torque_jacobian
 
     p, n = undamped.model, 48

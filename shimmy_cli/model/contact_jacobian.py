@@ -60,19 +60,11 @@ def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period
     """(M [N m], ∂M/∂ψ [N m/rad], ∂M/∂ds [N]) for the periodic history ψ on N mesh points:
     the delays of `torque_delay_jacobian` wrapped around the period.
 
-    Where a tip lives longer than a period (ages > N: low speed, long patch delay) the tips'
-    derivative vectors are kept folded onto the N mesh points from the start (N numbers a tip,
-    not one per age); a tip that has not slid yet has none to carry. The cost is about
-    N × ages × (1 + the sliding tips' share × min(N, ages)), not N × ages²."""
-    n = np.asarray(psi).size
-    torque, jac, dM_ds = _forward_derivatives(p, towing_speed, caster_length, psi, period, wrap=True)
-    if jac.shape[1] == n:
-        return torque, jac, dM_ds
-    by_delay, ages = jac, jac.shape[1]
-    rows, delays = np.arange(n), np.arange(ages)
-    jac = np.zeros((n, n))
-    np.add.at(jac, (np.repeat(rows, ages), ((rows[:, None] - delays[None, :]) % n).ravel()), by_delay.ravel())
-    return torque, jac, dM_ds
+    The tips' derivative vectors are kept folded onto the N mesh points from the start (N
+    numbers a tip, not one per age, however many periods it lives); a tip that has not slid yet
+    has none to carry. The cost is about N × ages × (1 + the sliding tips' share × N), not
+    N × ages²."""
+    return _forward_derivatives(p, towing_speed, caster_length, psi, period, wrap=True)
 
 
 def torque_delay_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period):
@@ -83,8 +75,8 @@ def torque_delay_jacobian(p: ModelParameters, towing_speed, caster_length, psi, 
 
 def _forward_derivatives(p: ModelParameters, towing_speed, caster_length, psi, period, wrap):
     """The forward-mode pass. Each tip's derivatives are stored by offset from its entry
-    (columns 0..ages-1) or, with wrap and ages > N, by mesh index of the yaw angle (column
-    (entry + offset) mod N); returns (torque, G by delay or the wrapped N × N Jacobian, ∂M/∂ds)."""
+    (columns 0..ages-1) or, with wrap, by mesh index of the yaw angle (column (entry + offset)
+    mod N); returns (torque, G by delay or the wrapped N × N Jacobian, ∂M/∂ds)."""
     l = caster_length
     psi = np.asarray(psi, dtype=float)
     n = psi.size
@@ -99,7 +91,6 @@ def _forward_derivatives(p: ModelParameters, towing_speed, caster_length, psi, p
     gx = np.ascontiguousarray(p.k * gx[:rows][::-1])  # now indexed by age j, column i
     gq = np.ascontiguousarray(p.k * gq[:rows][::-1])
 
-    folded = wrap and rows > n
-    out, dM_ds = forward_derivatives(p.a, p.sliding_coefficient, float(l), psi, float(ds), gx, gq, folded)
+    out, dM_ds = forward_derivatives(p.a, p.sliding_coefficient, float(l), psi, float(ds), gx, gq, wrap)
     # age 0 (the tip entering at t_i sits at x = a, q = 0 whatever ψ): no contribution
     return torque, out, dM_ds

@@ -97,11 +97,18 @@ class HopfBranchProblem:
 
 
 def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: ContinuationSettings):
-    """The branch from one Hopf point (a cont.Branch), or None if its first cycle fails."""
-    N, r0 = problem.N, s.start_amplitude
-    V0 = V_cr + r0 / cone_slope
-    u0, ok = problem.solve(V0, problem.guess(r0, omega), max_iter=15)
-    if not ok:
+    """The branch from one Hopf point (a cont.Branch), or None if its first cycle fails.
+
+    The first cycle is sought on the cone at amplitude start_amplitude, then at 1/2, 1/4 and 2
+    times it: where the branch bends away from its cone soon (narrow lobes), Newton can fall
+    onto the trivial solution (ψ ≡ 0 solves the collocation for any T), which is no start."""
+    N = problem.N
+    for r0 in s.start_amplitude * np.array([1.0, 0.5, 0.25, 2.0]):
+        V0 = V_cr + r0 / cone_slope
+        u0, ok = problem.solve(V0, problem.guess(r0, omega), max_iter=15)
+        if ok and problem.amplitude(u0) >= 0.5 * r0:
+            break
+    else:
         return None
     ahead = np.append(problem.guess(1.2 * r0, omega), V_cr + 1.2 * r0 / cone_slope)
     T0 = u0[-1]
