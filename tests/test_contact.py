@@ -171,7 +171,7 @@ def test_contact_jacobian_equals_central_differences(undamped, caster_length, sp
     """∂M/∂ψ and ∂M/∂ds of the forward-mode pass (derivatives folded onto the mesh) against
     central differences of the torque, with sliding: in the low-speed lobes (a tip lives ~8
     periods) and on the main branch (a tip lives about one period)."""
-    from shimmy_cli.model.contact_jacobian import torque_jacobian
+    from shimmy_cli.model.contact_jacobian import torque_delay_jacobian, torque_jacobian
 
     p, n = undamped.model, 48
     th = np.arange(n) / n
@@ -196,3 +196,10 @@ def test_contact_jacobian_equals_central_differences(undamped, caster_length, sp
     fd_ds = (torque(psi, period + hT) - torque(psi, period - hT)) / (2 * hT) * n / speed
     assert np.max(np.abs(dM_dds - fd_ds)) < 1e-6 * np.max(np.abs(fd_ds))
     assert np.array_equal(M, torque(psi, period))
+    # the derivative by delay (the monodromy's), wrapped around the period, is the same matrix
+    _, by_delay, _ = torque_delay_jacobian(p, speed, caster_length, psi, period)
+    wrapped = np.zeros((n, n))
+    rows = np.arange(n)
+    for d in range(by_delay.shape[1]):
+        np.add.at(wrapped, (rows, (rows - d) % n), by_delay[:, d])
+    assert np.max(np.abs(wrapped - dM_dpsi)) < 1e-12 * np.max(np.abs(fd))
