@@ -204,3 +204,23 @@ def test_short_caster_sections_run_hopf_to_hopf(damped, caster_length):
     assert b["branch_id"].nunique() == 1 and "end" not in set(b["kind"])
     assert b["kind"].iloc[-1] == "hopf" and b["V"].iloc[-1] == pytest.approx(points[1][0], abs=5e-3)
     assert (b["kind"] == "fold").sum() == 1
+
+
+def test_a_branch_in_the_chessboard_stays_in_its_lobe(undamped):
+    """paper-undamped, l = 0.239 m: the branch from the subcritical Hopf point at 0.208 m/s
+    returns to the supercritical one at 0.229 m/s, the lobe's other end. Without the step limit
+    (half the gap to the neighbouring Hopf points) one step went from 0.203 to 0.280 m/s, onto
+    the next lobe's branch."""
+    l = 0.23875
+    s = continuation_settings(undamped)
+    points = cstage.hopf_points_at(undamped.model, l, None, s, hopf_settings(undamped))
+    speeds = np.sort([pt[0] for pt in points])
+    V_cr, omega, cone, crit = min(points, key=lambda pt: abs(pt[0] - 0.208))
+    upper = speeds[np.searchsorted(speeds, V_cr) + 1]
+    assert crit == "sub" and upper == pytest.approx(0.229, abs=1e-3)
+    assert cstage.step_limit(speeds, V_cr) == pytest.approx(0.5 * min(upper - V_cr, V_cr - speeds[speeds < V_cr][-1]))
+    problem = OrbitProblem(undamped.model, l, PeriodicMesh(s.intervals, s.degree))
+    branch = cstage.follow_branch(problem, V_cr, omega, cone, s, cstage.step_limit(speeds, V_cr))
+    V = np.array([pt.p for pt in branch.points])
+    assert branch.status == "stopped" and V[-1] == pytest.approx(upper, abs=5e-3)
+    assert V.max() < upper + 1e-3 and np.abs(np.diff(V)).max() < cstage.step_limit(speeds, V_cr)

@@ -32,11 +32,38 @@ def test_sample_points_lie_inside_each_stretch():
 
 
 def test_stable_cycles_are_counted_between_stable_points_and_from_folds():
-    b = pd.DataFrame(dict(branch_id=0, V=[1.0, 0.8, 0.6, 0.9, 1.2], kind=["hopf", "regular", "fold", "regular", "hopf"]))
+    b = pd.DataFrame(
+        dict(
+            branch_id=0,
+            V=[1.0, 0.8, 0.6, 0.9, 1.2],
+            kind=["hopf", "regular", "fold", "regular", "hopf"],
+            psi_max=[0.0, 0.01, 0.02, 0.03, 0.0],
+            T=0.15,
+        )
+    )
     stable = np.array([False, False, False, True, True])
     V = np.array([0.5, 0.7, 0.95, 1.1, 1.3])
     assert list(lstage.stable_cycle_count(b, stable, V)) == [0, 1, 1, 1, 0]
     assert list(lstage.domain_of([0, 0, 1, 1], [0, 1, 1, 2])) == ["stable", "bistable", "unstable", "two_stable_cycles"]
+
+
+def test_a_stretch_two_branches_share_is_one_cycle():
+    """Two branches that meet at a corner and run together to one Hopf point (paper-undamped,
+    l = 0.239 m) cover the same cycles: counted once; a cycle of another amplitude or period at
+    the same speed is a second one."""
+    shared = dict(V=[0.27, 0.29, 0.31], kind=["regular", "regular", "hopf"], psi_max=[0.0043, 0.0034, 0.0])
+    b = pd.concat(
+        [
+            pd.DataFrame(dict(branch_id=0, T=[0.1180, 0.1157, 0.1129], **shared)),
+            pd.DataFrame(dict(branch_id=1, T=[0.1181, 0.1157, 0.1130], **shared)),
+            pd.DataFrame(dict(branch_id=2, V=[0.27, 0.31], kind="regular", psi_max=[0.009, 0.011], T=0.1157)),
+            pd.DataFrame(dict(branch_id=3, V=[0.27, 0.31], kind="regular", psi_max=0.0035, T=0.2)),
+        ],
+        ignore_index=True,
+    )
+    stable = np.ones(len(b), dtype=bool)
+    assert list(lstage.stable_cycle_count(b, stable, np.array([0.28, 0.30]))) == [3, 3]
+    assert list(lstage.stable_cycle_count(b[b["branch_id"] < 2], stable[:6], np.array([0.28, 0.30]))) == [1, 1]
 
 
 @pytest.mark.parametrize("speed", [0.35, 0.45, 0.6, 0.9, 1.3])

@@ -84,6 +84,9 @@ class ContinuationOptions:
     # a step after which the tangent has turned by more than max_turn [rad] is halved: near a
     # sharp corner it would land on the branch beyond the corner and be oriented back to it
     max_turn: float = math.pi / 6
+    # a step that changes p by more than max_dp is halved (inf: no limit): where solution
+    # branches lie close together in p, a long step can land on a neighbouring one
+    max_dp: float = math.inf
     scale: tuple[float, ...] | None = None
     newton: NewtonOptions = field(default_factory=lambda: NewtonOptions(tol=1e-9, max_iter=8))
 
@@ -104,6 +107,8 @@ class ContinuationOptions:
             raise ValueError(f"ContinuationOptions: max_turn = {self.max_turn} must be in (0, pi]")
         if not 0 < self.max_correction <= 1:
             raise ValueError(f"ContinuationOptions: max_correction = {self.max_correction} must be in (0, 1]")
+        if not self.max_dp > 0:
+            raise ValueError(f"ContinuationOptions: max_dp = {self.max_dp} must be positive")
         if not self.grow >= 1:
             raise ValueError(f"ContinuationOptions: grow = {self.grow} must be at least 1")
 
@@ -189,8 +194,9 @@ class _Scaled:
 
 def _corrector(curve: _Scaled, v, t, h, o: ContinuationOptions):
     """Newton from the predictor v + h t on the hyperplane normal to t: (v, its, res, ok, J_F).
-    A correction that lands further than max_correction × h from the predictor has jumped to
-    another branch: it counts as a failure (and the step is halved)."""
+    A correction that lands further than max_correction × h from the predictor, or moves p by
+    more than max_dp, may have jumped to another branch: it counts as a failure (and the step
+    is halved)."""
     v_pred = v + h * t
 
     def augmented(w):
@@ -201,6 +207,7 @@ def _corrector(curve: _Scaled, v, t, h, o: ContinuationOptions):
 
     r = newton(augmented, augmented_jac, v_pred, o.newton)
     ok = r.converged and np.linalg.norm(r.x - v_pred) <= o.max_correction * h
+    ok = ok and abs(r.x[-1] - v[-1]) * curve.scale[-1] <= o.max_dp
     J_F = None if r.jacobian is None else r.jacobian[:-1]
     return r.x, r.iterations, r.residual, ok, J_F
 

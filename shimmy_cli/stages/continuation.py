@@ -9,6 +9,7 @@ folds.parquet and figures (the ψ_max surface, one-parameter diagrams per sectio
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,7 +97,7 @@ class HopfBranchProblem:
         return self.orbit.amplitude(u) < self.stop_amplitude
 
 
-def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: ContinuationSettings):
+def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: ContinuationSettings, max_dV=math.inf):
     """The branch from one Hopf point (a cont.Branch), or None if its first cycle fails.
 
     The first cycle is sought on the cone at amplitude start_amplitude, then at 1/2, 1/4 and 2
@@ -120,11 +121,22 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
         max_points=s.max_points,
         p_min=s.v_min,
         p_max=s.v_max,
+        max_dp=max_dV,
         scale=scale,
         newton=NewtonOptions(tol=1e-9, max_iter=8),
     )
     # the branch starts at r0 and moves to larger amplitudes first
     return cont.continue_branch(HopfBranchProblem(problem, 0.5 * r0), u0, V0, ahead - np.append(u0, V0), opts)
+
+
+def step_limit(speeds: np.ndarray, V_cr: float) -> float:
+    """The most a continuation step may move V [m/s] on the branch from the Hopf point V_cr:
+    half the smaller gap to the section's neighbouring Hopf points (speeds, sorted). In the
+    undamped chessboard neighbouring lobes' branches lie 0.01-0.03 m/s apart, and a long step
+    landed on the next lobe's branch (l = 0.239 m: 0.203 to 0.280 m/s in one step)."""
+    gaps = np.abs(speeds - V_cr)
+    gaps = gaps[gaps > 1e-9]
+    return 0.5 * float(gaps.min()) if gaps.size else math.inf
 
 
 @dataclass(frozen=True)
@@ -144,11 +156,12 @@ def continue_section(task: SectionTask):
     branch_rows, orbit_rows = [], []
     covered = np.zeros(len(points), dtype=bool)
     theta = problem.mesh.points
+    speeds = np.sort([pt[0] for pt in points])
     for h, (V_cr, omega, slope, crit) in enumerate(points):
         if covered[h]:
             continue
         covered[h] = True
-        branch = follow_branch(problem, V_cr, omega, slope, s)
+        branch = follow_branch(problem, V_cr, omega, slope, s, step_limit(speeds, V_cr))
         if branch is None:
             continue
         bid = len({r["branch_id"] for r in branch_rows})

@@ -83,24 +83,50 @@ def sample_points(labels: np.ndarray, per_stretch: int) -> list[int]:
     return out
 
 
-def stable_segments(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float]]:
-    """(V_lo, V_hi) of every stable piece of branch at one caster length: a segment between
-    consecutive branch points counts where both ends are stable, or one is stable and the
-    other a fold (the end of the stable stretch)."""
+def stable_pieces(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float, float, float, float, float]]:
+    """(V0, V1, ψ_max0, ψ_max1, T0, T1) of every stable piece of branch at one caster length
+    [m/s, rad, s]: a segment between consecutive branch points counts where both ends are
+    stable, or one is stable and the other a fold (the end of the stable stretch)."""
     out = []
     for _, b in branches.assign(_stable=stable).groupby("branch_id"):
         V, st, fold = b["V"].to_numpy(), b["_stable"].to_numpy(), b["kind"].to_numpy() == "fold"
+        amp, T = b["psi_max"].to_numpy(), b["T"].to_numpy()
         for i in range(len(b) - 1):
             if (st[i] and st[i + 1]) or (st[i] and fold[i + 1]) or (fold[i] and st[i + 1]):
-                out.append((min(V[i], V[i + 1]), max(V[i], V[i + 1])))
+                out.append((V[i], V[i + 1], amp[i], amp[i + 1], T[i], T[i + 1]))
     return out
 
 
+def stable_segments(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float]]:
+    """(V_lo, V_hi) of every stable piece of branch at one caster length (`stable_pieces`)."""
+    return [(min(V0, V1), max(V0, V1)) for V0, V1, *_ in stable_pieces(branches, stable)]
+
+
+# Two stable stretches at one speed whose ψ_max and period agree within these (relative) are
+# one cycle: two branches that meet at a corner and go on together to one Hopf point share a
+# stretch, and a branch that zigzags in V covers a speed more than once.
+SAME_CYCLE_AMPLITUDE, SAME_CYCLE_PERIOD = 0.02, 5e-3
+
+
 def stable_cycle_count(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.ndarray) -> np.ndarray:
-    """Number of stable limit cycles at each speed of V_grid, one section."""
+    """Number of distinct stable limit cycles at each speed of V_grid, one section."""
+    found = [[] for _ in V_grid]
+    for V0, V1, a0, a1, T0, T1 in stable_pieces(branches, stable):
+        at = np.flatnonzero((V_grid >= min(V0, V1)) & (V_grid < max(V0, V1)))
+        w = (V_grid[at] - V0) / (V1 - V0)
+        for i, amp, T in zip(at, a0 + w * (a1 - a0), T0 + w * (T1 - T0), strict=True):
+            found[i].append((amp, T))
     count = np.zeros(V_grid.size, dtype=int)
-    for lo, hi in stable_segments(branches, stable):
-        count += (V_grid >= lo) & (V_grid < hi)
+    for i, cycles in enumerate(found):
+        distinct = []
+        for amp, T in cycles:
+            same = any(
+                abs(amp - a) <= SAME_CYCLE_AMPLITUDE * max(amp, a) and abs(T - t) <= SAME_CYCLE_PERIOD * max(T, t)
+                for a, t in distinct
+            )
+            if not same:
+                distinct.append((amp, T))
+        count[i] = len(distinct)
     return count
 
 
