@@ -83,23 +83,34 @@ def sample_points(labels: np.ndarray, per_stretch: int) -> list[int]:
     return out
 
 
-def stable_pieces(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float, float, float, float, float]]:
-    """(V0, V1, ψ_max0, ψ_max1, T0, T1) of every stable piece of branch at one caster length
-    [m/s, rad, s]: a segment between consecutive branch points counts where both ends are
-    stable, or one is stable and the other a fold (the end of the stable stretch)."""
-    out = []
-    for _, b in branches.assign(_stable=stable).groupby("branch_id"):
-        V, st, fold = b["V"].to_numpy(), b["_stable"].to_numpy(), b["kind"].to_numpy() == "fold"
-        amp, T = b["psi_max"].to_numpy(), b["T"].to_numpy()
-        for i in range(len(b) - 1):
-            if (st[i] and st[i + 1]) or (st[i] and fold[i + 1]) or (fold[i] and st[i + 1]):
-                out.append((V[i], V[i + 1], amp[i], amp[i + 1], T[i], T[i + 1]))
-    return out
+def _stable_steps(b: pd.DataFrame, stable: np.ndarray) -> list[int]:
+    """Indices i of the segments (i, i + 1) of one branch that are stable: both ends stable, or
+    one stable and the other a fold (the end of the stable stretch)."""
+    fold = b["kind"].to_numpy() == "fold"
+    return [
+        i
+        for i in range(len(b) - 1)
+        if (stable[i] and stable[i + 1]) or (stable[i] and fold[i + 1]) or (fold[i] and stable[i + 1])
+    ]
 
 
 def stable_segments(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float]]:
-    """(V_lo, V_hi) of every stable piece of branch at one caster length (`stable_pieces`)."""
-    return [(min(V0, V1), max(V0, V1)) for V0, V1, *_ in stable_pieces(branches, stable)]
+    """(V_lo, V_hi) of every stable piece of branch at one caster length."""
+    out = []
+    for _, b in branches.assign(_stable=stable).groupby("branch_id"):
+        V = b["V"].to_numpy()
+        out += [(min(V[i], V[i + 1]), max(V[i], V[i + 1])) for i in _stable_steps(b, b["_stable"].to_numpy())]
+    return out
+
+
+def stable_pieces(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float, float, float, float, float]]:
+    """(V0, V1, ψ_max0, ψ_max1, T0, T1) of every stable piece of branch at one caster length
+    [m/s, rad, s] (the segments of `stable_segments`, with their cycles' amplitude and period)."""
+    out = []
+    for _, b in branches.assign(_stable=stable).groupby("branch_id"):
+        V, amp, T = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["T"].to_numpy()
+        out += [(V[i], V[i + 1], amp[i], amp[i + 1], T[i], T[i + 1]) for i in _stable_steps(b, b["_stable"].to_numpy())]
+    return out
 
 
 # Two stable stretches at one speed whose ψ_max and period agree within these (relative) are
