@@ -18,6 +18,22 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _roll(l, x0, q0, psi0, s, psi, cp, sp):
+    """`contact.roll` for one tip (cp, sp = cos ψ, sin ψ): (x, q, cos Δ, sin Δ)."""
+    d = psi - psi0
+    cd, sd = math.cos(d), math.sin(d)
+    rel = x0 - l
+    return l - s * cp + rel * cd + q0 * sd, s * sp - rel * sd + q0 * cd, cd, sd
+
+
+@njit(cache=True, inline="always")
+def _clamp(a, N, x, q):
+    """q clamped to the sliding limits ±N (a² - x²) (`contact.clamp` for one tip)."""
+    lim = N * max(a * a - x * x, 0.0)
+    return min(max(q, -lim), lim)
+
+
 @njit(cache=True)
 def follow_tips(a, N, l, psi, ds, sliding, max_steps):
     """(x, trial q) of the tip that entered at mesh time k, j steps later (row j, column k),
@@ -41,17 +57,12 @@ def follow_tips(a, N, l, psi, ds, sliding, max_steps):
         for k in range(n):
             pn = psi[(k + j) % n]
             sk = s[k] + ds
-            d = pn - psi0[k]
-            cd, sd = math.cos(d), math.sin(d)
-            rel = x0[k] - l
-            x = l - sk * math.cos(pn) + rel * cd + q0[k] * sd
-            q = sk * math.sin(pn) - rel * sd + q0[k] * cd
+            x, q, _, _ = _roll(l, x0[k], q0[k], psi0[k], sk, pn, math.cos(pn), math.sin(pn))
             xs[j, k] = x
             qts[j, k] = q
             s[k] = sk
             if sliding:
-                lim = N * max(a * a - x * x, 0.0)
-                qc = min(max(q, -lim), lim)
+                qc = _clamp(a, N, x, q)
                 if qc != q and x >= -a:  # slides: re-anchored on the limit
                     s[k], x0[k], q0[k], psi0[k] = 0.0, x, qc, pn
             if not x < -a:
@@ -90,11 +101,7 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
             pn = psi[i]
             cp, sp = math.cos(pn), math.sin(pn)
             S = (s_count + 1) * ds
-            d = pn - psi0
-            cd, sd = math.cos(d), math.sin(d)
-            rel = x0 - l
-            x = l - S * cp + rel * cd + q0 * sd
-            qt = S * sp - rel * sd + q0 * cd
+            x, qt, cd, sd = _roll(l, x0, q0, psi0, S, pn, cp, sp)
             A = qt - S * sp  # -rel sin d + q0 cos d
             B = x - l + S * cp  # rel cos d + q0 sin d
             w = width if folded else j + 1
@@ -114,8 +121,7 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
             out[i, now if folded else 0] += cx * direct_x + cq * direct_q
             out[i, anchor if folded else j - anchor] += -cx * A + cq * B
             dM_ds[i] += cx * dx_ds + cq * dq_ds
-            lim = N * max(a * a - x * x, 0.0)
-            qc = min(max(qt, -lim), lim)
+            qc = _clamp(a, N, x, qt)
             if qc != qt and x >= -a:  # slides: re-anchored on the limit, dq = slope dx
                 sign = 1.0 if qc > 0 else (-1.0 if qc < 0 else 0.0)
                 slope = sign * (-2.0 * N * x)
@@ -268,11 +274,7 @@ def tips_torque(a, N, l, x0, q0, psi0, s, psi, sliding, rear_ramp):
     x, g = np.empty(n), np.empty(n)
     cp, sp = math.cos(psi), math.sin(psi)
     for k in range(n):
-        d = psi - psi0[k]
-        cd, sd = math.cos(d), math.sin(d)
-        rel = x0[k] - l
-        x[k] = l - s[k] * cp + rel * cd + q0[k] * sd
-        g[k] = s[k] * sp - rel * sd + q0[k] * cd
+        x[k], g[k], _, _ = _roll(l, x0[k], q0[k], psi0[k], s[k], psi, cp, sp)
     return instant_integrals(a, N, l, x, g, sliding, rear_ramp)[0]
 
 
@@ -295,14 +297,8 @@ def advance_tips(a, N, l, x0, q0, psi0, s, psi, ds):
     cp, sp = math.cos(psi), math.sin(psi)
     keep = 0
     for k in range(n):
-        sk = s[k] + ds
-        d = psi - psi0[k]
-        cd, sd = math.cos(d), math.sin(d)
-        rel = x0[k] - l
-        x[k] = l - sk * cp + rel * cd + q0[k] * sd
-        qt = sk * sp - rel * sd + q0[k] * cd
-        lim = N * max(a * a - x[k] * x[k], 0.0)
-        q[k] = min(max(qt, -lim), lim)
+        x[k], qt, _, _ = _roll(l, x0[k], q0[k], psi0[k], s[k] + ds, psi, cp, sp)
+        q[k] = _clamp(a, N, x[k], qt)
         slides[k] = q[k] != qt and x[k] >= -a
         if x[k] < -a:
             keep = k  # the last tip that has left
