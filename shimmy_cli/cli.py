@@ -22,6 +22,7 @@ from .config import (
     TreadmillSettings,
     chart_settings,
     continuation_settings,
+    curve_settings,
     hopf_settings,
     label_settings,
     load_config,
@@ -55,6 +56,7 @@ def _default(cls, name: str) -> str:
         "ChartSettings": "chart",
         "HopfSettings": "hopf",
         "ContinuationSettings": "continuation",
+        "CurveSettings": "curves",
         "FloquetSettings": "floquet",
     }
     table |= {"LabelSettings": "labels", "TreadmillSettings": "treadmill"}
@@ -246,6 +248,53 @@ def hopf(
         )
         + _origin(run)
     )
+    _report_written(run.paths)
+
+
+def _window_default(name: str) -> str:
+    return f"[curves] {name} of the config, else the chart's"
+
+
+@app.command()
+@user_errors
+def curves(
+    config: Path = ConfigOpt,
+    v_min: Optional[float] = typer.Option(None, show_default=_window_default("v_min"), help="Lowest towing speed [m/s]."),
+    v_max: Optional[float] = typer.Option(None, show_default=_window_default("v_max"), help="Highest towing speed [m/s]."),
+    l_min: Optional[float] = typer.Option(None, show_default=_window_default("l_min"), help="Shortest caster length [m]."),
+    l_max: Optional[float] = typer.Option(None, show_default=_window_default("l_max"), help="Longest caster length [m]."),
+    out: Optional[Path] = OutOpt,
+    jobs: int = JobsOpt,
+    no_cache: bool = NoCacheOpt,
+    no_upstream: bool = NoUpstreamOpt,
+    quiet: bool = QuietOpt,
+):
+    """Hopf curves in (V, l) on the exact characteristic function, with δ and criticality
+    along them and their codimension-two points; the chart checked against them.
+
+    Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet and curves.png. Reads the
+    chart and hopf stages' outputs; computes them first if they are missing or stale.
+    """
+    cfg = load_config(config)
+    overrides = dict(v_min=v_min, v_max=v_max, l_min=l_min, l_max=l_max)
+    curve_settings(cfg, **overrides)
+    run = _stage("curves", cfg, out, _executor(jobs, quiet), overrides, no_cache, no_upstream)
+    table, codim2, check = run["hopf_curves"], run["codim2"], run["chart_check"]
+    kinds = codim2["kind"].value_counts()
+    must = check[check["changes_stability"]]
+    missed = must[~must["in_chart"]]
+    off = check[~check["on_curve"]]
+    typer.echo(
+        f"curves {cfg.name}: {table['curve_id'].nunique()} Hopf curves, {len(table)} points; codimension two: "
+        + ", ".join(f"{kinds.get(k, 0)} {k}" for k in ("degenerate_hopf", "hopf_hopf", "neutral_line"))
+        + _origin(run)
+    )
+    typer.echo(
+        f"  chart check: {int(check['in_chart'].sum())} chart boundary points, {len(off)} off the curves; "
+        f"{len(must)} stability changes of the curves at the chart's levels, {len(missed)} missed by the chart"
+    )
+    for row in missed.itertuples():
+        typer.echo(f"  warning: the chart misses the crossing at l = {row.l:.6g} m, V = {row.V_curve:.6g} m/s", err=True)
     _report_written(run.paths)
 
 

@@ -33,7 +33,7 @@ MODEL_RANGES = {
     "b_t": (0.0, 1e5, "N m s"),
 }
 # The tables a config may hold: [model] and one per stage's settings.
-TABLES = ("model", "chart", "hopf", "continuation", "floquet", "labels", "compare", "treadmill")
+TABLES = ("model", "chart", "hopf", "curves", "continuation", "floquet", "labels", "compare", "treadmill")
 
 
 @dataclass(frozen=True)
@@ -349,6 +349,33 @@ class HopfSettings(_Settings):
 
 def hopf_settings(config: Config | None = None, **overrides) -> HopfSettings:
     return _settings(HopfSettings, "hopf", config, overrides)
+
+
+@dataclass(frozen=True)
+class CurveSettings(_Settings):
+    """Two-parameter curves in the window V ∈ [v_min, v_max] m/s, l ∈ [l_min, l_max] m (each
+    left out: the chart's). Hopf curves are started from every sign change of the residual on
+    l_levels levels of l and phi_levels levels of the delay phase, and followed with steps of
+    at most step_max (scaled (φ [rad], l / (window height / 30))); figure points at most
+    max_gap apart in (V [m/s], l / 0.1 m)."""
+
+    v_min: float | None = setting(None, minimum=0, exclusive=True, why="towing speed V")
+    v_max: float | None = setting(None, below=MAX_SPEED, why="m/s")
+    l_min: float | None = setting(None, minimum=0, why="caster length")
+    l_max: float | None = setting(None, below=MAX_CASTER, why="m")
+    l_levels: int = setting(25, minimum=2, below=1001)
+    phi_levels: int = setting(400, minimum=2, below=10001)
+    step_max: float = setting(0.2, minimum=0, exclusive=True, below=2.0)
+    max_gap: float = setting(0.01, minimum=0, exclusive=True, below=1.0)
+
+
+def curve_settings(config: Config | None = None, **overrides) -> CurveSettings:
+    s = _settings(CurveSettings, "curves", config, overrides)
+    if s.v_min is not None and s.v_max is not None:
+        _require(s.v_max > s.v_min, f"[curves] v_max = {s.v_max!r} must be greater than v_min = {s.v_min!r}")
+    if s.l_min is not None and s.l_max is not None:
+        _require(s.l_max > s.l_min, f"[curves] l_max = {s.l_max!r} must be greater than l_min = {s.l_min!r}")
+    return s
 
 
 @dataclass(frozen=True)

@@ -120,6 +120,48 @@ def hopf_figure(chart, hopf, params, title=""):
     return fig
 
 
+CODIM2_STYLE = {
+    "degenerate_hopf": ("D", "#1a9850", "degenerate Hopf (δ = 0)"),
+    "hopf_hopf": ("s", "k", "Hopf-Hopf (two pairs on the axis)"),
+    "neutral_line": ("^", "#7570b3", "on the neutral line l = a"),
+}
+
+
+def _criticality_runs(curve):
+    """Stretches of one curve with the same criticality, each sharing its end point with the next."""
+    kinds = curve["criticality"].to_numpy()
+    start = 0
+    for i in range(1, len(kinds) + 1):
+        if i == len(kinds) or kinds[i] != kinds[start]:
+            yield kinds[start], curve.iloc[start : min(i + 1, len(kinds))]
+            start = i
+
+
+def curves_figure(curves, codim2, chart, params, title=""):
+    """The Hopf curves over the linear chart, coloured by criticality, with codimension-two points."""
+    fig, ax = _chart_axes(chart, params, title, alpha=0.5)
+    for _, curve in curves.groupby("curve_id"):
+        for kind, run in _criticality_runs(curve.sort_values("point")):
+            ax.plot(run["V"], run["l"], color=CRITICALITY_STYLE[kind][0], lw=1.3)
+    present = set(curves["criticality"])
+    handles = [
+        Line2D([], [], color=c, lw=1.3, label=f"Hopf curve, {label}")
+        for k, (c, label) in CRITICALITY_STYLE.items()
+        if k in present
+    ]
+    for kind, (marker, colour, label) in CODIM2_STYLE.items():
+        part = codim2[codim2["kind"] == kind]
+        if len(part):
+            ax.plot(
+                part["V"], part["l"], marker, color=colour, ms=5, mfc="none" if kind != "degenerate_hopf" else colour, ls="none"
+            )
+            handles.append(Line2D([], [], marker=marker, color=colour, ls="none", label=f"{label}: {len(part)}"))
+    handles.append(Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = a = {params.a:g} m"))
+    ax.legend(handles=handles, loc="center right", fontsize=7, framealpha=0.9)
+    fig.tight_layout()
+    return fig
+
+
 def surface_figure(branches, title=""):
     """ψ_max of the limit cycles over (V, l), one line per branch (seed Fig. 7)."""
     fig = plt.figure(figsize=(7.5, 5.5))

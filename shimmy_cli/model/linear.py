@@ -153,22 +153,33 @@ def polish_boundary(p: ModelParameters, towing_speed, omega, caster_length):
     return solve_complex(residual, (towing_speed, omega), jacobian)
 
 
-def _phase_residual(p: ModelParameters, phi, caster_length):
-    """On the imaginary axis λ = iω, D depends on ω and on the phase φ = ω 2a/V only.
+def imaginary_axis_residual(p: ModelParameters, phi, caster_length):
+    """On the imaginary axis λ = iω, D depends on ω and on the delay phase φ = ω 2a/V only.
 
-    Returns (ω(φ), residual(φ)): for b_t > 0 the imaginary part of D fixes ω(φ) and the
-    residual is the real part; for b_t = 0 the residual is Im of the delayed bracket.
+    Returns (ω(φ), R(φ)): D(iω; V = 2aω/φ) = 0 exactly where R = 0 (and ω > 0). With joint
+    damping (b_t > 0) Im D = 0 fixes ω = Im(bracket)/b_t and R = Re D / (k I2); without, Re D = 0
+    fixes ω² and R = Im D / (k (a - l) L²), the factor a - l divided out (at l = a every V is
+    neutral: D = J λ² + k I2). ω is nan where ω² < 0.
     """
     l, L = caster_length, 2.0 * p.a
     g1, g2, _, _ = _g(1j * np.asarray(phi))
-    bracket = p.k * (p.a - l) * ((p.a - l) * L * g1 - L**2 * g2)
+    delayed = (p.a - l) * L * g1 - L**2 * g2
+    bracket = p.k * (p.a - l) * delayed
     J = p.inertia(l)
     stiffness = p.k * second_moment(p, l)
     if p.b_t > 0:
         omega = bracket.imag / p.b_t
-        return omega, -J * omega**2 + stiffness - bracket.real
+        return omega, (-J * omega**2 + stiffness - bracket.real) / stiffness
     omega2 = (stiffness - bracket.real) / J
-    return np.sqrt(np.maximum(omega2, 0.0)) * np.sign(omega2), bracket.imag
+    omega = np.where(omega2 >= 0, np.sqrt(np.abs(omega2)), np.nan)
+    return omega, delayed.imag / L**2
+
+
+def frequency_bound(p: ModelParameters, caster_length) -> float:
+    """An upper bound [rad/s] on the frequency ω of any root of D on the imaginary axis."""
+    l, L = caster_length, 2.0 * p.a
+    bound = p.k * (second_moment(p, l) + abs(p.a - l) * (abs(p.a - l) * L + L**2 / 2))
+    return float(np.sqrt(bound / p.inertia(l)) + (p.b_t / p.inertia(l) if p.b_t > 0 else 0.0) + 1.0)
 
 
 def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2e-3):
@@ -178,19 +189,16 @@ def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2
     Brent's method. Sorted by V. Does not use any discretisation: an oracle for the chart.
     """
     l, L = caster_length, 2.0 * p.a
-    J = p.inertia(l)
-    bound = p.k * (second_moment(p, l) + abs(p.a - l) * (abs(p.a - l) * L + L**2 / 2))
-    omega_bound = np.sqrt(bound / J) + (p.b_t / J if p.b_t > 0 else 0.0) + 1.0
-    phi_max = omega_bound * L / v_min
+    phi_max = frequency_bound(p, l) * L / v_min
     if abs(p.a - l) < 1e-15:
         return []
     phi = np.arange(phi_step, phi_max + phi_step, phi_step)
-    _, res = _phase_residual(p, phi, l)
+    _, res = imaginary_axis_residual(p, phi, l)
     out = []
     for i in np.flatnonzero(np.sign(res[:-1]) * np.sign(res[1:]) < 0):
-        root = brentq(lambda f: _phase_residual(p, f, l)[1], phi[i], phi[i + 1], xtol=1e-14, rtol=1e-14)
-        omega = float(_phase_residual(p, root, l)[0])
-        if omega <= 0:
+        root = brentq(lambda f: imaginary_axis_residual(p, f, l)[1], phi[i], phi[i + 1], xtol=1e-14, rtol=1e-14)
+        omega = float(imaginary_axis_residual(p, root, l)[0])
+        if not omega > 0:
             continue
         V = omega * L / root
         if v_min <= V <= v_max:
@@ -345,6 +353,14 @@ def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, s
             return _exponent(z, _step(p, towing_speed, steps))
     row = spectral_data(p, towing_speed, [caster_length], [steps])[0]
     return complex(row[1], row[2])
+
+
+def crossing_is_dominant(p: ModelParameters, towing_speed, omega, caster_length, steps: int) -> bool:
+    """Is the root near iω [rad/s] the dominant one of the semi-discretised map at (V, l) with
+    r = steps per delay (the verified Newton from it; its frequency within 5 % of ω)? Where
+    it is on both sides of a crossing, the crossing changes the stability of rectilinear rolling."""
+    z, _ = _fast_dominant(p, towing_speed, caster_length, int(steps), [1j * omega])
+    return z is not None and abs(_exponent(z, _step(p, towing_speed, steps)).imag - omega) <= 0.05 * omega
 
 
 def solve_crossing(p: ModelParameters, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast=False):

@@ -148,7 +148,8 @@ def newton_root(chi: ReducedCharacteristic, guess: complex, tol=1e-14, max_iter=
     """A root z of the reduced characteristic function by Newton from `guess`; None if it fails."""
     z = complex(guess)
     for _ in range(max_iter):
-        f, df = chi.value(z, derivative=True)
+        with np.errstate(over="ignore", invalid="ignore"):  # a wild iterate near 0: refused below
+            f, df = chi.value(z, derivative=True)
         if df == 0 or not np.isfinite(df):
             return None
         step = f / df

@@ -1,7 +1,9 @@
 """Stage `chart`: linear stability chart of the rectilinear motion over (V, l).
 
 Semi-discretisation of the linearised DDE on a grid; boundaries refined by root-finding on
-the semi-discretised growth rate along each grid l and polished on the exact D(iω) = 0.
+the semi-discretised growth rate along each grid l and polished on the exact D(iω) = 0. A
+stability change that the grid's sign changes miss (a lobe between two grid speeds) is found
+from the exact crossings at that l and solved the same way (`inserted`).
 Writes chart.parquet, boundaries.parquet and chart.png/.pdf.
 """
 
@@ -21,6 +23,7 @@ from ..numerics.roots import sign_change_brackets
 from .graph import Stage
 
 NEUTRAL_TOL = 1e-9  # |growth rate| [1/s] below which a point counts as neutral, not unstable
+EXACT_BRACKET = 0.02  # a missed exact crossing is bracketed within 2 % of its speed
 
 
 @dataclass(frozen=True)
@@ -91,8 +94,58 @@ def _refine_row(task: RowTask):
         exact = linear.polish_boundary(p, v_sd, omega_sd, l)
         v_ex, w_ex = exact if exact else (np.nan, np.nan)
         crossing = 1 if lam_lo.real < 0 else -1
-        rows.append(dict(l=l, V=v_sd, omega=omega_sd, crossing=crossing, V_exact=v_ex, omega_exact=w_ex, steps_per_delay=r_used))
-    return rows
+        rows.append(
+            dict(
+                l=l,
+                V=v_sd,
+                omega=omega_sd,
+                crossing=crossing,
+                V_exact=v_ex,
+                omega_exact=w_ex,
+                steps_per_delay=r_used,
+                inserted=False,
+            )
+        )
+    return rows + _missed_crossings(task, rows, exponent, r_at, fast)
+
+
+def _missed_crossings(task: RowTask, rows, exponent, r_at, fast):
+    """Stability changes between grid speeds that the grid's sign changes did not show (a lobe
+    narrower than the grid step, with no grid point inside): every exact crossing of D(iω) = 0
+    at this l (the Hopf curves' crossings, `linear.exact_boundaries`) that no row found is
+    bracketed between the neighbouring exact crossings (at most EXACT_BRACKET relative away);
+    where the semi-discretised growth rate at the refined resolution changes sign across it,
+    the crossing is solved there and marked `inserted`."""
+    p, l, V = task.params, task.l, task.V
+    exact = linear.exact_boundaries(p, l, V[0], V[-1])
+    found = [r["V_exact"] for r in rows]
+    out = []
+    for k, (v_e, w_e) in enumerate(exact):
+        if any(abs(v - v_e) <= 1e-6 * v_e for v in found):
+            continue
+        lo = max(v_e * (1 - EXACT_BRACKET), (exact[k - 1][0] + v_e) / 2 if k else V[0], V[0])
+        hi = min(v_e * (1 + EXACT_BRACKET), (exact[k + 1][0] + v_e) / 2 if k + 1 < len(exact) else V[-1], V[-1])
+        r = r_at(v_e) * task.settings.refine_factor  # a lobe this narrow may need the finer map
+        lam_lo, lam_hi = exponent(lo, r), exponent(hi, r)
+        if lam_lo.real * lam_hi.real >= 0:
+            continue  # no change of stability: another root is unstable on both sides
+        v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r, fast)
+        polished = linear.polish_boundary(p, v_sd, omega_sd, l)
+        v_ex, w_ex = polished if polished else (v_e, w_e)
+        crossing = 1 if lam_lo.real < 0 else -1
+        out.append(
+            dict(
+                l=l,
+                V=v_sd,
+                omega=omega_sd,
+                crossing=crossing,
+                V_exact=v_ex,
+                omega_exact=w_ex,
+                steps_per_delay=r_used,
+                inserted=True,
+            )
+        )
+    return out
 
 
 def link_curves(b: pd.DataFrame, contact_half_length: float, max_phase_jump=1.0, max_rel_dv=0.25) -> np.ndarray:
@@ -136,11 +189,13 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
     )
     tasks = [RowTask(p, ls[i], V, data[i, :, 1], steps[i], settings, data[i, :, 2]) for i in range(settings.n_l)]
     rows = [r for row in executor.map(_refine_row, tasks, "boundaries") for r in row]
-    cols_b = ["l", "V", "omega", "crossing", "V_exact", "omega_exact", "steps_per_delay"]
+    cols_b = ["l", "V", "omega", "crossing", "V_exact", "omega_exact", "steps_per_delay", "inserted"]
     b = pd.DataFrame(rows, columns=cols_b).sort_values(["l", "V"], ignore_index=True)
     b["curve_id"] = link_curves(b, p.a)
     b["rel_error"] = b["V"] / b["V_exact"] - 1.0
-    return chart, b[["l", "V", "omega", "crossing", "curve_id", "V_exact", "omega_exact", "rel_error", "steps_per_delay"]]
+    return chart, b[
+        ["l", "V", "omega", "crossing", "curve_id", "V_exact", "omega_exact", "rel_error", "steps_per_delay", "inserted"]
+    ]
 
 
 def _compute(model, settings, inputs, executor):

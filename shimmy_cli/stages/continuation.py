@@ -223,14 +223,11 @@ def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSetting
     return branches, orbits, folds
 
 
-def hopf_settings_of(hopf_output) -> HopfSettings:
-    """The Hopf settings an upstream hopf output was made with."""
-    return HopfSettings(**{k: v for k, v in hopf_output.settings.items() if k in HopfSettings.__dataclass_fields__})
-
-
 def _compute(model, settings, inputs, executor):
     hopf_out = inputs["hopf"]
-    branches, orbits, folds = compute_continuation(model, hopf_out["hopf"], settings, hopf_settings_of(hopf_out), executor)
+    branches, orbits, folds = compute_continuation(
+        model, hopf_out["hopf"], settings, hopf_out.settings_as(HopfSettings), executor
+    )
     return {"branches": branches, "orbits": orbits, "folds": folds}
 
 
@@ -251,5 +248,8 @@ STAGE = Stage(
     compute=_compute,
     draw=_draw,
     figures=("surface", "sections"),
-    describe=lambda s, inputs: {"sections": section_lengths(s), "hopf_settings": hopf_settings_of(inputs["hopf"]).as_dict()},
+    describe=lambda s, inputs: {
+        "sections": section_lengths(s),
+        "hopf_settings": inputs["hopf"].settings_as(HopfSettings).as_dict(),
+    },
 )

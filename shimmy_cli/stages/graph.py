@@ -114,6 +114,10 @@ class StageOutput:
     def settings(self) -> dict:
         return self.meta["settings"]
 
+    def settings_as(self, cls):
+        """The settings this output was made with, as the settings dataclass cls."""
+        return cls(**{k: v for k, v in self.settings.items() if k in cls.__dataclass_fields__})
+
 
 def file_metadata(path: Path) -> dict | None:
     """A stage file's metadata without reading its data; None if missing or unreadable."""

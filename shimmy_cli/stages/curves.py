@@ -1,0 +1,209 @@
+"""Stage `curves`: the two-parameter picture as curves in (V, l).
+
+Reads chart.parquet / boundaries.parquet (the window, and the cross-check) and hopf.parquet
+(the settings of δ). Traces every Hopf curve on the exact D(iω; V, l) = 0
+(`model.hopf_curves`), and along it: ω, the crossing direction (sign of d Re λ / dV at fixed
+l), δ, the criticality and the cone slope by the Hopf stage's method. Codimension-two points:
+degenerate_hopf (δ changes sign), hopf_hopf (two curves cross), neutral_line (a curve meets
+l = a without joint damping). The semi-discretised chart is checked against the curves: every
+chart boundary point lies on a curve, and every crossing of a curve at a chart level that
+changes stability is a chart boundary point.
+
+Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet and curves.png/.pdf.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..config import CurveSettings, HopfSettings, curve_settings
+from ..errors import ShimmyInputError
+from ..executor import Executor
+from ..model import hopf, linear
+from ..model import hopf_curves as hc
+from ..model.parameters import ModelParameters
+from .graph import Stage
+
+CURVE_COLUMNS = ["curve_id", "point", "V", "l", "omega", "phi", "crossing", "dmu_dV", "delta", "criticality", "cone_slope"]
+CODIM2_COLUMNS = ["kind", "V", "l", "omega", "curve_id", "omega_2", "curve_id_2"]
+CHECK_COLUMNS = [
+    "l",
+    "V_curve",
+    "omega",
+    "curve_id",
+    "V_chart",
+    "V_chart_exact",
+    "chart_rel_error",
+    "in_chart",
+    "on_curve",
+    "changes_stability",
+]
+MAX_PHASE = 4000.0  # rad: the phase scan's length (2e6 samples per level) at the lowest speed
+SAME_CROSSING = 1e-6  # relative difference in V below which a chart point and a curve crossing are the same
+
+
+def window_of(s: CurveSettings, chart: dict) -> hc.Window:
+    """The curves' window: the settings' bounds, each left out taken from the chart's settings."""
+
+    def pick(name):
+        value = getattr(s, name)
+        return float(chart[name] if value is None else value)
+
+    return hc.Window(pick("v_min"), pick("v_max"), pick("l_min"), pick("l_max"))
+
+
+@dataclass(frozen=True)
+class QuantityTask:
+    """Hopf points (V, l, ω) whose δ one worker computes."""
+
+    params: ModelParameters
+    points: tuple
+    settings: HopfSettings
+
+
+def _quantities(task: QuantityTask):
+    s = task.settings
+    return [hopf.hopf_quantities(task.params, V, l, w, s.amplitude, s.tips_per_patch) for V, l, w in task.points]
+
+
+def _curve_table(p, curves, hs: HopfSettings, executor: Executor) -> pd.DataFrame:
+    points = [(float(V), float(l), float(w)) for c in curves for V, l, w in zip(c.V, c.l, c.omega, strict=True)]
+    chunks = [tuple(points[i : i + 25]) for i in range(0, len(points), 25)]
+    parts = executor.map(_quantities, [QuantityTask(p, c, hs) for c in chunks], "hopf curves: δ")
+    q = np.array([row for part in parts for row in part]).reshape(-1, 3)
+    rows, k = [], 0
+    for c_id, c in enumerate(curves):
+        n = len(c.V)
+        dmu, delta, cone = q[k : k + n].T
+        c.data["delta"] = delta
+        k += n
+        rows.append(
+            pd.DataFrame(
+                dict(
+                    curve_id=c_id,
+                    point=np.arange(n),
+                    V=c.V,
+                    l=c.l,
+                    omega=c.omega,
+                    phi=c.phi,
+                    crossing=np.sign(dmu).astype(int),
+                    dmu_dV=dmu,
+                    delta=delta,
+                    criticality=[hopf.criticality(d, hs.neutral_tol) for d in delta],
+                    cone_slope=cone,
+                )
+            )
+        )
+    return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=CURVE_COLUMNS)
+
+
+def _codim2(p, curves, hs: HopfSettings) -> pd.DataFrame:
+    def delta(V, l, w):
+        return hopf.hopf_quantities(p, V, l, w, hs.amplitude, hs.tips_per_patch)[1]
+
+    rows = hc.hopf_hopf_points(p, curves) + hc.neutral_line_points(p, curves)
+    for c_id, c in enumerate(curves):
+        rows += hc.degenerate_hopf_points(p, c, c_id, delta)
+    return pd.DataFrame(rows, columns=CODIM2_COLUMNS)
+
+
+def chart_check(p, curves, boundaries: pd.DataFrame, chart: dict, window: hc.Window) -> pd.DataFrame:
+    """The chart's boundary points against the curves' crossings at every chart level l
+    within both windows: a row per crossing (in_chart: the chart found it; changes_stability:
+    the crossing root is the dominant one on both sides, so the chart must find it) and a row
+    per chart point that no curve passes through (on_curve False)."""
+    v_lo, v_hi = max(window.v_min, chart["v_min"]), min(window.v_max, chart["v_max"])
+    levels = np.linspace(chart["l_min"], chart["l_max"], int(chart["n_l"]))
+    rows = []
+    for l in levels[(levels >= window.l_min) & (levels <= window.l_max)]:
+        at = boundaries[np.isclose(boundaries["l"], l, rtol=0, atol=1e-12)]
+        used = set()
+        for V, w, c_id in hc.crossings_at(p, curves, float(l)):
+            if not v_lo <= V <= v_hi:
+                continue
+            match = at[np.abs(at["V_exact"] - V) <= SAME_CROSSING * V]
+            row = dict(l=float(l), V_curve=V, omega=w, curve_id=c_id, on_curve=True)
+            if len(match):
+                m = match.iloc[0]
+                used.add(match.index[0])
+                row |= dict(V_chart=m["V"], V_chart_exact=m["V_exact"], chart_rel_error=m["rel_error"], in_chart=True)
+                row["changes_stability"] = True
+            else:
+                steps = int(linear.semi_discretisation_steps(p, V, l, chart["steps_per_period"], chart["min_steps_per_delay"]))
+                sides = [linear.crossing_is_dominant(p, V * f, w, l, steps) for f in (1 - 2e-3, 1 + 2e-3)]
+                row |= dict(
+                    V_chart=np.nan, V_chart_exact=np.nan, chart_rel_error=np.nan, in_chart=False, changes_stability=all(sides)
+                )
+            rows.append(row)
+        for idx, m in at.iterrows():
+            if idx not in used and v_lo <= m["V_exact"] <= v_hi:
+                rows.append(
+                    dict(
+                        l=float(l),
+                        V_curve=np.nan,
+                        omega=m["omega_exact"],
+                        curve_id=-1,
+                        V_chart=m["V"],
+                        V_chart_exact=m["V_exact"],
+                        chart_rel_error=m["rel_error"],
+                        in_chart=True,
+                        on_curve=False,
+                        changes_stability=True,
+                    )
+                )
+    return pd.DataFrame(rows, columns=CHECK_COLUMNS)
+
+
+def compute_curves(p: ModelParameters, s: CurveSettings, chart: dict, boundaries, hs: HopfSettings, executor=None):
+    """{hopf_curves, codim2, chart_check} DataFrames; chart: the chart stage's settings. Pure."""
+    executor = executor or Executor()
+    window = window_of(s, chart)
+    if window.v_max <= window.v_min or window.l_max <= window.l_min:
+        raise ShimmyInputError(
+            f"[curves] the window V = {window.v_min:g}-{window.v_max:g} m/s, l = {window.l_min:g}-{window.l_max:g} m is empty"
+        )
+    if hc.phase_range(p, window) > MAX_PHASE:
+        raise ShimmyInputError(
+            f"[curves] v_min = {window.v_min!r} m/s: delay phases up to {hc.phase_range(p, window):.3g} rad to scan "
+            f"(at most {MAX_PHASE:g}); raise v_min"
+        )
+    traced = hc.trace_hopf_curves(p, window, step_max=s.step_max, n_l_levels=s.l_levels, n_phi_levels=s.phi_levels)
+    curves = [hc.resample(c, s.max_gap, p) for c in traced]
+    table = _curve_table(p, curves, hs, executor)
+    return {
+        "hopf_curves": table[CURVE_COLUMNS],
+        "codim2": _codim2(p, curves, hs),
+        "chart_check": chart_check(p, curves, boundaries, chart, window),
+    }
+
+
+def _compute(model, settings, inputs, executor):
+    chart = inputs["chart"]
+    return compute_curves(
+        model, settings, chart.settings, chart["boundaries"], inputs["hopf"].settings_as(HopfSettings), executor
+    )
+
+
+def _draw(config, out, inputs):
+    from ..plotting import curves_figure
+
+    chart = inputs["chart"]
+    return {
+        "curves": curves_figure(
+            out["hopf_curves"], out["codim2"], chart["chart"], config.model, title=f"Hopf curves: {config.name}"
+        )
+    }
+
+
+STAGE = Stage(
+    name="curves",
+    reads=("chart", "hopf"),
+    writes=("hopf_curves", "codim2", "chart_check"),
+    settings=curve_settings,
+    compute=_compute,
+    draw=_draw,
+    figures=("curves",),
+)
