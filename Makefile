@@ -37,8 +37,9 @@ study: setup
 figures: setup
 	$(SHIMMY) run pipelines/figures.toml
 	for c in $(CONFIGS); do \
-	  for f in chart hopf curves surface sections sections_labelled nonlinear_chart comparison; do \
+	  for f in chart hopf hopf_curves surface sections sections_labelled nonlinear_chart comparison; do \
 	    cp data/results/$$c/$$f.png docs/$$f-$$c.png || exit 1; done; done
+	cp data/results/paper-damped/curves.png docs/curves-paper-damped.png
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png

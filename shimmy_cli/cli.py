@@ -263,6 +263,9 @@ def curves(
     v_max: Optional[float] = typer.Option(None, show_default=_window_default("v_max"), help="Highest towing speed [m/s]."),
     l_min: Optional[float] = typer.Option(None, show_default=_window_default("l_min"), help="Shortest caster length [m]."),
     l_max: Optional[float] = typer.Option(None, show_default=_window_default("l_max"), help="Longest caster length [m]."),
+    folds: bool = typer.Option(
+        True, "--folds/--no-folds", help="Also the fold-of-cycles curves (from the continuation's sections; computed if missing)."
+    ),
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
     no_cache: bool = NoCacheOpt,
@@ -270,15 +273,18 @@ def curves(
     quiet: bool = QuietOpt,
 ):
     """Hopf curves in (V, l) on the exact characteristic function, with δ and criticality
-    along them and their codimension-two points; the chart checked against them.
+    along them and their codimension-two points; the chart checked against them; and the
+    fold-of-cycles curves continued from the sections' folds.
 
-    Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet and curves.png. Reads the
-    chart and hopf stages' outputs; computes them first if they are missing or stale.
+    Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet, hopf_curves.png,
+    fold_curves.parquet and curves.png (both kinds). Reads the chart, hopf and continue
+    stages' outputs; computes them first if they are missing or stale.
     """
     cfg = load_config(config)
     overrides = dict(v_min=v_min, v_max=v_max, l_min=l_min, l_max=l_max)
     curve_settings(cfg, **overrides)
-    run = _stage("curves", cfg, out, _executor(jobs, quiet), overrides, no_cache, no_upstream)
+    executor = _executor(jobs, quiet)
+    run = _stage("curves", cfg, out, executor, overrides, no_cache, no_upstream)
     table, codim2, check = run["hopf_curves"], run["codim2"], run["chart_check"]
     kinds = codim2["kind"].value_counts()
     must = check[check["changes_stability"]]
@@ -296,6 +302,15 @@ def curves(
     for row in missed.itertuples():
         typer.echo(f"  warning: the chart misses the crossing at l = {row.l:.6g} m, V = {row.V_curve:.6g} m/s", err=True)
     _report_written(run.paths)
+    if folds:
+        fold_run = _stage("fold_curves", cfg, out, executor, {}, no_cache, no_upstream)
+        f = fold_run["fold_curves"]
+        ends = f.groupby("curve_id")["kind"].agg(lambda k: f"{k.iloc[0]}-{k.iloc[-1]}")
+        typer.echo(
+            f"fold curves {cfg.name}: {f['curve_id'].nunique()} curves (non-smooth folds, at kinks), {len(f)} points; "
+            f"ends: {', '.join(ends) or 'none'}" + _origin(fold_run)
+        )
+        _report_written(fold_run.paths)
 
 
 @app.command(name="continue")

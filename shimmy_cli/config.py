@@ -33,7 +33,7 @@ MODEL_RANGES = {
     "b_t": (0.0, 1e5, "N m s"),
 }
 # The tables a config may hold: [model] and one per stage's settings.
-TABLES = ("model", "chart", "hopf", "curves", "continuation", "floquet", "labels", "compare", "treadmill")
+TABLES = ("model", "chart", "hopf", "curves", "fold_curves", "continuation", "floquet", "labels", "compare", "treadmill")
 
 
 @dataclass(frozen=True)
@@ -376,6 +376,19 @@ def curve_settings(config: Config | None = None, **overrides) -> CurveSettings:
     if s.l_min is not None and s.l_max is not None:
         _require(s.l_max > s.l_min, f"[curves] l_max = {s.l_max!r} must be greater than l_min = {s.l_min!r}")
     return s
+
+
+@dataclass(frozen=True)
+class FoldCurveSettings(_Settings):
+    """Fold-of-cycles curves, continued from the sections' folds on the continuation's mesh
+    and window, end where the fold cycle's ψ_max falls below stop_amplitude [rad] (next to a
+    degenerate Hopf point)."""
+
+    stop_amplitude: float = setting(5e-4, minimum=0, exclusive=True, below=0.05, why="rad")
+
+
+def fold_curve_settings(config: Config | None = None, **overrides) -> FoldCurveSettings:
+    return _settings(FoldCurveSettings, "fold_curves", config, overrides)
 
 
 @dataclass(frozen=True)

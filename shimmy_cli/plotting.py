@@ -137,8 +137,12 @@ def _criticality_runs(curve):
             start = i
 
 
-def curves_figure(curves, codim2, chart, params, title=""):
-    """The Hopf curves over the linear chart, coloured by criticality, with codimension-two points."""
+FOLD_STYLE = dict(color="#1b7837", lw=1.6, ls=(0, (5, 2)))
+
+
+def curves_figure(curves, codim2, folds, chart, params, title=""):
+    """The Hopf curves over the linear chart, coloured by criticality, with codimension-two
+    points; with `folds` (fold_curves rows) the fold-of-cycles curves too, and their switches."""
     fig, ax = _chart_axes(chart, params, title, alpha=0.5)
     for _, curve in curves.groupby("curve_id"):
         for kind, run in _criticality_runs(curve.sort_values("point")):
@@ -149,12 +153,21 @@ def curves_figure(curves, codim2, chart, params, title=""):
         for k, (c, label) in CRITICALITY_STYLE.items()
         if k in present
     ]
+    if folds is not None and len(folds):
+        for _, fold in folds.groupby("curve_id"):
+            ax.plot(fold["V"], fold["l"], **FOLD_STYLE)
+        switch = folds[folds["kind"] == "switch"]
+        ax.plot(switch["V"], switch["l"], "x", color=FOLD_STYLE["color"], ms=7, mew=1.5, ls="none")
+        handles.append(Line2D([], [], **FOLD_STYLE, label="fold of cycles (at a kink): bistable side begins"))
+        if len(switch):
+            handles.append(
+                Line2D([], [], marker="x", color=FOLD_STYLE["color"], ls="none", label=f"fold turns smooth: {len(switch)}")
+            )
     for kind, (marker, colour, label) in CODIM2_STYLE.items():
         part = codim2[codim2["kind"] == kind]
         if len(part):
-            ax.plot(
-                part["V"], part["l"], marker, color=colour, ms=5, mfc="none" if kind != "degenerate_hopf" else colour, ls="none"
-            )
+            face = colour if kind == "degenerate_hopf" else "none"
+            ax.plot(part["V"], part["l"], marker, color=colour, ms=5, mfc=face, ls="none")
             handles.append(Line2D([], [], marker=marker, color=colour, ls="none", label=f"{label}: {len(part)}"))
     handles.append(Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = a = {params.a:g} m"))
     ax.legend(handles=handles, loc="center right", fontsize=7, framealpha=0.9)

@@ -1,17 +1,21 @@
 """Fold-of-cycles curves in (V, l): where the shimmy cycles of one section turn back in V.
 
-Two kinds of fold (issue 12's kinks): a smooth fold, where the collocation Jacobian F_u is
-singular (`numerics.folds.FoldSystem`, the minimally augmented system), and a non-smooth fold,
-where the branch turns at a kink: the damped sections' folds are of this kind, the branch
-turning where a second sliding zone is born ahead of the rear one (a sticking tip's trial
-deformation touching the sliding limit). There F_u does not pass through singularity; its
-determinant changes sign by a jump. The kink condition
+The damped sections' folds are non-smooth: the branch turns where a second sliding zone is
+born ahead of the rear one (a sticking tip's trial deformation touching the sliding limit).
+F_u does not pass through singularity there; its determinant changes sign by a jump (at
+l = 0.2 m the fold's singular value is 0.016 on one side and 0.26 on the other). The kink
+condition
 
-    h(u; V, l) = max over tips ahead of x_split, at every mesh time, of |q_trial| - L(x) = 0
+    h(u; V, l) = max over fresh tips ahead of x_split, at every mesh time, of |q_trial| / L(x) - 1 = 0
 
-(the line of trial deformations between two tips lies below the limit wherever its ends do,
+(the line of trial deformations between two tips lies inside the limits wherever its ends do,
 L being concave, so the first contact is at a tip) is continued together with F = 0 in
-(u, V, l): `KinkFoldProblem`. Units: V [m/s], l [m], deformations [m].
+(u, V, l) (`KinkFoldProblem`), as long as the branch turns there: the V-components of the
+section branch's tangents just behind and ahead of the kink surface have opposite signs
+(`side_tangents`). Where one of them passes through zero the fold becomes smooth on that side
+(`switch`): not continued here (the minimally augmented system on this discretisation is
+ill-conditioned: its test function jumps by O(1) under changes of ψ of 1e-8 rad, the Jacobian
+switching with the sliding of single tips). Units: V [m/s], l [m].
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
-from .contact import periodic_contact, sliding_limit
+from .contact import periodic_contact
 from .orbit import OrbitProblem
 from .parameters import ModelParameters
 
@@ -62,34 +66,75 @@ def sliding_zones(p: ModelParameters, u, V, l, N):
     return (float(field.x[rear].max()) if rear.any() else -p.a), field
 
 
-def kink_margin(p: ModelParameters, u, V, l, N, x_split) -> float:
-    """h: the largest |q_trial| / L(x) - 1 of the tips at x_split ≤ x < a over the period
-    (negative: no sliding there; 0: a sliding zone is born). Relative to the limit: near the
-    leading edge both q and L vanish, and the plain excess |q| - L would tend to 0 there."""
+def _fresh_tips(p: ModelParameters, psi, ds, l):
+    """Tips that have not slid since they entered at x = a: at mesh time i the tip of age j
+    (j steps of ds [m]) entered at i - j; sticking kinematics from the entry (`contact.roll`
+    with x0 = a, q0 = 0). Returns (i, k = i - j mod N, j, x, q) over every i and j up to the
+    longest life in the patch, as arrays of shape (N, ages)."""
+    N = psi.size
+    ages = int(np.ceil(3.0 * p.a / ds)) + 2
+    i = np.arange(N)[:, None]
+    j = np.arange(1, ages + 1)[None, :]
+    k = (i - j) % N
+    d = psi[i] - psi[k]
+    s, r = j * ds, p.a - l
+    x = l - s * np.cos(psi[i]) + r * np.cos(d)
+    q = s * np.sin(psi[i]) - r * np.sin(d)
+    return np.broadcast_to(i, x.shape), k, np.broadcast_to(j, x.shape), x, q
+
+
+def kink_margin(p: ModelParameters, u, V, l, N, x_split, gradient=False):
+    """h: the largest |q_trial| / L(x) - 1 of the tips at x_split ≤ x < a over the period,
+    those tips never having slid (negative: no sliding there; 0: a sliding zone is born).
+    Relative to the limit: near the leading edge q and L both vanish, and the plain excess
+    |q| - L would tend to 0 there. With gradient=True also ∂h/∂(u, V) and ∂h/∂l (closed form
+    at the tip of the maximum)."""
     psi, T = u[N : 2 * N], u[2 * N]
-    field = periodic_contact(p, V, l, psi, T)
-    limit = sliding_limit(p, field.x)
-    ahead = (field.x >= x_split) & (field.x < p.a) & (limit > 0)
-    ratio = np.abs(field.q_trial[ahead]) / limit[ahead] - 1.0
-    return float(ratio.max()) if ratio.size else -1.0
+    ds = V * T / N
+    i, k, j, x, q = _fresh_tips(p, psi, ds, l)
+    c = p.sliding_coefficient
+    limit = c * (p.a**2 - x**2)
+    ahead = (x >= x_split) & (x < p.a) & (limit > 0)
+    if not ahead.any():
+        return (-1.0, np.zeros(u.size + 1), 0.0) if gradient else -1.0
+    ratio = np.where(ahead, np.abs(q) / np.where(ahead, limit, 1.0) - 1.0, -np.inf)
+    m = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    h = float(ratio[m])
+    if not gradient:
+        return h
+    im, km, jm, xm, qm, Lm = i[m], k[m], j[m], x[m], q[m], limit[m]
+    d, s, r = psi[im] - psi[km], jm * ds, p.a - l
+    sq = np.sign(qm)
+
+    # ∂ρ = sign(q) ∂q / L - |q| ∂L / L², ∂L = -2 c x ∂x
+    def drho(dq, dx):
+        return sq * dq / Lm + abs(qm) * 2 * c * xm * dx / Lm**2
+
+    grad = np.zeros(u.size + 1)  # over (u, V)
+    grad[N + im] += drho(s * np.cos(psi[im]) - r * np.cos(d), s * np.sin(psi[im]) - r * np.sin(d))
+    grad[N + km] += drho(r * np.cos(d), r * np.sin(d))
+    d_ds = drho(np.sin(psi[im]), -np.cos(psi[im]))
+    grad[2 * N] = d_ds * jm * V / N  # T
+    grad[-1] = d_ds * jm * T / N  # V
+    return h, grad, float(drho(np.sin(d), 1.0 - np.cos(d)))
 
 
 def split_between_zones(p: ModelParameters, u, V, l, N) -> float:
-    """x_split half way between the rear zone's front and the tip closest to sliding ahead of it."""
-    rear_front, field = sliding_zones(p, u, V, l, N)
-    limit = sliding_limit(p, field.x)
-    ahead = (field.x > rear_front + 0.05 * p.a) & (field.x < p.a) & (limit > 0)
-    ratio = np.where(ahead, np.abs(field.q_trial) / np.where(limit > 0, limit, 1.0), -np.inf)
-    x_new = float(field.x.flat[int(np.argmax(ratio))])
-    return 0.5 * (rear_front + x_new)
+    """x_split half way between the rear zone's front and the fresh tip closest to sliding
+    ahead of it [m]."""
+    rear_front, _ = sliding_zones(p, u, V, l, N)
+    psi, T = u[N : 2 * N], u[2 * N]
+    _, _, _, x, q = _fresh_tips(p, psi, V * T / N, l)
+    limit = p.sliding_coefficient * (p.a**2 - x**2)
+    ahead = (x > rear_front + 0.05 * p.a) & (x < p.a) & (limit > 0)
+    ratio = np.where(ahead, np.abs(q) / np.where(ahead, limit, 1.0), -np.inf)
+    return 0.5 * (rear_front + float(x.flat[int(np.argmax(ratio))]))
 
 
 @dataclass
 class KinkFoldProblem:
-    """F(u, V; l) = 0 with h(u, V; l) = 0 as a
-    continuation problem in x = (u, V), parameter l. x_split follows the zones from point to
-    point (`record`); stops where the cycle has shrunk below stop_amplitude [rad] (the curve
-    ends at a degenerate Hopf point) or V leaves [v_min, v_max]."""
+    """F(u, V; l) = 0 with h(u, V; l) = 0 as a continuation problem in x = (u, V), parameter
+    l (x_split [m] fixed along the curve); `TurningKink` adds where it stops."""
 
     orbits: Orbits
     x_split: float
@@ -102,35 +147,100 @@ class KinkFoldProblem:
     def N(self):
         return self.orbits.mesh.size
 
-    def _h(self, u, V, l):
-        p = self.orbits.params
-        return kink_margin(p, u, V, l, self.N, self.x_split)
-
     def residual(self, x, l):
         u, V = x[:-1], x[-1]
-        return np.append(self.orbits.residual(u, V, l), self._h(u, V, l))
+        return np.append(self.orbits.residual(u, V, l), kink_margin(self.orbits.params, u, V, l, self.N, self.x_split))
 
     def jacobian(self, x, l):
         u, V = x[:-1], x[-1]
-        N = self.N
         F_u, F_V = self.orbits.jacobian(u, V, l)
-        grad = np.zeros(x.size + 1)  # ∂h/∂(u, V, l): it depends on ψ, T, V and l only
-        for k in [*range(N, 2 * N + 1), x.size - 1, x.size]:
-            full = np.append(x, l)
-            step = FD_REL * max(abs(full[k]), 1e-3 if k < 2 * N else 0.1)
-            hi, lo = full.copy(), full.copy()
-            hi[k] += step
-            lo[k] -= step
-            grad[k] = (self._h(hi[:-2], hi[-2], hi[-1]) - self._h(lo[:-2], lo[-2], lo[-1])) / (2 * step)
-        top = np.column_stack([F_u, F_V])
-        J = np.vstack([top, grad[:-1]])
-        return J, np.append(self.orbits.d_dl(u, V, l), grad[-1])
+        _, h_x, h_l = kink_margin(self.orbits.params, u, V, l, self.N, self.x_split, gradient=True)
+        J = np.vstack([np.column_stack([F_u, F_V]), h_x])
+        return J, np.append(self.orbits.d_dl(u, V, l), h_l)
 
     def record(self, x, l):
-        u, V = x[:-1], x[-1]
-        problem = self.orbits.at(l)
-        return {"T": float(u[-1]), "psi_max": problem.amplitude(u)}
+        return {"T": float(x[-2]), "psi_max": self.orbits.at(l).amplitude(x[:-1])}
+
+
+def side_tangents(problem: KinkFoldProblem, x, l, offset=1e-4):
+    """V-components of the section branch's unit tangent (at fixed l) just behind and just
+    ahead of the kink surface h = 0, both oriented across it towards h > 0: of opposite signs
+    where the branch turns at the kink (a non-smooth fold), of one sign where it only bends."""
+    J, _ = problem.jacobian(x, l)
+    n = J[-1] / np.linalg.norm(J[-1])
+    out = []
+    for side in (-1.0, 1.0):
+        y = x + side * offset * max(float(np.max(np.abs(x[:-1]))), 1e-6) * n
+        F_u, F_V = problem.orbits.jacobian(y[:-1], y[-1], l)
+        t = np.linalg.svd(np.column_stack([F_u, F_V]))[2][-1]
+        t = t if t @ J[-1] > 0 else -t
+        out.append(float(t[-1] / np.linalg.norm(t)))
+    return tuple(out)
+
+
+@dataclass
+class TurningKink(KinkFoldProblem):
+    """The kink condition, stopped where the branch no longer turns at the kink (there a
+    smooth fold takes over on one side: `ended` says which side's tangent lost its V-part),
+    where the cycle has shrunk below stop_amplitude [rad] or V leaves [v_min, v_max]."""
+
+    sides: list = field(default_factory=list)
+    ended: str = ""
 
     def stop(self, x, l):
         u, V = x[:-1], x[-1]
-        return self.orbits.at(l).amplitude(u) < self.stop_amplitude or not self.v_min <= V <= self.v_max
+        if self.orbits.at(l).amplitude(u) < self.stop_amplitude:
+            self.ended = "small"
+            return True
+        if not self.v_min <= V <= self.v_max:
+            self.ended = "window"
+            return True
+        behind, ahead = side_tangents(self, x, l)
+        self.sides.append((behind, ahead))
+        if behind * ahead >= 0:
+            self.ended = "behind" if len(self.sides) > 1 and self.sides[-2][0] * behind <= 0 else "ahead"
+            return True
+        return False
+
+
+def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0)):
+    """The non-smooth fold curve through the section fold x0 = (u, V) at l0: Newton on the
+    kink condition at l0, then continuation in l both ways until the window ('window'), a
+    cycle below stop_amplitude ('small'), the switch to a smooth fold ('switch', its place
+    interpolated where the side tangent's V-part vanishes) or a failure ('end'). Returns
+    (points [(u, V, l, kind, newton_iterations, residual)], message), or (None, why) where x0
+    is no fold at a kink. problem_args: the `TurningKink` fields."""
+    from ..numerics.continuation import continue_branch
+    from ..numerics.newton import NewtonOptions, newton
+
+    first = TurningKink(**problem_args)
+    start = newton(lambda x: first.residual(x, l0), lambda x: first.jacobian(x, l0)[0], x0, NewtonOptions(tol=1e-10, max_iter=15))
+    if not start.converged or abs(start.x[-1] / x0[-1] - 1) > 2e-3:
+        return None, "the kink condition has no solution next to it"
+    behind, ahead = side_tangents(first, start.x, l0)
+    if behind * ahead >= 0:
+        return None, "the branch does not turn at the kink there"
+    pieces = []
+    for d in directions:
+        problem = TurningKink(**problem_args)
+        direction = np.zeros(start.x.size + 1)
+        direction[-1] = d
+        branch = continue_branch(problem, start.x, l0, direction, options)
+        pts = [(pt.x[:-1], pt.x[-1], pt.p, "fold", pt.newton_iterations, pt.residual) for pt in branch.points]
+        pts[0] = (*pts[0][:3], "start", *pts[0][4:])
+        if problem.ended in ("behind", "ahead") and len(problem.sides) >= 2:
+            k = 0 if problem.ended == "behind" else 1
+            a, b = problem.sides[-2][k], problem.sides[-1][k]
+            f = a / (a - b)
+            (u1, V1, l1, *_), (u2, V2, l2, *_) = pts[-2], pts[-1]
+            pts[-1] = (u1 + f * (u2 - u1), V1 + f * (V2 - V1), l1 + f * (l2 - l1), "switch", pts[-1][4], np.nan)
+        elif branch.points[-1].kind == "boundary" and len(pts) >= 2:  # clipped to the window's edge in l
+            (u1, V1, l1, *_), (u2, V2, l2, _, its, _) = pts[-2], pts[-1]
+            edge = options.p_max if l2 > options.p_max else options.p_min
+            f = (edge - l1) / (l2 - l1)
+            pts[-1] = (u1 + f * (u2 - u1), V1 + f * (V2 - V1), edge, "window", its, np.nan)
+        else:
+            pts[-1] = (*pts[-1][:3], problem.ended or "end", *pts[-1][4:])
+        pieces.append(pts)
+    back, fwd = pieces if len(pieces) == 2 else (pieces[0][:1], pieces[0])
+    return back[::-1] + fwd[1:], "ok"

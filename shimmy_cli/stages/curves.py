@@ -9,7 +9,7 @@ l = a without joint damping). The semi-discretised chart is checked against the 
 chart boundary point lies on a curve, and every crossing of a curve at a chart level that
 changes stability is a chart boundary point.
 
-Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet and curves.png/.pdf.
+Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet and hopf_curves.png/.pdf.
 """
 
 from __future__ import annotations
@@ -191,11 +191,8 @@ def _draw(config, out, inputs):
     from ..plotting import curves_figure
 
     chart = inputs["chart"]
-    return {
-        "curves": curves_figure(
-            out["hopf_curves"], out["codim2"], chart["chart"], config.model, title=f"Hopf curves: {config.name}"
-        )
-    }
+    title = f"Hopf curves: {config.name}"
+    return {"hopf_curves": curves_figure(out["hopf_curves"], out["codim2"], None, chart["chart"], config.model, title)}
 
 
 STAGE = Stage(
@@ -205,5 +202,5 @@ STAGE = Stage(
     settings=curve_settings,
     compute=_compute,
     draw=_draw,
-    figures=("curves",),
+    figures=("hopf_curves",),
 )

@@ -1,0 +1,117 @@
+"""Stage `fold_curves`: the fold-of-cycles curves in (V, l), continued from the sections' folds.
+
+Reads branches.parquet / orbits.parquet (the sections' folds and their orbits, the collocation
+mesh and window of the continuation settings) and the curves stage's outputs (for the figure).
+From every section fold at a kink (`model.fold_curves`), the kink condition is continued in
+(u, V, l) both ways, to the window, to a small cycle, or to the switch where the fold turns
+smooth; a section fold that lies on a curve already traced starts none. Writes
+fold_curves.parquet and curves.png (Hopf and fold curves together).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ..config import ContinuationSettings, FoldCurveSettings, fold_curve_settings
+from ..model import fold_curves as fc
+from ..numerics import continuation as cont
+from ..numerics.collocation import PeriodicMesh
+from ..numerics.newton import NewtonOptions
+from .graph import Stage
+
+COLUMNS = ["curve_id", "point", "V", "l", "T", "psi_max", "smooth", "kind", "newton_iterations", "residual"]
+SAME_FOLD = 1e-3  # relative in V: a section fold this close to a traced curve is on it
+
+
+def _section_folds(branches: pd.DataFrame, orbits: pd.DataFrame):
+    """(l, V, u) of every fold point of the sections, u the orbit (Ω, ψ, T) on the mesh."""
+    for row in branches[branches["kind"] == "fold"].itertuples():
+        o = orbits[(orbits["l"] == row.l) & (orbits["branch_id"] == row.branch_id) & (orbits["point"] == row.point)]
+        yield row.l, row.V, np.concatenate([o["Omega"].to_numpy(), o["psi"].to_numpy(), [row.T]])
+
+
+def _on_traced(l, V, traced) -> bool:
+    for pts in traced:
+        ls, Vs = pts[:, 0], pts[:, 1]
+        for i in np.flatnonzero((ls[:-1] - l) * (ls[1:] - l) <= 0):
+            if ls[i] == ls[i + 1]:
+                continue
+            f = (l - ls[i]) / (ls[i + 1] - ls[i])
+            if abs((Vs[i] + f * (Vs[i + 1] - Vs[i])) / V - 1) < SAME_FOLD:
+                return True
+    return False
+
+
+def compute_fold_curves(p, branches, orbits, s: ContinuationSettings, fs: FoldCurveSettings) -> tuple[pd.DataFrame, list[str]]:
+    """(fold_curves DataFrame, notes on the section folds that start no curve). Pure."""
+    orbit_set = fc.Orbits(p, PeriodicMesh(s.intervals, s.degree))
+    N = orbit_set.mesh.size
+    rows, traced, notes = [], [], []
+    for l0, V0, u0 in _section_folds(branches, orbits):
+        if _on_traced(l0, V0, traced):
+            continue
+        x_split = fc.split_between_zones(p, u0, V0, l0, N)
+        args = dict(orbits=orbit_set, x_split=x_split, v_min=s.v_min, v_max=s.v_max, stop_amplitude=fs.stop_amplitude)
+        r0, T0 = float(np.max(np.abs(u0[N : 2 * N]))), float(u0[-1])
+        scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05], [0.01]])
+        options = cont.ContinuationOptions(
+            step=0.3,
+            step_max=1.0,
+            step_min=1e-3,
+            max_points=200,
+            p_min=min(s.l_min, *(s.caster_lengths or ())),  # the continuation's window in l
+            p_max=max(s.l_max, *(s.caster_lengths or ())),
+            scale=scale,
+            corners=False,
+            newton=NewtonOptions(tol=1e-9, max_iter=8),
+        )
+        pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options)
+        if pts is None:
+            notes.append(f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}; not continued")
+            continue
+        cid = len(traced)
+        traced.append(np.array([(l, V) for _, V, l, *_ in pts]))
+        for k, (u, V, l, kind, its, res) in enumerate(pts):
+            rows.append(
+                dict(
+                    curve_id=cid,
+                    point=k,
+                    V=float(V),
+                    l=float(l),
+                    T=float(u[-1]),
+                    psi_max=float(np.max(np.abs(u[N : 2 * N]))),
+                    smooth=False,
+                    kind=kind,
+                    newton_iterations=int(its),
+                    residual=float(res),
+                )
+            )
+    return pd.DataFrame(rows, columns=COLUMNS), notes
+
+
+def _compute(model, settings, inputs, executor):
+    cont_out = inputs["continue"]
+    cs = cont_out.settings_as(ContinuationSettings)
+    table, _ = compute_fold_curves(model, cont_out["branches"], cont_out["orbits"], cs, settings)
+    return {"fold_curves": table}
+
+
+def _draw(config, out, inputs):
+    from ..plotting import curves_figure
+
+    curves = inputs["curves"]
+    chart = inputs["chart"]["chart"]
+    title = f"Hopf and fold curves: {config.name}"
+    return {"curves": curves_figure(curves["hopf_curves"], curves["codim2"], out["fold_curves"], chart, config.model, title)}
+
+
+STAGE = Stage(
+    name="fold_curves",
+    reads=("chart", "curves", "continue"),
+    writes=("fold_curves",),
+    settings=fold_curve_settings,
+    compute=_compute,
+    draw=_draw,
+    figures=("curves",),
+)
