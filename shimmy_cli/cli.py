@@ -307,7 +307,7 @@ def curves(
         f = fold_run["fold_curves"]
         ends = f.groupby("curve_id")["kind"].agg(lambda k: f"{k.iloc[0]}-{k.iloc[-1]}")
         typer.echo(
-            f"fold curves {cfg.name}: {f['curve_id'].nunique()} curves (non-smooth folds, at kinks), {len(f)} points; "
+            f"fold curves {cfg.name}: {f['curve_id'].nunique()} curves, {len(f)} points ({int((~f['smooth']).sum())} at kinks); "
             f"ends: {', '.join(ends) or 'none'}" + _origin(fold_run)
         )
         _report_written(fold_run.paths)

@@ -384,7 +384,7 @@ class FoldCurveSettings(_Settings):
     and window, end where the fold cycle's ψ_max falls below stop_amplitude [rad] (next to a
     degenerate Hopf point)."""
 
-    stop_amplitude: float = setting(5e-4, minimum=0, exclusive=True, below=0.05, why="rad")
+    stop_amplitude: float = setting(1e-3, minimum=0, exclusive=True, below=0.05, why="rad")
 
 
 def fold_curve_settings(config: Config | None = None, **overrides) -> FoldCurveSettings:

@@ -158,10 +158,12 @@ def curves_figure(curves, codim2, folds, chart, params, title=""):
             ax.plot(fold["V"], fold["l"], **FOLD_STYLE)
         switch = folds[folds["kind"] == "switch"]
         ax.plot(switch["V"], switch["l"], "x", color=FOLD_STYLE["color"], ms=7, mew=1.5, ls="none")
-        handles.append(Line2D([], [], **FOLD_STYLE, label="fold of cycles (at a kink): bistable side begins"))
+        handles.append(Line2D([], [], **FOLD_STYLE, label="fold of cycles: bistable side begins"))
         if len(switch):
             handles.append(
-                Line2D([], [], marker="x", color=FOLD_STYLE["color"], ls="none", label=f"fold turns smooth: {len(switch)}")
+                Line2D(
+                    [], [], marker="x", color=FOLD_STYLE["color"], ls="none", label=f"fold at a kink turns smooth: {len(switch)}"
+                )
             )
     for kind, (marker, colour, label) in CODIM2_STYLE.items():
         part = codim2[codim2["kind"] == kind]

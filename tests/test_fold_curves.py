@@ -6,6 +6,8 @@ import pytest
 from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
 from shimmy_cli.executor import Executor
 from shimmy_cli.model import fold_curves as fc
+from shimmy_cli.model import hopf
+from shimmy_cli.model import hopf_curves as hc
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.contact import periodic_contact, sliding_limit
 from shimmy_cli.stages import continuation as cont_stage
@@ -65,7 +67,8 @@ def test_the_kink_condition_in_closed_form_equals_the_contact_kernel(damped, tra
 
 def test_fold_curves_pass_through_the_section_folds(traced):
     """Every section fold lies on a fold curve within 0.1 % in V; each curve runs from the
-    continuation's window (l_max = 0.3 m) to the switch to a smooth fold."""
+    continuation's window (l_max = 0.3 m) through a switch (the fold at a kink turns smooth) to
+    where its fold cycle vanishes."""
     _, _, folds, curves, notes = traced
     assert curves["curve_id"].nunique() == 2 and not notes
     for row in folds.itertuples():
@@ -73,11 +76,48 @@ def test_fold_curves_pass_through_the_section_folds(traced):
             abs(_fold_speed(c, row.l) / row.V - 1) for _, c in curves.groupby("curve_id") if c["l"].min() <= row.l <= c["l"].max()
         ]
         assert errors and min(errors) < 1e-3, (row.l, row.V, errors)
+    ends = []
     for _, c in curves.groupby("curve_id"):
-        kinds = c.sort_values("point")["kind"].to_numpy()
-        assert {kinds[0], kinds[-1]} == {"window", "switch"}
-        assert (c["kind"] == "fold").sum() >= 5
-        assert np.isclose(c.loc[c["kind"] == "window", "l"], 0.3).all()
+        c = c.sort_values("point")
+        kinds = c["kind"].to_numpy()
+        assert "window" in (kinds[0], kinds[-1]) and np.isclose(c.loc[c["kind"] == "window", "l"], 0.3).all()
+        assert (kinds == "switch").sum() == 1  # where the fold at a kink turns smooth
+        assert (~c["smooth"]).sum() >= 5 and c["smooth"].sum() >= 1
+        ends.append(kinds[-1] if kinds[0] == "window" else kinds[0])
+    # the main domain's curve reaches its vanishing fold cycle; the upper domain's smooth
+    # stretch stops 0.02 m short of its degenerate Hopf point (no turning point found on the
+    # corrector's lines there: a known limit, in the README)
+    assert sorted(ends) == ["end", "small"]
+
+
+def test_fold_curves_end_at_degenerate_hopf_points_tangent_to_the_hopf_curve(damped, traced):
+    """Where the fold cycle shrinks to nothing the fold curve meets a Hopf curve, at a point
+    where δ changes sign (a degenerate Hopf point), and tangent to it (normal form: the fold
+    lies at μ = O(δ²))."""
+    p = damped.model
+    hopf_curves = hc.trace_hopf_curves(p, hc.Window(0.3, 1.6, 0.05, 0.3))
+    hs = hopf_settings(damped)
+    for _, c in traced[3].groupby("curve_id"):
+        c = c.sort_values("point")
+        if "small" not in (c["kind"].iloc[0], c["kind"].iloc[-1]):
+            continue
+        end = c.iloc[-1] if c["kind"].iloc[-1] == "small" else c.iloc[0]
+        inner = c.iloc[-3] if c["kind"].iloc[-1] == "small" else c.iloc[2]
+        # nearest Hopf curve point, in the scaled plane (V / 0.05, l / 0.01)
+        best = None
+        for h in hopf_curves:
+            d = np.hypot((h.V - end.V) / 0.05, (h.l - end.l) / 0.01)
+            i = int(np.nanargmin(d))
+            if best is None or d[i] < best[0]:
+                best = (float(d[i]), h, i)
+        dist, h, i = best
+        assert dist < 0.1  # within 5 mm/s and 1 mm
+        deltas = [hopf.hopf_quantities(p, h.V[k], h.l[k], h.omega[k], hs.amplitude, hs.tips_per_patch)[1] for k in (i - 4, i + 4)]
+        assert deltas[0] * deltas[1] < 0, deltas
+        t_hopf = np.array([(h.V[i + 1] - h.V[i - 1]) / 0.05, (h.l[i + 1] - h.l[i - 1]) / 0.01])
+        t_fold = np.array([(end.V - inner.V) / 0.05, (end.l - inner.l) / 0.01])
+        cos = abs(t_hopf @ t_fold) / np.linalg.norm(t_hopf) / np.linalg.norm(t_fold)
+        assert cos > np.cos(np.radians(15)), np.degrees(np.arccos(cos))
 
 
 @pytest.mark.parametrize("l", [0.175, 0.1375])

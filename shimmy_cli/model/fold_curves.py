@@ -244,3 +244,115 @@ def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0))
         pieces.append(pts)
     back, fwd = pieces if len(pieces) == 2 else (pieces[0][:1], pieces[0])
     return back[::-1] + fwd[1:], "ok"
+
+
+@dataclass
+class LineProblem:
+    """The orbits along a line of the (V, l) plane, (V, l) = origin + s · direction, as a
+    one-parameter continuation problem in s: where this family of cycles turns in s, the line
+    crosses a fold curve."""
+
+    orbits: Orbits
+    origin: tuple[float, float]
+    direction: tuple[float, float]
+
+    def at(self, s):
+        return self.origin[0] + s * self.direction[0], self.origin[1] + s * self.direction[1]
+
+    def residual(self, u, s):
+        V, l = self.at(s)
+        return self.orbits.residual(u, V, l)
+
+    def jacobian(self, u, s):
+        V, l = self.at(s)
+        F_u, F_V = self.orbits.jacobian(u, V, l)
+        return F_u, F_V * self.direction[0] + self.orbits.d_dl(u, V, l) * self.direction[1]
+
+    def record(self, u, s):
+        return {"psi_max": self.orbits.at(self.at(s)[1]).amplitude(u)}
+
+
+def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, s_start, s_step):
+    """The first turning point in s of the cycles on the line from s_start towards smaller s:
+    (u, V, l, newton iterations, residual, smooth) or None (no cycle at s_start, or no turn)."""
+    from ..numerics.continuation import ContinuationOptions, continue_branch
+    from ..numerics.newton import NewtonOptions, newton
+
+    V0, l0 = problem.at(s_start)
+    start = newton(
+        lambda u: orbits.residual(u, V0, l0),
+        lambda u: orbits.jacobian(u, V0, l0)[0],
+        u_guess,
+        NewtonOptions(tol=1e-10, max_iter=15),
+    )
+    r0 = orbits.at(l0).amplitude(start.x)
+    if not start.converged or r0 < 0.2 * orbits.at(l0).amplitude(u_guess):
+        return None  # no cycle there, or Newton fell onto ψ ≡ 0
+    N = orbits.mesh.size
+    scale = np.concatenate([np.full(N, r0 * 2 * np.pi / start.x[-1]), np.full(N, r0), [start.x[-1]], [s_step]])
+    options = ContinuationOptions(
+        step=0.2, step_min=1e-4, step_max=0.5, max_points=40, scale=scale, newton=NewtonOptions(tol=1e-9, max_iter=8)
+    )
+    direction = np.zeros(start.x.size + 1)
+    direction[-1] = -1.0
+    branch = continue_branch(problem, start.x, s_start, direction, options)
+    for pt in branch.points:
+        if pt.kind == "fold":
+            V, l = problem.at(pt.p)
+            return pt.x, V, l, pt.newton_iterations, pt.residual, pt.smooth
+    return None
+
+
+def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, step=0.15, max_points=60):
+    """The fold curve from (u, V, l) onwards, heading (dV, dl) its direction there, by a
+    predictor along the curve and, as corrector, the turning point of the cycles on the line
+    through the predicted point normal to it (`fold_on_line`): for smooth and non-smooth folds
+    alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m). Ends where the
+    fold cycle is below stop_amplitude [rad] ('small': next to a degenerate Hopf point), at the
+    window (V, l) ∈ [v_min, v_max] × [l_min, l_max] or where no fold is found ('end').
+    Returns [(u, V, l, kind, newton iterations, residual, smooth)]."""
+    unit = np.array([0.05, 0.01])
+    # the side of the fold curve with cycles: probe at fixed l, slightly above and below V
+    from ..numerics.newton import NewtonOptions, newton
+
+    probe = newton(
+        lambda x: orbits.residual(x, V * 1.002, l),
+        lambda x: orbits.jacobian(x, V * 1.002, l)[0],
+        u,
+        NewtonOptions(tol=1e-10, max_iter=15),
+    )
+    cycle_side = 1.0 if probe.converged and orbits.at(l).amplitude(probe.x) > 0.2 * orbits.at(l).amplitude(u) else -1.0
+    t = np.asarray(heading, float) / unit
+    t /= np.linalg.norm(t)
+    n_prev = np.array([cycle_side, 0.0])  # towards the cycles: at the start, along V
+    out = []
+    h = step
+    while len(out) < max_points:
+        n = np.array([-t[1], t[0]])
+        if n @ n_prev < 0:
+            n = -n  # the cycles' side, kept from point to point
+        centre = np.array([V, l]) / unit + h * t
+        problem = LineProblem(orbits, tuple(centre * unit), tuple(n * unit))
+        found = None
+        for offset in (0.1, 0.25, 0.6, 1.2):
+            found = fold_on_line(orbits, problem, u, offset, 0.05)
+            if found is not None:
+                break
+        if found is None:
+            if h > step / 4:
+                h /= 2
+                continue
+            out.append((u, V, l, "end", 0, np.nan, True))
+            return out
+        u_new, V_new, l_new, its, res, smooth = found
+        amp = orbits.at(l_new).amplitude(u_new)
+        inside = window[0] <= V_new <= window[1] and window[2] <= l_new <= window[3]
+        kind = "small" if amp < stop_amplitude else ("fold" if inside else "window")
+        out.append((u_new, V_new, l_new, kind, its, res, smooth))
+        if kind != "fold":
+            return out
+        d = (np.array([V_new, l_new]) - np.array([V, l])) / unit
+        t, n_prev = d / np.linalg.norm(d), n
+        u, V, l = u_new, V_new, l_new
+        h = min(step, 1.5 * h)
+    return out

@@ -4,7 +4,10 @@ Reads branches.parquet / orbits.parquet (the sections' folds and their orbits, t
 mesh and window of the continuation settings) and the curves stage's outputs (for the figure).
 From every section fold at a kink (`model.fold_curves`), the kink condition is continued in
 (u, V, l) both ways, to the window, to a small cycle, or to the switch where the fold turns
-smooth; a section fold that lies on a curve already traced starts none. Writes
+smooth; from a switch, the smooth fold is followed by a predictor along the curve and the
+turning point of the cycles on the line normal to it, to the degenerate Hopf point (the fold
+cycle shrinks to nothing) or the window. A section fold that lies on a curve already traced
+starts none. Writes
 fold_curves.parquet and curves.png (Hopf and fold curves together).
 """
 
@@ -43,6 +46,12 @@ def _on_traced(l, V, traced) -> bool:
     return False
 
 
+def _smooth_stretch(orbit_set, switch, before, fs: FoldCurveSettings, window):
+    """The smooth fold beyond a switch (the curve's end `switch`, the point `before` it)."""
+    heading = (switch[1] - before[1], switch[2] - before[2])
+    return fc.trace_smooth_fold(orbit_set, switch[0], switch[1], switch[2], heading, fs.stop_amplitude, window)
+
+
 def compute_fold_curves(p, branches, orbits, s: ContinuationSettings, fs: FoldCurveSettings) -> tuple[pd.DataFrame, list[str]]:
     """(fold_curves DataFrame, notes on the section folds that start no curve). Pure."""
     orbit_set = fc.Orbits(p, PeriodicMesh(s.intervals, s.degree))
@@ -60,8 +69,8 @@ def compute_fold_curves(p, branches, orbits, s: ContinuationSettings, fs: FoldCu
             step_max=1.0,
             step_min=1e-3,
             max_points=200,
-            p_min=min(s.l_min, *(s.caster_lengths or ())),  # the continuation's window in l
-            p_max=max(s.l_max, *(s.caster_lengths or ())),
+            p_min=min([s.l_min, *(s.caster_lengths or ())]),  # the continuation's window in l
+            p_max=max([s.l_max, *(s.caster_lengths or ())]),
             scale=scale,
             corners=False,
             newton=NewtonOptions(tol=1e-9, max_iter=8),
@@ -70,9 +79,15 @@ def compute_fold_curves(p, branches, orbits, s: ContinuationSettings, fs: FoldCu
         if pts is None:
             notes.append(f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}; not continued")
             continue
+        pts = [(*pt, False) for pt in pts]  # the kink stretch: non-smooth folds
+        window = (s.v_min, s.v_max, options.p_min, options.p_max)
+        if pts[-1][3] == "switch":
+            pts = pts + _smooth_stretch(orbit_set, pts[-1], pts[-2], fs, window)
+        if pts[0][3] == "switch":
+            pts = _smooth_stretch(orbit_set, pts[0], pts[1], fs, window)[::-1] + pts
         cid = len(traced)
         traced.append(np.array([(l, V) for _, V, l, *_ in pts]))
-        for k, (u, V, l, kind, its, res) in enumerate(pts):
+        for k, (u, V, l, kind, its, res, smooth) in enumerate(pts):
             rows.append(
                 dict(
                     curve_id=cid,
@@ -81,7 +96,7 @@ def compute_fold_curves(p, branches, orbits, s: ContinuationSettings, fs: FoldCu
                     l=float(l),
                     T=float(u[-1]),
                     psi_max=float(np.max(np.abs(u[N : 2 * N]))),
-                    smooth=False,
+                    smooth=bool(smooth),
                     kind=kind,
                     newton_iterations=int(its),
                     residual=float(res),
