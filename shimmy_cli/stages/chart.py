@@ -90,23 +90,20 @@ def _refine_row(task: RowTask):
         lam_lo, lam_hi = exponent(lo, r), exponent(hi, r)
         if lam_lo.real * lam_hi.real >= 0:
             continue  # the sign change was an artefact of a change of resolution
-        v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r * task.settings.refine_factor, fast)
-        exact = linear.polish_boundary(p, v_sd, omega_sd, l)
-        v_ex, w_ex = exact if exact else (np.nan, np.nan)
-        crossing = 1 if lam_lo.real < 0 else -1
-        rows.append(
-            dict(
-                l=l,
-                V=v_sd,
-                omega=omega_sd,
-                crossing=crossing,
-                V_exact=v_ex,
-                omega_exact=w_ex,
-                steps_per_delay=r_used,
-                inserted=False,
-            )
-        )
+        rows.append(_solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r * task.settings.refine_factor, fast, False))
     return rows + _missed_crossings(task, rows, exponent, r_at, fast)
+
+
+def _solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast, inserted, fallback=(np.nan, np.nan)):
+    """A boundaries row: the crossing in [lo, hi] solved on the map (`linear.solve_crossing`),
+    polished on the exact D (fallback where that fails)."""
+    v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast)
+    polished = linear.polish_boundary(p, v_sd, omega_sd, l)
+    v_ex, w_ex = polished if polished else fallback
+    crossing = 1 if lam_lo.real < 0 else -1
+    return dict(
+        l=l, V=v_sd, omega=omega_sd, crossing=crossing, V_exact=v_ex, omega_exact=w_ex, steps_per_delay=r_used, inserted=inserted
+    )
 
 
 def _missed_crossings(task: RowTask, rows, exponent, r_at, fast):
@@ -129,22 +126,7 @@ def _missed_crossings(task: RowTask, rows, exponent, r_at, fast):
         lam_lo, lam_hi = exponent(lo, r), exponent(hi, r)
         if lam_lo.real * lam_hi.real >= 0:
             continue  # no change of stability: another root is unstable on both sides
-        v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r, fast)
-        polished = linear.polish_boundary(p, v_sd, omega_sd, l)
-        v_ex, w_ex = polished if polished else (v_e, w_e)
-        crossing = 1 if lam_lo.real < 0 else -1
-        out.append(
-            dict(
-                l=l,
-                V=v_sd,
-                omega=omega_sd,
-                crossing=crossing,
-                V_exact=v_ex,
-                omega_exact=w_ex,
-                steps_per_delay=r_used,
-                inserted=True,
-            )
-        )
+        out.append(_solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r, fast, True, fallback=(v_e, w_e)))
     return out
 
 
