@@ -37,9 +37,10 @@ study: setup
 figures: setup
 	$(SHIMMY) run pipelines/figures.toml
 	for c in $(CONFIGS); do \
-	  for f in chart hopf hopf_curves surface sections sections_labelled nonlinear_chart comparison; do \
+	  for f in chart hopf hopf_curves surface sections sections_labelled section_chart comparison; do \
 	    cp data/results/$$c/$$f.png docs/$$f-$$c.png || exit 1; done; done
 	cp data/results/paper-damped/curves.png docs/curves-paper-damped.png
+	cp data/results/paper-damped/nonlinear_chart.png docs/nonlinear_chart-paper-damped.png
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
@@ -60,6 +61,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/bench_simulate.py
 	$(BIN)/python benchmarks/bench_continuation.py
 	$(BIN)/python benchmarks/bench_nonlinear_chart.py
+	$(BIN)/python benchmarks/bench_curve_chart.py
 
 lint: setup
 	$(BIN)/ruff check shimmy_cli tests benchmarks

@@ -264,7 +264,10 @@ def curves(
     l_min: Optional[float] = typer.Option(None, show_default=_window_default("l_min"), help="Shortest caster length [m]."),
     l_max: Optional[float] = typer.Option(None, show_default=_window_default("l_max"), help="Longest caster length [m]."),
     folds: bool = typer.Option(
-        True, "--folds/--no-folds", help="Also the fold-of-cycles curves (from the continuation's sections; computed if missing)."
+        True,
+        "--folds/--no-folds",
+        help="Also the fold-of-cycles curves and the nonlinear chart drawn from the curves "
+        "(needs the continuation's sections and their labels; computed if missing).",
     ),
     out: Optional[Path] = OutOpt,
     jobs: int = JobsOpt,
@@ -273,12 +276,16 @@ def curves(
     quiet: bool = QuietOpt,
 ):
     """Hopf curves in (V, l) on the exact characteristic function, with δ and criticality
-    along them and their codimension-two points; the chart checked against them; and the
-    fold-of-cycles curves continued from the sections' folds.
+    along them and their codimension-two points; the chart checked against them; the
+    fold-of-cycles curves continued from the sections' folds; and the nonlinear chart as the
+    regions these curves bound, labelled by the sections.
 
-    Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet, hopf_curves.png,
-    fold_curves.parquet and curves.png (both kinds). Reads the chart, hopf and continue
-    stages' outputs; computes them first if they are missing or stale.
+    Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet, hopf_curves.png; with
+    --folds also fold_curves.parquet, curves.png (both kinds) and the nonlinear chart from the
+    curves: domains.parquet (polygons), nonlinear_chart.parquet (sampled from them),
+    domain_areas.parquet (beside the sections' areas), domain_faces.parquet, fold_joins.parquet
+    and nonlinear_chart.png. Reads the chart, hopf, continue, floquet and label stages'
+    outputs; computes them first if they are missing or stale.
     """
     cfg = load_config(config)
     overrides = dict(v_min=v_min, v_max=v_max, l_min=l_min, l_max=l_max)
@@ -311,6 +318,40 @@ def curves(
             f"ends: {', '.join(ends) or 'none'}" + _origin(fold_run)
         )
         _report_written(fold_run.paths)
+        domain_run = _stage("domains", cfg, out, executor, {}, no_cache, no_upstream)
+        _print_domains(cfg.name + _origin(domain_run), domain_run)
+        _report_written(domain_run.paths)
+
+
+def _print_domains(name, run):
+    """The curve-based chart's areas beside the sections', and what the user should know."""
+    areas, faces, joins = run["domain_areas"], run["domain_faces"], run["fold_joins"]
+    typer.echo(
+        f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (over the sections' span) vs the sections:"
+    )
+    for r in areas[(areas["area"] > 0) | (areas["area_sections"] > 0)].itertuples():
+        typer.echo(
+            f"  {r.domain:18s} {r.area:.6f} ({r.area_span:.6f}) vs {r.area_sections:.6f}  ({100 * r.rel_difference:+.2f} %)"
+        )
+    voted = faces[faces["samples"] > 0]
+    if len(voted):
+        typer.echo(
+            f"  section samples inside the faces that agree with the face's label: {100 * voted['agreement'].min():.1f} % or more"
+        )
+    for j in joins.itertuples():
+        if j.gap > 1e-3:
+            typer.echo(
+                f"  note: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, l = {j.l:.4g} m; "
+                f"closed by a chord onto the Hopf curve at "
+                f"V = {j.V_hopf:.4g} m/s, l = {j.l_hopf:.4g} m (next to its degenerate Hopf point)",
+                err=True,
+            )
+    for f in faces[faces["stable_cycles"] < 0].itertuples():
+        typer.echo(
+            f"  warning: a region of {f.area:.3g} m/s * m around V = {f.V:.4g} m/s, l = {f.l:.4g} m is crossed by no section: "
+            "unlabelled (add a section there)",
+            err=True,
+        )
 
 
 @app.command(name="continue")
@@ -456,7 +497,7 @@ def label(
     label_settings(cfg, **overrides)
     run = _stage("label", cfg, out, _executor(jobs, quiet, backend, scheduler), overrides, no_cache, no_upstream)
     s = summary(run["labels"], run["branch_checks"], run.inputs["continue"]["branches"])
-    _print_label_summary(cfg.name + _origin(run), s, domain_areas(run["nonlinear_chart"]))
+    _print_label_summary(cfg.name + _origin(run), s, domain_areas(run["section_chart"]))
     _report_written(run.paths)
 
 

@@ -33,7 +33,19 @@ MODEL_RANGES = {
     "b_t": (0.0, 1e5, "N m s"),
 }
 # The tables a config may hold: [model] and one per stage's settings.
-TABLES = ("model", "chart", "hopf", "curves", "fold_curves", "continuation", "floquet", "labels", "compare", "treadmill")
+TABLES = (
+    "model",
+    "chart",
+    "hopf",
+    "curves",
+    "fold_curves",
+    "domains",
+    "continuation",
+    "floquet",
+    "labels",
+    "compare",
+    "treadmill",
+)
 
 
 @dataclass(frozen=True)
@@ -389,6 +401,19 @@ class FoldCurveSettings(_Settings):
 
 def fold_curve_settings(config: Config | None = None, **overrides) -> FoldCurveSettings:
     return _settings(FoldCurveSettings, "fold_curves", config, overrides)
+
+
+@dataclass(frozen=True)
+class DomainSettings(_Settings):
+    """The nonlinear chart from the curves, in the continuation's window: nonlinear_chart.parquet
+    samples the polygons on n_v speeds × n_l caster lengths."""
+
+    n_v: int = setting(521, minimum=2, below=10_001)
+    n_l: int = setting(201, minimum=2, below=10_001)
+
+
+def domain_settings(config: Config | None = None, **overrides) -> DomainSettings:
+    return _settings(DomainSettings, "domains", config, overrides)
 
 
 @dataclass(frozen=True)

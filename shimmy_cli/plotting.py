@@ -9,7 +9,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.patches import Patch, PathPatch  # noqa: E402
+from matplotlib.path import Path as MPath  # noqa: E402
 
 STABLE_COLOUR, UNSTABLE_COLOUR = "#ffffff", "#e8908a"
 
@@ -140,10 +141,9 @@ def _criticality_runs(curve):
 FOLD_STYLE = dict(color="#1b7837", lw=1.6, ls=(0, (5, 2)))
 
 
-def curves_figure(curves, codim2, folds, chart, params, title=""):
-    """The Hopf curves over the linear chart, coloured by criticality, with codimension-two
-    points; with `folds` (fold_curves rows) the fold-of-cycles curves too, and their switches."""
-    fig, ax = _chart_axes(chart, params, title, alpha=0.5)
+def _draw_curves(ax, curves, codim2, folds):
+    """Hopf curves coloured by criticality, fold curves with their switches, codim-2 points;
+    returns the legend handles."""
     for _, curve in curves.groupby("curve_id"):
         for kind, run in _criticality_runs(curve.sort_values("point")):
             ax.plot(run["V"], run["l"], color=CRITICALITY_STYLE[kind][0], lw=1.3)
@@ -171,8 +171,61 @@ def curves_figure(curves, codim2, folds, chart, params, title=""):
             face = colour if kind == "degenerate_hopf" else "none"
             ax.plot(part["V"], part["l"], marker, color=colour, ms=5, mfc=face, ls="none")
             handles.append(Line2D([], [], marker=marker, color=colour, ls="none", label=f"{label}: {len(part)}"))
+    return handles
+
+
+def curves_figure(curves, codim2, folds, chart, params, title=""):
+    """The Hopf curves over the linear chart, coloured by criticality, with codimension-two
+    points; with `folds` (fold_curves rows) the fold-of-cycles curves too, and their switches."""
+    fig, ax = _chart_axes(chart, params, title, alpha=0.5)
+    handles = _draw_curves(ax, curves, codim2, folds)
     handles.append(Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = a = {params.a:g} m"))
     ax.legend(handles=handles, loc="center right", fontsize=7, framealpha=0.9)
+    fig.tight_layout()
+    return fig
+
+
+UNLABELLED_STYLE = ("#bdbdbd", "no section crosses it: unlabelled")
+JOIN_STYLE = dict(color=FOLD_STYLE["color"], lw=1.2, ls=(0, (1, 1.5)))
+
+
+def _domain_patch(polygon, colour):
+    """A filled patch of one polygon (rows of domains.parquet: ring 0 the outline, then holes)."""
+    verts, codes = [], []
+    for _, ring in polygon.groupby("ring"):
+        xy = ring.sort_values("vertex")[["V", "l"]].to_numpy()
+        verts += list(xy)
+        codes += [MPath.MOVETO] + [MPath.LINETO] * (len(xy) - 2) + [MPath.CLOSEPOLY]
+    return PathPatch(MPath(verts, codes), facecolor=colour, edgecolor=colour, lw=0.3)
+
+
+def domains_figure(domains, curves, codim2, folds, joins, sections, window, params, title=""):
+    """The nonlinear chart from the curves (seed Figs. 8c, 9c as regions bounded by curves):
+    the domains' polygons filled, the Hopf and fold curves over them, chords that close a fold
+    curve onto its degenerate Hopf point dotted, the section lengths ticked on the right."""
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    styles = DOMAIN_STYLE | {"unlabelled": UNLABELLED_STYLE}
+    for _, polygon in domains.groupby("polygon_id"):
+        ax.add_patch(_domain_patch(polygon, styles[polygon["domain"].iat[0]][0]))
+    handles = [
+        Patch(facecolor=styles[n][0], edgecolor="0.5", label=styles[n][1]) for n in styles if (domains["domain"] == n).any()
+    ]
+    handles += _draw_curves(ax, curves, codim2, folds)
+    for j in joins.itertuples():
+        ax.plot([j.V, j.V_hopf], [j.l, j.l_hopf], **JOIN_STYLE)
+    if len(joins):
+        handles.append(Line2D([], [], **JOIN_STYLE, label="fold curve closed onto its degenerate Hopf point"))
+    ls = np.sort(sections["l"].unique())
+    ax.plot(np.full(len(ls), window.v_max), ls, "<", color="0.3", ms=4, ls="none", clip_on=False)
+    handles.append(Line2D([], [], marker="<", color="0.3", ls="none", ms=4, label=f"sections that label the domains: {len(ls)}"))
+    if window.l_min <= params.a <= window.l_max:
+        ax.axhline(params.a, color="k", ls="--", lw=0.8)
+    ax.set_xlim(window.v_min, window.v_max)
+    ax.set_ylim(window.l_min, window.l_max)
+    ax.set_xlabel("towing speed V [m/s]")
+    ax.set_ylabel("caster length l [m]")
+    ax.set_title(title)
+    ax.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.9)
     fig.tight_layout()
     return fig
 
@@ -369,8 +422,9 @@ def _domain_legend(ax, extra=()):
     ax.legend(handles=handles + list(extra), loc="upper right", fontsize=7, framealpha=0.9)
 
 
-def nonlinear_chart_figure(chart, folds, params, title=""):
-    """The four domains over (V, l) (seed Figs. 8c, 9c), with the fold curves if given."""
+def section_chart_figure(chart, folds, params, title=""):
+    """The four domains over (V, l) from the sections alone (seed Figs. 8c, 9c), with the
+    sections' folds if given."""
     fig, ax = plt.subplots(figsize=(7, 4.8))
     _draw_domains(ax, chart)
     if folds is not None and len(folds):
@@ -383,7 +437,7 @@ def nonlinear_chart_figure(chart, folds, params, title=""):
     _domain_legend(ax, [Line2D([], [], color="#b2182b", marker="o", ms=2, label="folds of the limit cycles")])
     ax.set_xlabel("towing speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
-    ax.set_title(f"Nonlinear stability chart: {title}")
+    ax.set_title(f"Nonlinear stability chart from the sections: {title}")
     fig.tight_layout()
     return fig
 

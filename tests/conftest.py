@@ -23,3 +23,22 @@ def damped():
 def _isolated_cache(tmp_path, monkeypatch):
     """Each test gets its own joblib cache, so no test is served by another's results."""
     monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
+
+
+DAMPED_SECTIONS = (0.15, 0.2, 0.25)
+
+
+@pytest.fixture(scope="session")
+def damped_fold_curves(damped):
+    """paper-damped at three sections: (continuation settings, branches, orbits, folds, fold
+    curves, notes), shared by the fold-curve and domain tests (a minute of work)."""
+    from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
+    from shimmy_cli.executor import Executor
+    from shimmy_cli.stages import continuation as cont_stage
+    from shimmy_cli.stages import fold_curves as fold_stage
+
+    p = damped.model
+    s = continuation_settings(damped, caster_lengths=DAMPED_SECTIONS)
+    branches, orbits, folds = cont_stage.compute_continuation(p, None, s, hopf_settings(damped), Executor(jobs=2, progress=False))
+    curves, notes = fold_stage.compute_fold_curves(p, branches, orbits, s, fold_curve_settings(damped))
+    return s, branches, orbits, folds, curves, notes

@@ -3,26 +3,18 @@
 import numpy as np
 import pytest
 
-from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
-from shimmy_cli.executor import Executor
+from shimmy_cli.config import hopf_settings
 from shimmy_cli.model import fold_curves as fc
 from shimmy_cli.model import hopf
 from shimmy_cli.model import hopf_curves as hc
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.contact import periodic_contact, sliding_limit
-from shimmy_cli.stages import continuation as cont_stage
-from shimmy_cli.stages import fold_curves as fold_stage
-
-SECTIONS = (0.15, 0.2, 0.25)
 
 
 @pytest.fixture(scope="module")
-def traced(damped):
-    p = damped.model
-    s = continuation_settings(damped, caster_lengths=SECTIONS)
-    branches, orbits, folds = cont_stage.compute_continuation(p, None, s, hopf_settings(damped), Executor(jobs=2, progress=False))
-    curves, notes = fold_stage.compute_fold_curves(p, branches, orbits, s, fold_curve_settings(damped))
-    return branches, orbits, folds, curves, notes
+def traced(damped_fold_curves):
+    """(branches, orbits, folds, curves, notes) at the sections 0.15, 0.2, 0.25 m."""
+    return damped_fold_curves[1:]
 
 
 def _fold_speed(curve, l):
@@ -84,19 +76,18 @@ def test_fold_curves_pass_through_the_section_folds(traced):
         assert (kinds == "switch").sum() == 1  # where the fold at a kink turns smooth
         assert (~c["smooth"]).sum() >= 5 and c["smooth"].sum() >= 1
         ends.append(kinds[-1] if kinds[0] == "window" else kinds[0])
-    # the main domain's curve reaches its vanishing fold cycle; the upper domain's smooth
-    # stretch stops 0.02 m short of its degenerate Hopf point (no turning point found on the
-    # corrector's lines there: a known limit, in the README)
-    assert sorted(ends) == ["end", "small"]
+    # both reach their vanishing fold cycle (next to a degenerate Hopf point)
+    assert ends == ["small", "small"]
 
 
 def test_fold_curves_end_at_degenerate_hopf_points_tangent_to_the_hopf_curve(damped, traced):
     """Where the fold cycle shrinks to nothing the fold curve meets a Hopf curve, at a point
     where δ changes sign (a degenerate Hopf point), and tangent to it (normal form: the fold
-    lies at μ = O(δ²))."""
+    lies at μ = O(δ²)): both curves of paper-damped."""
     p = damped.model
     hopf_curves = hc.trace_hopf_curves(p, hc.Window(0.3, 1.6, 0.05, 0.3))
     hs = hopf_settings(damped)
+    ended = 0
     for _, c in traced[3].groupby("curve_id"):
         c = c.sort_values("point")
         if "small" not in (c["kind"].iloc[0], c["kind"].iloc[-1]):
@@ -118,6 +109,8 @@ def test_fold_curves_end_at_degenerate_hopf_points_tangent_to_the_hopf_curve(dam
         t_fold = np.array([(end.V - inner.V) / 0.05, (end.l - inner.l) / 0.01])
         cos = abs(t_hopf @ t_fold) / np.linalg.norm(t_hopf) / np.linalg.norm(t_fold)
         assert cos > np.cos(np.radians(15)), np.degrees(np.arccos(cos))
+        ended += 1
+    assert ended == 2
 
 
 @pytest.mark.parametrize("l", [0.175, 0.1375])

@@ -142,11 +142,11 @@ def test_floquet_and_label_commands(tmp_path, damped):
     assert "topology" in result.output and "Floquet" in result.output and "domain areas" in result.output
     branches, _ = store.read_table(out / "branches.parquet")
     labels, _ = store.read_table(out / "labels.parquet")
-    chart, _ = store.read_table(out / "nonlinear_chart.parquet")
+    chart, _ = store.read_table(out / "section_chart.parquet")
     assert len(store.read_table(out / "floquet.parquet")[0]) == len(branches) == len(labels)
     assert list(labels.columns) == lstage.COLUMNS
     assert set(chart["domain"]) <= set(lstage.DOMAINS) and len(chart) == 2 * 40
-    assert (out / "nonlinear_chart.png").is_file() and (out / "sections_labelled.png").is_file()
+    assert (out / "section_chart.png").is_file() and (out / "sections_labelled.png").is_file()
 
 
 def test_label_settings_are_validated(tmp_path, damped):

@@ -272,38 +272,112 @@ class LineProblem:
         return {"psi_max": self.orbits.at(self.at(s)[1]).amplitude(u)}
 
 
-def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, s_start, s_step):
-    """The first turning point in s of the cycles on the line from s_start towards smaller s:
-    (u, V, l, newton iterations, residual, smooth) or None (no cycle at s_start, or no turn)."""
-    from ..numerics.continuation import ContinuationOptions, continue_branch
-    from ..numerics.newton import NewtonOptions, newton
+FAILED = 1e6  # s where Newton failed: finite, so that Brent's arithmetic stays finite
+CHORD_ITERATIONS = 25
 
-    V0, l0 = problem.at(s_start)
-    start = newton(
-        lambda u: orbits.residual(u, V0, l0),
-        lambda u: orbits.jacobian(u, V0, l0)[0],
-        u_guess,
-        NewtonOptions(tol=1e-10, max_iter=15),
-    )
-    r0 = orbits.at(l0).amplitude(start.x)
-    if not start.converged or r0 < 0.2 * orbits.at(l0).amplitude(u_guess):
-        return None  # no cycle there, or Newton fell onto ψ ≡ 0
+
+def _amplitude_solver(problem: LineProblem, options):
+    """s(A): the place on the line of the cycle with Ω(0) = A [rad/s] (Ω at ψ = 0, the phase
+    condition's point), by Newton on (u, s), warm-started from the nearest A solved so far.
+    The cycles of one call lie close together: after the first full Newton solve, the others
+    are chord iterations with its factorised Jacobian (a residual each), full Newton where
+    those do not converge. Returns (function A -> s, FAILED where Newton fails; the solutions
+    {A: (u, s, result)}; solve(A, u0, s0) -> NewtonResult)."""
+    from scipy.linalg import lu_factor, lu_solve
+
+    from ..numerics.newton import Inadmissible, NewtonResult, newton
+
+    solved: dict[float, tuple] = {}
+    chord: list = []
+
+    def solve(A, u0, s0):
+        def F(x):
+            return np.append(problem.residual(x[:-1], x[-1]), x[0] - A)
+
+        def J(x):
+            F_u, F_s = problem.jacobian(x[:-1], x[-1])
+            row = np.zeros(x.size)
+            row[0] = 1.0
+            return np.vstack([np.column_stack([F_u, F_s]), row])
+
+        x = np.append(u0, s0)
+        if chord:
+            try:
+                f = F(x)
+                for it in range(1, CHORD_ITERATIONS + 1):
+                    x = x - lu_solve(chord[0], f)
+                    f = F(x)
+                    res = float(np.max(np.abs(f)))
+                    if res < options.tol:
+                        return NewtonResult(x, it, res, True, None)
+                    if not np.isfinite(res):
+                        break
+            except Inadmissible:  # an iterate left the model's domain (T < 0, too fast)
+                pass
+            x = np.append(u0, s0)
+        result = newton(F, J, x, options)
+        if result.converged and result.jacobian is not None:
+            chord[:] = [lu_factor(result.jacobian)]
+        return result
+
+    def s_of(A):
+        A = float(A)
+        if A not in solved:
+            near = min((a for a in solved if solved[a][1] < FAILED), key=lambda a: abs(a - A))
+            u0, s0, _ = solved[near]
+            r = solve(A, u0, s0)
+            solved[A] = (r.x[:-1], float(r.x[-1]), r) if r.converged else (None, FAILED, r)
+        return solved[A][1]
+
+    return s_of, solved, solve
+
+
+def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, width=0.04, tol=1e-3):
+    """The turning point of the cycles on the line: the least s over the family of cycles
+    parametrised by A = Ω(0), by bracketing around u_guess's A (relative half-width `width`)
+    and bounded Brent to a relative tol in A (s is quadratic in A at a smooth minimum, so the
+    fold's place is far more accurate than A). Smooth or a corner: the rise of s over 4δ
+    beyond the minimum is 16 times that over δ at a smooth minimum, 4 times at a corner.
+    Returns (u, V, l, newton iterations, residual, smooth) or None (no minimum found)."""
+    from scipy.optimize import minimize_scalar
+
+    from ..numerics.newton import NewtonOptions
+
+    options = NewtonOptions(tol=1e-10, max_iter=10)
+    s_of, solved, solve = _amplitude_solver(problem, options)
     N = orbits.mesh.size
-    scale = np.concatenate([np.full(N, r0 * 2 * np.pi / start.x[-1]), np.full(N, r0), [start.x[-1]], [s_step]])
-    options = ContinuationOptions(
-        step=0.2, step_min=1e-4, step_max=0.5, max_points=40, scale=scale, newton=NewtonOptions(tol=1e-9, max_iter=8)
-    )
-    direction = np.zeros(start.x.size + 1)
-    direction[-1] = -1.0
-    branch = continue_branch(problem, start.x, s_start, direction, options)
-    for pt in branch.points:
-        if pt.kind == "fold":
-            V, l = problem.at(pt.p)
-            return pt.x, V, l, pt.newton_iterations, pt.residual, pt.smooth
-    return None
+    A0 = float(u_guess[0])
+    if A0 <= 0:
+        return None  # not a cycle's Ω(0) (a predictor overshot)
+    first = solve(A0, u_guess, 0.0)
+    if not first.converged or np.max(np.abs(first.x[N : 2 * N])) < 0.2 * np.max(np.abs(u_guess[N : 2 * N])):
+        return None  # no cycle of this size near the line, or Newton fell onto ψ ≡ 0
+    solved[A0] = (first.x[:-1], float(first.x[-1]), first)
+    lo, mid, hi = A0 * (1 - width), A0, A0 * (1 + width)
+    for _ in range(10):  # walk downhill, each step twice the last, until the middle is the least
+        if s_of(lo) < s_of(mid):
+            lo, mid, hi = (lo - 2 * (mid - lo) if lo > 2 * (mid - lo) else lo / 2), lo, mid
+        elif s_of(hi) < s_of(mid):
+            lo, mid, hi = mid, hi, hi + 2 * (hi - mid)
+        else:
+            break
+    else:
+        return None
+    if s_of(mid) >= FAILED or lo <= 0:
+        return None
+    best = minimize_scalar(s_of, bounds=(lo, hi), method="bounded", options=dict(xatol=tol * A0))
+    A = float(best.x)
+    u, s_min, result = solved[A]
+    if s_min >= FAILED:
+        return None
+    d = 1e-2 * A  # ten times the tolerance: the rise is s's, not the error of the minimum's place
+    rise = [s_of(A + k * d) - s_min for k in (1, 4)]
+    smooth = bool(rise[1] > 8 * rise[0]) if rise[0] > 0 else True
+    V, l = problem.at(s_min)
+    return u, V, l, result.iterations, result.residual, smooth
 
 
-def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, step=0.15, max_points=60):
+def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, step=0.4, max_points=60):
     """The fold curve from (u, V, l) onwards, heading (dV, dl) its direction there, by a
     predictor along the curve and, as corrector, the turning point of the cycles on the line
     through the predicted point normal to it (`fold_on_line`): for smooth and non-smooth folds
@@ -327,19 +401,18 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
     n_prev = np.array([cycle_side, 0.0])  # towards the cycles: at the start, along V
     out = []
     h = step
+    du = None  # the fold cycle's change per unit of arclength (scaled plane), once known
     while len(out) < max_points:
         n = np.array([-t[1], t[0]])
         if n @ n_prev < 0:
             n = -n  # the cycles' side, kept from point to point
         centre = np.array([V, l]) / unit + h * t
         problem = LineProblem(orbits, tuple(centre * unit), tuple(n * unit))
-        found = None
-        for offset in (0.1, 0.25, 0.6, 1.2):
-            found = fold_on_line(orbits, problem, u, offset, 0.05)
-            if found is not None:
-                break
+        found = fold_on_line(orbits, problem, u if du is None else u + h * du)
+        if found is None and du is not None:
+            found = fold_on_line(orbits, problem, u)
         if found is None:
-            if h > step / 4:
+            if h > step / 16:
                 h /= 2
                 continue
             out.append((u, V, l, "end", 0, np.nan, True))
@@ -353,6 +426,8 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
             return out
         d = (np.array([V_new, l_new]) - np.array([V, l])) / unit
         t, n_prev = d / np.linalg.norm(d), n
+        du = (u_new - u) / np.linalg.norm(d)
         u, V, l = u_new, V_new, l_new
-        h = min(step, 1.5 * h)
+        # finer next to the degenerate Hopf point: the curve bends onto the Hopf curve there
+        h = min(step if amp > 10 * stop_amplitude else step / 4, 1.5 * h)
     return out

@@ -11,6 +11,7 @@ move one mesh step per time step, land on mesh points.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,16 +57,9 @@ class PeriodicMesh:
         return np.arange(self.size) / self.size
 
     def differentiation_matrix(self) -> np.ndarray:
-        """N × N matrix: (du/dθ)_i ≈ Σ_j D_ij u_j for periodic u on the mesh."""
-        n, N = self.degree, self.size
-        local = lagrange_derivative_matrix(np.arange(n + 1) / N)
-        D = np.zeros((N, N))
-        for i in range(self.intervals):
-            idx = (i * n + np.arange(n + 1)) % N
-            D[np.ix_(idx, idx)] += local
-        shared = np.arange(0, N, n)
-        D[shared] /= 2.0  # two intervals contributed to each shared node
-        return D
+        """N × N matrix: (du/dθ)_i ≈ Σ_j D_ij u_j for periodic u on the mesh (read-only, built
+        once per mesh: the fold curves build an orbit problem at every caster length they visit)."""
+        return _periodic_differentiation_matrix(self.intervals, self.degree)
 
     def open_differentiation_matrix(self) -> np.ndarray:
         """(N + 1) × (N + 1) matrix on the nodes θ_0..θ_N of [0, 1] without periodicity (for
@@ -90,3 +84,17 @@ class PeriodicMesh:
         basis = lagrange_basis(np.arange(n + 1.0), local)
         idx = (interval[..., None] * n + np.arange(n + 1)) % N
         return np.sum(basis * values[idx], axis=-1)
+
+
+@functools.lru_cache(maxsize=16)
+def _periodic_differentiation_matrix(intervals: int, degree: int) -> np.ndarray:
+    n, N = degree, intervals * degree
+    local = lagrange_derivative_matrix(np.arange(n + 1) / N)
+    D = np.zeros((N, N))
+    for i in range(intervals):
+        idx = (i * n + np.arange(n + 1)) % N
+        D[np.ix_(idx, idx)] += local
+    shared = np.arange(0, N, n)
+    D[shared] /= 2.0  # two intervals contributed to each shared node
+    D.setflags(write=False)
+    return D

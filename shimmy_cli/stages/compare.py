@@ -140,7 +140,7 @@ def _parts(inputs):
     outs = [inputs[k] for k in ("label", "missing") if k in inputs]
     branches = pd.concat([o.inputs["continue"]["branches"] for o in outs], ignore_index=True)
     labels = pd.concat([o["labels"] for o in outs], ignore_index=True)
-    chart = pd.concat([o["nonlinear_chart"] for o in outs], ignore_index=True)
+    chart = pd.concat([o["section_chart"] for o in outs], ignore_index=True)
     return branches, labels, chart
 
 

@@ -12,7 +12,7 @@ Three indicators per branch point:
   neutral). It decides
   disagreements; it is undecided near 1.
 
-Writes labels.parquet, nonlinear_chart.parquet (V, l, domain: stable, unstable, bistable,
+Writes labels.parquet, section_chart.parquet (the sections' nonlinear chart: V, l, domain: stable, unstable, bistable,
 two_stable_cycles), branch_checks.parquet (the branch ends on Hopf points) and figures: the
 sections with stable solid and unstable dashed, and the chart with the four domains.
 """
@@ -241,7 +241,7 @@ CHECK_COLUMNS = ["l", "branch_id", "end_criticality", "consistent"]
 
 
 def compute_labels(p: ModelParameters, sections, branches, orbits, floquet, s: LabelSettings, v_window, executor=None):
-    """(labels, nonlinear_chart, branch_checks) DataFrames. Pure: no files. sections: the
+    """(labels, section_chart, branch_checks) DataFrames. Pure: no files. sections: the
     continuation's caster lengths (a section without branches is still charted)."""
     executor = executor or Executor()
 
@@ -309,18 +309,18 @@ def _compute(model, settings, inputs, executor):
         (cs["v_min"], cs["v_max"]),
         executor,
     )
-    return {"labels": labels, "nonlinear_chart": chart, "branch_checks": checks}
+    return {"labels": labels, "section_chart": chart, "branch_checks": checks}
 
 
 def _draw(config, out, inputs):
-    from ..plotting import labelled_sections_figure, nonlinear_chart_figure
+    from ..plotting import labelled_sections_figure, section_chart_figure
 
     branches, folds = inputs["continue"]["branches"], inputs["continue"]["folds"]
     return {
         "sections_labelled": labelled_sections_figure(
             branches, out["labels"], config.name, bifurcations=inputs["floquet"]["cycle_bifurcations"]
         ),
-        "nonlinear_chart": nonlinear_chart_figure(out["nonlinear_chart"], folds, config.model, config.name),
+        "section_chart": section_chart_figure(out["section_chart"], folds, config.model, config.name),
     }
 
 
@@ -332,10 +332,10 @@ def _describe(settings, inputs):
 STAGE = Stage(
     name="label",
     reads=("continue", "floquet"),
-    writes=("labels", "nonlinear_chart", "branch_checks"),
+    writes=("labels", "section_chart", "branch_checks"),
     settings=label_settings,
     compute=_compute,
     draw=_draw,
-    figures=("sections_labelled", "nonlinear_chart"),
+    figures=("sections_labelled", "section_chart"),
     describe=_describe,
 )

@@ -4,9 +4,9 @@ To add a stage: write its module with a pure compute function and a `STAGE = Sta
 (name, reads, writes, settings, compute, draw), and list the module here.
 """
 
-from . import chart, compare, continuation, curves, floquet, fold_curves, graph, hopf, labels
+from . import chart, compare, continuation, curves, domains, floquet, fold_curves, graph, hopf, labels
 
-for _module in (chart, hopf, curves, continuation, fold_curves, floquet, labels, compare):
+for _module in (chart, hopf, curves, continuation, fold_curves, floquet, labels, domains, compare):
     graph.register(_module.STAGE)
 
 STAGES = tuple(graph.REGISTRY)

@@ -1,0 +1,94 @@
+"""Benchmark: the nonlinear chart of paper-damped from the curves against the chart from 33 sections.
+
+Window V ∈ [0.3, 1.6] m/s, l ∈ [0.1, 0.3] m, both from an empty output folder and an empty
+cache, 2 cores, in one run, through the CLI a user would type:
+- curves: `shimmy curves` (chart, Hopf, Hopf curves, 3 sections: continuation, Floquet,
+  labels; fold curves from the sections' folds; the domains' polygons);
+- sections: `shimmy label` with 33 sections (chart, Hopf, continuation, Floquet, labels).
+Both use the same linear chart over the window. Areas of the domains from the polygons and from
+the 33 sections side by side. Results: benchmarks/results/curve_chart.json.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from results_io import write_result
+
+from shimmy_cli import store
+from shimmy_cli.stages import labels as lstage
+
+ROOT = Path(__file__).resolve().parents[1]
+WINDOW = "v_min = 0.3\nv_max = 1.6\nl_min = 0.1\nl_max = 0.3\n"
+CHART = "[chart]\n" + WINDOW + "n_v = 66\nn_l = 41\n"
+CURVE_SECTIONS = (0.15, 0.2, 0.25)
+
+
+def _config(folder: Path, name: str, continuation: str) -> Path:
+    text = (ROOT / "configs" / "paper-damped.toml").read_text()
+    text = text[: text.index("[chart]")] + CHART + "\n[curves]\n" + WINDOW + "\n[continuation]\n" + continuation
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def _timed(args, env) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([str(Path(sys.executable).parent / "shimmy"), *args, "--jobs", "2", "--quiet"], check=True, env=env)
+    return time.perf_counter() - t0
+
+
+def main():
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        env = os.environ | {"SHIMMY_CACHE_DIR": str(tmp / "cache")}
+        curves_cfg = _config(tmp, "curves", f"caster_lengths = {list(CURVE_SECTIONS)}\n")
+        sections_cfg = _config(tmp, "sections", "n_sections = 33\n")
+        t_curves = _timed(["curves", "--config", str(curves_cfg), "--out", str(tmp / "curves"), "--no-cache"], env)
+        t_sections = _timed(["label", "--config", str(sections_cfg), "--out", str(tmp / "sections"), "--no-cache"], env)
+        areas, _ = store.read_table(tmp / "curves" / "domain_areas.parquet")
+        faces, _ = store.read_table(tmp / "curves" / "domain_faces.parquet")
+        joins, _ = store.read_table(tmp / "curves" / "fold_joins.parquet")
+        folds, _ = store.read_table(tmp / "curves" / "fold_curves.parquet")
+        section_chart, _ = store.read_table(tmp / "sections" / "section_chart.parquet")
+    by_sections = lstage.domain_areas(section_chart)
+    rows = []
+    for r in areas.itertuples():
+        ref = by_sections.get(r.domain, 0.0)
+        rows.append(
+            dict(
+                domain=r.domain,
+                polygons=round(r.area, 7),
+                sections_33=round(ref, 7),
+                rel_difference=round(r.area / ref - 1, 5) if ref > 0 else None,
+            )
+        )
+    write_result(
+        "curve_chart",
+        dict(
+            config="paper-damped",
+            window=dict(V=[0.3, 1.6], l=[0.1, 0.3]),
+            cores=2,
+            wall_s_curves=round(t_curves, 1),
+            wall_s_33_sections=round(t_sections, 1),
+            speedup=round(t_sections / t_curves, 2),
+            curve_sections=list(CURVE_SECTIONS),
+            fold_curves=int(folds["curve_id"].nunique()),
+            fold_curve_points=len(folds),
+            fold_curve_ends=[str(k) for k in folds.sort_values(["curve_id", "point"]).groupby("curve_id")["kind"].last()],
+            chord_gaps_window_units=[round(float(g), 5) for g in joins["gap"]],
+            faces=len(faces),
+            min_section_agreement=round(float(faces["agreement"].min()), 4),
+            area_units="m/s * m",
+            areas=rows,
+        ),
+    )
+
+
+if __name__ == "__main__":
+    main()
