@@ -5,8 +5,8 @@ cache, 2 cores, in one run, through the CLI a user would type:
 - curves: `shimmy curves` (chart, Hopf, Hopf curves, 3 sections: continuation, Floquet,
   labels; fold curves from the sections' folds; the domains' polygons);
 - sections: `shimmy label` with 33 sections (chart, Hopf, continuation, Floquet, labels).
-Both use the same linear chart over the window. Areas of the domains from the polygons and from
-the 33 sections side by side. Results: benchmarks/results/curve_chart.json.
+Both use the same linear chart over the window and 13001 speeds per section for the labels.
+Areas of the domains from the polygons and from the 33 sections side by side. Results: benchmarks/results/curve_chart.json.
 """
 
 from __future__ import annotations
@@ -27,11 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 WINDOW = "v_min = 0.3\nv_max = 1.6\nl_min = 0.1\nl_max = 0.3\n"
 CHART = "[chart]\n" + WINDOW + "n_v = 66\nn_l = 41\n"
 CURVE_SECTIONS = (0.15, 0.2, 0.25)
+# 1e-4 m/s between the sections' chart speeds: their areas count grid points, and at the
+# default 1e-3 m/s that count alone is uncertain by about 0.5 % of the bistable area
+LABELS = "[labels]\nn_v = 13001\n"
 
 
 def _config(folder: Path, name: str, continuation: str) -> Path:
     text = (ROOT / "configs" / "paper-damped.toml").read_text()
-    text = text[: text.index("[chart]")] + CHART + "\n[curves]\n" + WINDOW + "\n[continuation]\n" + continuation
+    text = text[: text.index("[chart]")] + CHART + LABELS + "\n[curves]\n" + WINDOW + "\n[continuation]\n" + continuation
     path = folder / f"{name}.toml"
     path.write_text(text)
     return path

@@ -339,10 +339,10 @@ def _print_domains(name, run):
             f"  section samples inside the faces that agree with the face's label: {100 * voted['agreement'].min():.1f} % or more"
         )
     for j in joins.itertuples():
-        if j.gap > 1e-3:
+        if j.end != "small":  # the corrector stopped short: the chord is a guess
             typer.echo(
-                f"  note: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, l = {j.l:.4g} m; "
-                f"closed by a chord onto the Hopf curve at "
+                f"  warning: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, l = {j.l:.4g} m (no fold found beyond); "
+                f"the bistable region is closed there by a straight chord onto the Hopf curve at "
                 f"V = {j.V_hopf:.4g} m/s, l = {j.l_hopf:.4g} m (next to its degenerate Hopf point)",
                 err=True,
             )

@@ -39,6 +39,7 @@ def damped_fold_curves(damped):
 
     p = damped.model
     s = continuation_settings(damped, caster_lengths=DAMPED_SECTIONS)
-    branches, orbits, folds = cont_stage.compute_continuation(p, None, s, hopf_settings(damped), Executor(jobs=2, progress=False))
-    curves, notes = fold_stage.compute_fold_curves(p, branches, orbits, s, fold_curve_settings(damped))
+    ex = Executor(jobs=2, progress=False)
+    branches, orbits, folds = cont_stage.compute_continuation(p, None, s, hopf_settings(damped), ex)
+    curves, notes = fold_stage.compute_fold_curves(p, branches, orbits, s, fold_curve_settings(damped), ex)
     return s, branches, orbits, folds, curves, notes

@@ -22,7 +22,8 @@ from .hopf_curves import Window
 EXTEND = 1e-3  # window units: open curve ends are pushed this far on, so that they cross the edge
 CLOSED = 1e-9  # window units: a curve whose ends are this close is a loop
 JOIN_DH = 0.15  # window units: a fold curve ending this close to a degenerate Hopf point is joined to it
-EDGE_MARGIN = 1.5  # section samples nearer a face's edge than this many grid steps do not vote
+EDGE_MARGIN = 1.5  # section samples nearer a face's edge than this many grid steps do not vote,
+EDGE_MIN = 2e-3  # nor those nearer than this (window units): the curves' own tolerance against the sections
 SLIVER = 1e-6  # window units²: a face this small with no section inside is a sliver of the geometry
 
 
@@ -41,8 +42,9 @@ class Face:
 
 @dataclass(frozen=True)
 class Join:
-    """A fold curve end (V, l) closed onto a Hopf curve at (V_hopf, l_hopf), next to the
-    degenerate Hopf point (V_dh, l_dh); gap: the chord's length in window units."""
+    """A fold curve end (V, l) closed onto a Hopf curve at (V_hopf, l_hopf), next to a
+    degenerate Hopf point; gap: the chord's length in window units; end: how the fold curve
+    ended there ('small': its cycle vanished; 'end': the corrector found no fold)."""
 
     curve_id: int
     V: float
@@ -50,6 +52,7 @@ class Join:
     V_hopf: float
     l_hopf: float
     gap: float
+    end: str
 
 
 class Scale:
@@ -138,7 +141,7 @@ def fold_lines(scale: Scale, fold_curves, codim2, hopf: list[np.ndarray]):
             ends.append((at_start, q))
             V, l = scale.to_model(*p)
             Vq, lq = scale.to_model(*q)
-            joins.append(Join(int(cid), float(V), float(l), float(Vq), float(lq), float(np.linalg.norm(q - p))))
+            joins.append(Join(int(cid), float(V), float(l), float(Vq), float(lq), float(np.linalg.norm(q - p)), str(kind)))
         start_q, end_q = ends[0][1], ends[1][1]
         xy = _extended(xy, start_q is None, end_q is None)
         if start_q is not None:
@@ -159,8 +162,8 @@ def faces(lines: list[np.ndarray]) -> list[Polygon]:
 def label_faces(polys, scale: Scale, pair_count, sections, grid_step: float) -> list[Face]:
     """Faces with their linear unstable pairs and stable cycles: the majority of the section
     samples inside (sections: DataFrame V, l, stable_cycles, unstable_pairs, and domain if
-    the agreement is to be on domains), those within EDGE_MARGIN grid steps (window units) of
-    the edge left out; a face without samples gets pair_count(V, l) at an interior point. A
+    the agreement is to be on domains), those within EDGE_MARGIN grid steps (window units) or
+    EDGE_MIN of the edge left out; a face without samples gets pair_count(V, l) at an interior point. A
     sliver (area below SLIVER, e.g. between a chord and the Hopf curve it closes onto) takes
     the labels of the neighbour it shares the most edge with."""
     sx, sy = scale.to_unit(sections["V"], sections["l"])
@@ -171,7 +174,7 @@ def label_faces(polys, scale: Scale, pair_count, sections, grid_step: float) -> 
     for f in polys:
         idx = np.flatnonzero(shapely.contains_xy(f, sx, sy))
         if len(idx):
-            far = shapely.distance(f.exterior, shapely.points(sx[idx], sy[idx])) > EDGE_MARGIN * grid_step
+            far = shapely.distance(f.boundary, shapely.points(sx[idx], sy[idx])) > max(EDGE_MARGIN * grid_step, EDGE_MIN)
             idx = idx[far] if far.any() else idx
         if len(idx):
             pairs, n = _majority(linear[idx]), _majority(cycles[idx])

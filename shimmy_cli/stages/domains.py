@@ -31,7 +31,7 @@ from .graph import Stage
 DOMAIN_COLUMNS = ["domain", "polygon_id", "ring", "vertex", "V", "l"]
 AREA_COLUMNS = ["domain", "area", "area_span", "area_sections", "rel_difference"]
 FACE_COLUMNS = ["face_id", "domain", "V", "l", "unstable_pairs", "stable_cycles", "samples", "agreement", "area"]
-JOIN_COLUMNS = ["curve_id", "V", "l", "V_hopf", "l_hopf", "gap"]
+JOIN_COLUMNS = ["curve_id", "V", "l", "V_hopf", "l_hopf", "gap", "end"]
 
 
 def domain_window(cs: ContinuationSettings, hopf_window: Window) -> Window:

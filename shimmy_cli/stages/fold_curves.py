@@ -13,11 +13,15 @@ fold_curves.parquet and curves.png (Hopf and fold curves together).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
 
 from ..config import ContinuationSettings, FoldCurveSettings, fold_curve_settings
+from ..executor import Executor
 from ..model import fold_curves as fc
+from ..model.parameters import ModelParameters
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import NewtonOptions
@@ -52,41 +56,83 @@ def _smooth_stretch(orbit_set, switch, before, fs: FoldCurveSettings, window):
     return fc.trace_smooth_fold(orbit_set, switch[0], switch[1], switch[2], heading, fs.stop_amplitude, window)
 
 
-def compute_fold_curves(p, branches, orbits, s: ContinuationSettings, fs: FoldCurveSettings) -> tuple[pd.DataFrame, list[str]]:
-    """(fold_curves DataFrame, notes on the section folds that start no curve). Pure."""
+@dataclass(frozen=True)
+class FoldTask:
+    """One section fold (l0 [m], V0 [m/s], its orbit u0) to continue as a fold curve."""
+
+    params: ModelParameters
+    settings: ContinuationSettings
+    fold_settings: FoldCurveSettings
+    l0: float
+    V0: float
+    u0: np.ndarray
+
+
+def trace_from(task: FoldTask):
+    """(points [(u, V, l, kind, newton iterations, residual, smooth)], None) of the fold curve
+    through one section fold, or (None, note) where it cannot be continued."""
+    p, s, fs, l0, V0, u0 = task.params, task.settings, task.fold_settings, task.l0, task.V0, task.u0
     orbit_set = fc.Orbits(p, PeriodicMesh(s.intervals, s.degree))
     N = orbit_set.mesh.size
-    rows, traced, notes = [], [], []
-    for l0, V0, u0 in _section_folds(branches, orbits):
-        if _on_traced(l0, V0, traced):
-            continue
-        x_split = fc.split_between_zones(p, u0, V0, l0, N)
-        args = dict(orbits=orbit_set, x_split=x_split, v_min=s.v_min, v_max=s.v_max, stop_amplitude=fs.stop_amplitude)
-        r0, T0 = float(np.max(np.abs(u0[N : 2 * N]))), float(u0[-1])
-        scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05], [0.01]])
-        options = cont.ContinuationOptions(
-            step=0.3,
-            step_max=1.0,
-            step_min=1e-3,
-            max_points=200,
-            p_min=min([s.l_min, *(s.caster_lengths or ())]),  # the continuation's window in l
-            p_max=max([s.l_max, *(s.caster_lengths or ())]),
-            scale=scale,
-            corners=False,
-            newton=NewtonOptions(tol=1e-9, max_iter=8),
-        )
-        pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options)
+    x_split = fc.split_between_zones(p, u0, V0, l0, N)
+    args = dict(orbits=orbit_set, x_split=x_split, v_min=s.v_min, v_max=s.v_max, stop_amplitude=fs.stop_amplitude)
+    r0, T0 = float(np.max(np.abs(u0[N : 2 * N]))), float(u0[-1])
+    scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05], [0.01]])
+    options = cont.ContinuationOptions(
+        step=0.3,
+        step_max=1.0,
+        step_min=1e-3,
+        max_points=200,
+        p_min=min([s.l_min, *(s.caster_lengths or ())]),  # the continuation's window in l
+        p_max=max([s.l_max, *(s.caster_lengths or ())]),
+        scale=scale,
+        corners=False,
+        newton=NewtonOptions(tol=1e-9, max_iter=8),
+    )
+    pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options)
+    if pts is None:
+        return None, f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}; not continued"
+    pts = [(*pt, False) for pt in pts]  # the kink stretch: non-smooth folds
+    window = (s.v_min, s.v_max, options.p_min, options.p_max)
+    if pts[-1][3] == "switch":
+        pts = pts + _smooth_stretch(orbit_set, pts[-1], pts[-2], fs, window)
+    if pts[0][3] == "switch":
+        pts = _smooth_stretch(orbit_set, pts[0], pts[1], fs, window)[::-1] + pts
+    return pts, None
+
+
+def compute_fold_curves(
+    p, branches, orbits, s: ContinuationSettings, fs: FoldCurveSettings, executor: Executor | None = None
+) -> tuple[pd.DataFrame, list[str]]:
+    """(fold_curves DataFrame, notes on the section folds that start no curve). Pure.
+
+    The folds of the section with the most folds are continued in parallel (a section crosses
+    each fold curve once or, where the curve bends back in V, twice: a curve traced twice is
+    kept once); every other fold only if no curve traced so far passes through it."""
+    executor = executor or Executor()
+    N = s.intervals * s.degree
+    starts = list(_section_folds(branches, orbits))
+    ls = [l0 for l0, _, _ in starts]
+    first = max(sorted(set(ls)), key=ls.count) if starts else None
+    batch = [FoldTask(p, s, fs, l0, V0, u0) for l0, V0, u0 in starts if l0 == first]
+    results = executor.map(trace_from, batch, "fold curves")
+    curves, traced, notes = [], [], []
+
+    def keep(task, pts, note):
         if pts is None:
-            notes.append(f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}; not continued")
-            continue
-        pts = [(*pt, False) for pt in pts]  # the kink stretch: non-smooth folds
-        window = (s.v_min, s.v_max, options.p_min, options.p_max)
-        if pts[-1][3] == "switch":
-            pts = pts + _smooth_stretch(orbit_set, pts[-1], pts[-2], fs, window)
-        if pts[0][3] == "switch":
-            pts = _smooth_stretch(orbit_set, pts[0], pts[1], fs, window)[::-1] + pts
-        cid = len(traced)
-        traced.append(np.array([(l, V) for _, V, l, *_ in pts]))
+            notes.append(note)
+        elif not _on_traced(task.l0, task.V0, traced):
+            curves.append(pts)
+            traced.append(np.array([(l, V) for _, V, l, *_ in pts]))
+
+    for task, (pts, note) in zip(batch, results, strict=True):
+        keep(task, pts, note)
+    for l0, V0, u0 in starts:
+        if l0 != first and not _on_traced(l0, V0, traced):
+            task = FoldTask(p, s, fs, l0, V0, u0)
+            keep(task, *trace_from(task))
+    rows = []
+    for cid, pts in enumerate(curves):
         for k, (u, V, l, kind, its, res, smooth) in enumerate(pts):
             rows.append(
                 dict(
@@ -108,7 +154,7 @@ def compute_fold_curves(p, branches, orbits, s: ContinuationSettings, fs: FoldCu
 def _compute(model, settings, inputs, executor):
     cont_out = inputs["continue"]
     cs = cont_out.settings_as(ContinuationSettings)
-    table, _ = compute_fold_curves(model, cont_out["branches"], cont_out["orbits"], cs, settings)
+    table, _ = compute_fold_curves(model, cont_out["branches"], cont_out["orbits"], cs, settings, executor)
     return {"fold_curves": table}
 
 
