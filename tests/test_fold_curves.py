@@ -1,6 +1,7 @@
 """Fold-of-cycles curves against the sections' folds and the simulator (paper-damped)."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from shimmy_cli.config import hopf_settings
@@ -9,6 +10,7 @@ from shimmy_cli.model import hopf
 from shimmy_cli.model import hopf_curves as hc
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.contact import periodic_contact, sliding_limit
+from shimmy_cli.stages import fold_curves as fold_stage
 
 
 @pytest.fixture(scope="module")
@@ -126,3 +128,38 @@ def test_the_simulator_decays_just_below_the_fold_curve_and_keeps_shimmying_just
     assert sim.classify(below.t, below.psi, 0.03) == "rest"
     assert sim.classify(above.t, above.psi, 0.03) == "cycle"
     assert sim.late_amplitude(above.t, above.psi) > 0.005
+
+
+def test_a_fold_curve_no_section_crosses_is_started_from_its_degenerate_hopf_point(damped, traced):
+    """With the section at 0.2 m alone (below the upper unstable domain, which begins at
+    0.22 m), the upper domain's fold curve is found from its degenerate Hopf point: it passes
+    through the fold of the 0.25 m section (computed by the fixture, not a start here) within
+    0.1 % and ends next to that point."""
+    from shimmy_cli.config import chart_settings, continuation_settings, curve_settings, fold_curve_settings, hopf_settings
+    from shimmy_cli.executor import Executor
+    from shimmy_cli.stages import continuation as cont_stage
+    from shimmy_cli.stages import curves as curves_stage
+
+    p = damped.model
+    ex = Executor(jobs=2, progress=False)
+    s = continuation_settings(damped, caster_lengths=(0.2,), l_min=0.1, l_max=0.3)
+    hs = hopf_settings(damped)
+    branches, orbits, _ = cont_stage.compute_continuation(p, None, s, hs, ex)
+    window = curve_settings(damped, v_min=0.3, v_max=1.6, l_min=0.1, l_max=0.3)
+    chart = chart_settings(damped, n_l=2, l_min=0.1).as_dict()  # the chart check's levels: the window's edges only
+    no_boundaries = pd.DataFrame(columns=["l", "V", "V_exact", "omega_exact", "rel_error"])
+    hopf = curves_stage.compute_curves(
+        p, window, chart | {"steps_per_period": 40, "min_steps_per_delay": 20}, no_boundaries, hs, ex
+    )
+    curves, _ = fold_stage.compute_fold_curves(
+        p, branches, orbits, s, fold_curve_settings(damped), ex, hopf["hopf_curves"], hopf["codim2"], hs
+    )
+    folds = traced[2]
+    upper = folds[np.isclose(folds["l"], 0.25) & (folds["V"] < 0.5)].iloc[0]
+    errors = [
+        abs(_fold_speed(c, 0.25) / upper.V - 1) for _, c in curves.groupby("curve_id") if c["l"].min() <= 0.25 <= c["l"].max()
+    ]
+    assert len(errors) == 2 and min(errors) < 1e-3, errors
+    dh = hopf["codim2"][(hopf["codim2"]["kind"] == "degenerate_hopf") & (hopf["codim2"]["V"] < 0.5)].iloc[0]
+    ends = curves[curves["kind"] == "small"]
+    assert np.min(np.hypot((ends["V"] - dh.V) / 0.05, (ends["l"] - dh.l) / 0.01)) < 0.5

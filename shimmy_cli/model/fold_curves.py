@@ -13,9 +13,12 @@ L being concave, so the first contact is at a tip) is continued together with F 
 (u, V, l) (`KinkFoldProblem`), as long as the branch turns there: the V-components of the
 section branch's tangents just behind and ahead of the kink surface have opposite signs
 (`side_tangents`). Where one of them passes through zero the fold becomes smooth on that side
-(`switch`): not continued here (the minimally augmented system on this discretisation is
-ill-conditioned: its test function jumps by O(1) under changes of ψ of 1e-8 rad, the Jacobian
-switching with the sliding of single tips). Units: V [m/s], l [m].
+(`switch`). Beyond it the minimally augmented system is of no use on this discretisation (its
+test function jumps by O(1) under changes of ψ of 1e-8 rad, the Jacobian switching with the
+sliding of single tips); `trace_smooth_fold` follows the fold instead by a predictor along the
+curve and, as corrector, the least place s on the line normal to it over the cycles there
+(`fold_on_line`), which needs no second derivative and works at corners too. Units: V [m/s],
+l [m].
 """
 
 from __future__ import annotations

@@ -39,9 +39,8 @@ class Window:
     l_min: float
     l_max: float
 
-    def contains(self, V, l, slack=0.0) -> bool:
-        dv, dl = slack * (self.v_max - self.v_min), slack * (self.l_max - self.l_min)
-        return self.v_min - dv <= V <= self.v_max + dv and self.l_min - dl <= l <= self.l_max + dl
+    def contains(self, V, l) -> bool:
+        return self.v_min <= V <= self.v_max and self.l_min <= l <= self.l_max
 
 
 @dataclass

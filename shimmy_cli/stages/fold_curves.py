@@ -7,26 +7,31 @@ From every section fold at a kink (`model.fold_curves`), the kink condition is c
 smooth; from a switch, the smooth fold is followed by a predictor along the curve and the
 turning point of the cycles on the line normal to it, to the degenerate Hopf point (the fold
 cycle shrinks to nothing) or the window. A section fold that lies on a curve already traced
-starts none. Writes
-fold_curves.parquet and curves.png (Hopf and fold curves together).
+starts none. A degenerate Hopf point (from the curves stage) that no curve reaches gets a
+section of its own, 0.01 m into its subcritical side, whose folds start curves: so a fold
+curve that no section crosses is found too. Writes fold_curves.parquet and curves.png (Hopf
+and fold curves together).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
 
-from ..config import ContinuationSettings, FoldCurveSettings, fold_curve_settings
+from ..config import ContinuationSettings, FoldCurveSettings, HopfSettings, fold_curve_settings
 from ..executor import Executor
 from ..model import fold_curves as fc
 from ..model.parameters import ModelParameters
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import NewtonOptions
+from . import continuation as cont_stage
 from .graph import Stage
 
+DH_OFFSET = 0.01  # m in l from a degenerate Hopf point into its subcritical side: a section to start its fold curve
+REACHED = 0.5  # scaled plane (V / 0.05 m/s, l / 0.01 m): a fold curve this close to a degenerate Hopf point reaches it
 COLUMNS = ["curve_id", "point", "V", "l", "T", "psi_max", "smooth", "kind", "newton_iterations", "residual"]
 SAME_FOLD = 1e-3  # relative in V: a section fold this close to a traced curve is on it
 
@@ -89,11 +94,15 @@ def trace_from(task: FoldTask):
         corners=False,
         newton=NewtonOptions(tol=1e-9, max_iter=8),
     )
-    pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options)
-    if pts is None:
-        return None, f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}; not continued"
-    pts = [(*pt, False) for pt in pts]  # the kink stretch: non-smooth folds
     window = (s.v_min, s.v_max, options.p_min, options.p_max)
+    pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options)
+    if pts is None:  # not a fold at a kink: a smooth one, followed both ways in l
+        ways = [fc.trace_smooth_fold(orbit_set, u0, V0, l0, (0.0, d), fs.stop_amplitude, window) for d in (-1.0, 1.0)]
+        ways = [w if w[-1][3] != "end" or len(w) > 1 else [] for w in ways]
+        if not any(ways):
+            return None, f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}, and no smooth fold beside it; not continued"
+        return ways[0][::-1] + [(u0, V0, l0, "fold", 0, np.nan, True)] + ways[1], None
+    pts = [(*pt, False) for pt in pts]  # the kink stretch: non-smooth folds
     if pts[-1][3] == "switch":
         pts = pts + _smooth_stretch(orbit_set, pts[-1], pts[-2], fs, window)
     if pts[0][3] == "switch":
@@ -101,14 +110,48 @@ def trace_from(task: FoldTask):
     return pts, None
 
 
+def subcritical_section(hopf_curves: pd.DataFrame, dh, window) -> float | None:
+    """The caster length DH_OFFSET along the Hopf curve from the degenerate Hopf point dh
+    (a codim2 row) to the side where δ > 0 (there the fold curve born at dh runs beside the
+    Hopf curve), or None if that leaves the window (v_min, v_max, l_min, l_max)."""
+    c = hopf_curves[hopf_curves["curve_id"] == dh.curve_id].sort_values("point")
+    V, l, delta = c["V"].to_numpy(), c["l"].to_numpy(), c["delta"].to_numpy()
+    if len(V) < 3:
+        return None
+    i = int(np.argmin(np.hypot((V - dh.V) / 0.05, (l - dh.l) / 0.01)))
+    for way in (1, -1):
+        j = i + way
+        while 0 <= j < len(V) and abs(l[j] - dh.l) < DH_OFFSET:
+            j += way
+        if 0 <= j < len(V) and delta[j] > 0:
+            inside = window[0] <= V[j] <= window[1] and window[2] <= l[j] <= window[3]
+            return float(l[j]) if inside else None
+    return None
+
+
+def _reached(dh, traced) -> bool:
+    return any(np.min(np.hypot((pts[:, 1] - dh.V) / 0.05, (pts[:, 0] - dh.l) / 0.01)) < REACHED for pts in traced)
+
+
 def compute_fold_curves(
-    p, branches, orbits, s: ContinuationSettings, fs: FoldCurveSettings, executor: Executor | None = None
+    p,
+    branches,
+    orbits,
+    s: ContinuationSettings,
+    fs: FoldCurveSettings,
+    executor: Executor | None = None,
+    hopf_curves: pd.DataFrame | None = None,
+    codim2: pd.DataFrame | None = None,
+    hs: HopfSettings | None = None,
 ) -> tuple[pd.DataFrame, list[str]]:
-    """(fold_curves DataFrame, notes on the section folds that start no curve). Pure.
+    """(fold_curves DataFrame, notes on the folds that start no curve). Pure.
 
     The folds of the section with the most folds are continued in parallel (a section crosses
     each fold curve once or, where the curve bends back in V, twice: a curve traced twice is
-    kept once); every other fold only if no curve traced so far passes through it."""
+    kept once); every other fold only if no curve traced so far passes through it. Then, given
+    the Hopf curves and codim2, from every degenerate Hopf point in the window that no curve
+    reaches: a section DH_OFFSET into its subcritical side is continued (hs: the Hopf settings
+    of its start) and its folds start curves."""
     executor = executor or Executor()
     N = s.intervals * s.degree
     starts = list(_section_folds(branches, orbits))
@@ -131,6 +174,27 @@ def compute_fold_curves(
         if l0 != first and not _on_traced(l0, V0, traced):
             task = FoldTask(p, s, fs, l0, V0, u0)
             keep(task, *trace_from(task))
+    if codim2 is not None and hopf_curves is not None and hs is not None:
+        l_lo, l_hi = min([s.l_min, *(s.caster_lengths or ())]), max([s.l_max, *(s.caster_lengths or ())])
+        for dh in codim2[codim2["kind"] == "degenerate_hopf"].itertuples():
+            if not (s.v_min <= dh.V <= s.v_max and l_lo <= dh.l <= l_hi) or _reached(dh, traced):
+                continue
+            l_start = subcritical_section(hopf_curves, dh, (s.v_min, s.v_max, l_lo, l_hi))
+            if l_start is None:
+                notes.append(
+                    f"degenerate Hopf point at V = {dh.V:.6g} m/s, l = {dh.l:.6g} m: its subcritical side leaves the window"
+                )
+                continue
+            extra = replace(s, caster_lengths=(l_start,))
+            more_branches, more_orbits, _ = cont_stage.compute_continuation(p, None, extra, hs, executor)
+            found = False
+            for l0, V0, u0 in _section_folds(more_branches, more_orbits):
+                if not _on_traced(l0, V0, traced):
+                    task = FoldTask(p, s, fs, l0, V0, u0)
+                    keep(task, *trace_from(task))
+                    found = True
+            if not found:
+                notes.append(f"degenerate Hopf point at V = {dh.V:.6g} m/s, l = {dh.l:.6g} m: no new fold at l = {l_start:.6g} m")
     rows = []
     for cid, pts in enumerate(curves):
         for k, (u, V, l, kind, its, res, smooth) in enumerate(pts):
@@ -154,7 +218,11 @@ def compute_fold_curves(
 def _compute(model, settings, inputs, executor):
     cont_out = inputs["continue"]
     cs = cont_out.settings_as(ContinuationSettings)
-    table, _ = compute_fold_curves(model, cont_out["branches"], cont_out["orbits"], cs, settings, executor)
+    curves = inputs["curves"]
+    hs = cont_out.inputs["hopf"].settings_as(HopfSettings)
+    table, _ = compute_fold_curves(
+        model, cont_out["branches"], cont_out["orbits"], cs, settings, executor, curves["hopf_curves"], curves["codim2"], hs
+    )
     return {"fold_curves": table}
 
 
