@@ -23,6 +23,8 @@ from .config import (
     chart_settings,
     continuation_settings,
     curve_settings,
+    domain_settings,
+    fold_curve_settings,
     hopf_settings,
     label_settings,
     load_config,
@@ -290,6 +292,9 @@ def curves(
     cfg = load_config(config)
     overrides = dict(v_min=v_min, v_max=v_max, l_min=l_min, l_max=l_max)
     curve_settings(cfg, **overrides)
+    if folds:  # refuse a bad [fold_curves] or [domains] table before any work
+        fold_curve_settings(cfg)
+        domain_settings(cfg)
     executor = _executor(jobs, quiet)
     run = _stage("curves", cfg, out, executor, overrides, no_cache, no_upstream)
     table, codim2, check = run["hopf_curves"], run["codim2"], run["chart_check"]

@@ -198,3 +198,16 @@ def test_every_face_is_labelled_and_the_sections_agree_with_it(damped_domains):
     chart = out["nonlinear_chart"]
     assert list(chart.columns) == ["V", "l", "domain", "stable_cycles", "unstable_pairs"]
     assert set(chart["domain"]) == {"stable", "unstable", "bistable"}
+
+
+def test_a_bad_domains_table_is_refused_before_any_work(damped, tmp_path):
+    from typer.testing import CliRunner
+
+    from shimmy_cli.cli import app
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(damped.path.read_text() + "\n[domains]\nn_v = 1\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["curves", "--config", str(cfg), "--out", str(out), "--quiet"])
+    assert result.exit_code == 2 and "[domains] n_v = 1" in result.output and "Traceback" not in result.output
+    assert not out.exists()
