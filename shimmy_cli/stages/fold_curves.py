@@ -43,14 +43,14 @@ def _section_folds(branches: pd.DataFrame, orbits: pd.DataFrame):
         yield row.l, row.V, np.concatenate([o["Omega"].to_numpy(), o["psi"].to_numpy(), [row.T]])
 
 
-def _on_traced(l, V, traced) -> bool:
+def _on_traced(l, V, traced, tol=SAME_FOLD) -> bool:
     for pts in traced:
         ls, Vs = pts[:, 0], pts[:, 1]
         for i in np.flatnonzero((ls[:-1] - l) * (ls[1:] - l) <= 0):
             if ls[i] == ls[i + 1]:
                 continue
             f = (l - ls[i]) / (ls[i + 1] - ls[i])
-            if abs((Vs[i] + f * (Vs[i + 1] - Vs[i])) / V - 1) < SAME_FOLD:
+            if abs((Vs[i] + f * (Vs[i + 1] - Vs[i])) / V - 1) < tol:
                 return True
     return False
 
@@ -129,6 +129,34 @@ def subcritical_section(hopf_curves: pd.DataFrame, dh, window) -> float | None:
     return None
 
 
+def _batch_section(starts):
+    """The section whose folds are traced in parallel: the most folds apart (folds of one
+    branch within SAME_FOLD of each other, where it zigzags in V, count once), then the
+    fewest folds."""
+    by_l: dict[float, list[float]] = {}
+    for l0, V0, _ in starts:
+        by_l.setdefault(l0, []).append(V0)
+
+    def apart(Vs):
+        Vs = np.sort(Vs)
+        return 1 + int(np.sum(np.diff(Vs) > SAME_FOLD * Vs[1:])) if len(Vs) else 0
+
+    return max(sorted(by_l), key=lambda l: (apart(by_l[l]), -len(by_l[l]))) if by_l else None
+
+
+def _same_curve(a, b, share=0.8) -> bool:
+    """Whether most points (l, V) of curve a lie on curve b (within 2 SAME_FOLD in V)."""
+    hits = sum(_on_traced(l, V, [b], 2 * SAME_FOLD) for l, V in a)
+    return hits >= share * len(a)
+
+
+def _rank(pts):
+    """Of two tracings of one curve, the one with more proper ends (window, small), then
+    more points at kinks (the kink condition there is exact; the smooth corrector's minimum
+    at a corner is within its tolerance only)."""
+    return (sum(pts[k][3] in ("window", "small") for k in (0, -1)), sum(not pt[6] for pt in pts))
+
+
 def _reached(dh, traced) -> bool:
     return any(np.min(np.hypot((pts[:, 1] - dh.V) / 0.05, (pts[:, 0] - dh.l) / 0.01)) < REACHED for pts in traced)
 
@@ -146,17 +174,17 @@ def compute_fold_curves(
 ) -> tuple[pd.DataFrame, list[str]]:
     """(fold_curves DataFrame, notes on the folds that start no curve). Pure.
 
-    The folds of the section with the most folds are continued in parallel (a section crosses
-    each fold curve once or, where the curve bends back in V, twice: a curve traced twice is
-    kept once); every other fold only if no curve traced so far passes through it. Then, given
+    The folds of the section with the most folds apart (`_batch_section`) are continued in
+    parallel (a curve traced twice, e.g. from two folds of a branch that zigzags, is kept once:
+    the better tracing, `_rank`); every other fold only if no curve traced so far passes
+    through it. Then, given
     the Hopf curves and codim2, from every degenerate Hopf point in the window that no curve
     reaches: a section DH_OFFSET into its subcritical side is continued (hs: the Hopf settings
     of its start) and its folds start curves."""
     executor = executor or Executor()
     N = s.intervals * s.degree
     starts = list(_section_folds(branches, orbits))
-    ls = [l0 for l0, _, _ in starts]
-    first = max(sorted(set(ls)), key=ls.count) if starts else None
+    first = _batch_section(starts)
     batch = [FoldTask(p, s, fs, l0, V0, u0) for l0, V0, u0 in starts if l0 == first]
     results = executor.map(trace_from, batch, "fold curves")
     curves, traced, notes = [], [], []
@@ -164,9 +192,17 @@ def compute_fold_curves(
     def keep(task, pts, note):
         if pts is None:
             notes.append(note)
-        elif not _on_traced(task.l0, task.V0, traced):
-            curves.append(pts)
-            traced.append(np.array([(l, V) for _, V, l, *_ in pts]))
+            return
+        new = np.array([(l, V) for _, V, l, *_ in pts])
+        if _on_traced(task.l0, task.V0, traced):
+            return
+        for k, old in enumerate(traced):  # the same curve from another fold of the batch
+            if _same_curve(new, old) or _same_curve(old, new):
+                if _rank(pts) > _rank(curves[k]):
+                    curves[k], traced[k] = pts, new
+                return
+        curves.append(pts)
+        traced.append(new)
 
     for task, (pts, note) in zip(batch, results, strict=True):
         keep(task, pts, note)
