@@ -210,7 +210,8 @@ def domains_figure(domains, curves, codim2, folds, joins, sections, window, para
     handles = [
         Patch(facecolor=styles[n][0], edgecolor="0.5", label=styles[n][1]) for n in styles if (domains["domain"] == n).any()
     ]
-    handles += _draw_curves(ax, curves, codim2, folds)
+    inside = codim2["V"].between(window.v_min, window.v_max) & codim2["l"].between(window.l_min, window.l_max)
+    handles += _draw_curves(ax, curves, codim2[inside], folds)
     for j in joins.itertuples():
         ax.plot([j.V, j.V_hopf], [j.l, j.l_hopf], **JOIN_STYLE)
     if len(joins):
