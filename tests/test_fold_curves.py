@@ -163,3 +163,16 @@ def test_a_fold_curve_no_section_crosses_is_started_from_its_degenerate_hopf_poi
     dh = hopf["codim2"][(hopf["codim2"]["kind"] == "degenerate_hopf") & (hopf["codim2"]["V"] < 0.5)].iloc[0]
     ends = curves[curves["kind"] == "small"]
     assert np.min(np.hypot((ends["V"] - dh.V) / 0.05, (ends["l"] - dh.l) / 0.01)) < 0.5
+
+
+def test_the_parallel_batch_counts_a_zigzag_once_and_a_curve_traced_twice_is_one():
+    """The batch section: most folds apart (two folds 1e-5 m/s apart on one zigzagging branch
+    are one), then fewest folds; two tracings of one curve within 2e-3 in V are the same curve,
+    a curve 1 % beside it is not."""
+    starts = [(0.2, 0.5, None), (0.2375, 0.4185, None), (0.2375, 0.41851, None), (0.2375, 0.72, None)]
+    starts += [(0.25, 0.42, None), (0.25, 0.73, None)]
+    assert fold_stage._batch_section(starts) == 0.25
+    l = np.linspace(0.1, 0.3, 41)
+    a = np.column_stack([l, 0.5 + l])
+    assert fold_stage._same_curve(a, np.column_stack([l[::3], (0.5 + l[::3]) * (1 + 1e-3)]))
+    assert not fold_stage._same_curve(a, np.column_stack([l, (0.5 + l) * 1.01]))
