@@ -340,9 +340,7 @@ def _print_domains(name, run):
         )
     voted = faces[faces["samples"] > 0]
     if len(voted):
-        typer.echo(
-            f"  section samples inside the faces that agree with the face's label: {100 * voted['agreement'].min():.1f} % or more"
-        )
+        typer.echo(f"  section samples inside a face that agree with its label: at least {100 * voted['agreement'].min():.1f} %")
     for j in joins.itertuples():
         if j.end != "small":  # the corrector stopped short: the chord is a guess
             typer.echo(
