@@ -9,7 +9,6 @@ from shimmy_cli.model import domains as dm
 from shimmy_cli.model.hopf_curves import Window
 
 WINDOW = Window(0.0, 1.0, 0.0, 1.0)
-BOUNDARY_COLUMNS = ["l", "V", "V_exact", "omega_exact", "rel_error"]  # of boundaries.parquet (none here)
 
 
 def _hopf_V(l):
@@ -81,12 +80,11 @@ def test_a_region_no_section_crosses_is_unlabelled_and_sampling_follows_the_face
 
 
 @pytest.fixture(scope="module")
-def damped_domains(damped, damped_fold_curves):
+def damped_domains(damped, damped_fold_curves, damped_window_hopf_curves):
     """The curve-based chart of paper-damped in V ∈ [0.3, 1.6] m/s, l ∈ [0.1, 0.3] m from
     three sections (0.15, 0.2, 0.25 m)."""
-    from shimmy_cli.config import chart_settings, curve_settings, domain_settings, hopf_settings, label_settings
+    from shimmy_cli.config import domain_settings, label_settings
     from shimmy_cli.executor import Executor
-    from shimmy_cli.stages import curves as curves_stage
     from shimmy_cli.stages import domains as domains_stage
     from shimmy_cli.stages import floquet as floquet_stage
     from shimmy_cli.stages import labels as label_stage
@@ -97,10 +95,7 @@ def damped_domains(damped, damped_fold_curves):
     floquet = floquet_stage.compute_floquet(p, branches, orbits, s.intervals, s.degree, ex)
     ls = label_settings(damped)
     _, sections, _ = label_stage.compute_labels(p, s.caster_lengths, branches, orbits, floquet, ls, (s.v_min, s.v_max), ex)
-    chart = chart_settings(damped, n_l=2, l_min=0.1).as_dict()  # the chart check's levels: the window's edges only
-    window_settings = curve_settings(damped, v_min=0.3, v_max=1.6, l_min=0.1, l_max=0.3)
-    no_boundaries = pd.DataFrame(columns=BOUNDARY_COLUMNS)
-    curves = curves_stage.compute_curves(p, window_settings, chart, no_boundaries, hopf_settings(damped), ex)
+    curves = damped_window_hopf_curves
     window = Window(0.3, 1.6, 0.1, 0.3)
     out = domains_stage.compute_domains(
         p, curves["hopf_curves"], curves["codim2"], folds, sections, window, domain_settings(damped), ls.n_v

@@ -1,7 +1,6 @@
 """Fold-of-cycles curves against the sections' folds and the simulator (paper-damped)."""
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from shimmy_cli.config import hopf_settings
@@ -130,27 +129,21 @@ def test_the_simulator_decays_just_below_the_fold_curve_and_keeps_shimmying_just
     assert sim.late_amplitude(above.t, above.psi) > 0.005
 
 
-def test_a_fold_curve_no_section_crosses_is_started_from_its_degenerate_hopf_point(damped, traced):
+def test_a_fold_curve_no_section_crosses_is_started_from_its_degenerate_hopf_point(damped, traced, damped_window_hopf_curves):
     """With the section at 0.2 m alone (below the upper unstable domain, which begins at
     0.22 m), the upper domain's fold curve is found from its degenerate Hopf point: it passes
     through the fold of the 0.25 m section (computed by the fixture, not a start here) within
     0.1 % and ends next to that point."""
-    from shimmy_cli.config import chart_settings, continuation_settings, curve_settings, fold_curve_settings, hopf_settings
+    from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
     from shimmy_cli.executor import Executor
     from shimmy_cli.stages import continuation as cont_stage
-    from shimmy_cli.stages import curves as curves_stage
 
     p = damped.model
     ex = Executor(jobs=2, progress=False)
     s = continuation_settings(damped, caster_lengths=(0.2,), l_min=0.1, l_max=0.3)
     hs = hopf_settings(damped)
     branches, orbits, _ = cont_stage.compute_continuation(p, None, s, hs, ex)
-    window = curve_settings(damped, v_min=0.3, v_max=1.6, l_min=0.1, l_max=0.3)
-    chart = chart_settings(damped, n_l=2, l_min=0.1).as_dict()  # the chart check's levels: the window's edges only
-    no_boundaries = pd.DataFrame(columns=["l", "V", "V_exact", "omega_exact", "rel_error"])
-    hopf = curves_stage.compute_curves(
-        p, window, chart | {"steps_per_period": 40, "min_steps_per_delay": 20}, no_boundaries, hs, ex
-    )
+    hopf = damped_window_hopf_curves
     curves, _ = fold_stage.compute_fold_curves(
         p, branches, orbits, s, fold_curve_settings(damped), ex, hopf["hopf_curves"], hopf["codim2"], hs
     )
