@@ -315,3 +315,38 @@ def advance_tips(a, N, l, x0, q0, psi0, s, psi, ds):
     nx0[-1], nq0[-1], npsi0[-1], ns[-1] = a, 0.0, psi, 0.0
     ox[-1], oq[-1] = a, 0.0
     return nx0, nq0, npsi0, ns, ox, oq, osl
+
+
+@njit(cache=True)
+def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, record_every, rear_ramp):
+    """`simulate.simulate`'s steps, compiled: n_steps classical Runge-Kutta steps of
+    J Ω' + b_t Ω = k ∫ (x - l) q dx, ψ' = Ω with the tips' anchors frozen during a step (the
+    stages at travel 0, ds/2, ds/2, ds), then `advance_tips`. Records ψ, Ω and the sliding
+    fraction in the patch every record_every steps (row 0: the start, sliding fraction 0).
+    Returns (x0, q0, ψ0, s, ψ, Ω, ψ rec, Ω rec, sliding rec, x, q, sliding) at the end."""
+    n_rec = n_steps // record_every + 1
+    psi_rec, om_rec, sl_rec = np.empty(n_rec), np.empty(n_rec), np.zeros(n_rec)
+    psi_rec[0], om_rec[0] = psi, Om
+    x, q, sl = np.empty(0), np.empty(0), np.zeros(0, dtype=np.bool_)
+    half = 0.5 * ds
+    for n in range(1, n_steps + 1):
+        a1 = (k * tips_torque(a, N, l, x0, q0, psi0, s, psi, True, rear_ramp) - b_t * Om) / J
+        p2, o2 = psi + 0.5 * dt * Om, Om + 0.5 * dt * a1
+        a2 = (k * tips_torque(a, N, l, x0, q0, psi0, s + half, p2, True, rear_ramp) - b_t * o2) / J
+        p3, o3 = psi + 0.5 * dt * o2, Om + 0.5 * dt * a2
+        a3 = (k * tips_torque(a, N, l, x0, q0, psi0, s + half, p3, True, rear_ramp) - b_t * o3) / J
+        p4, o4 = psi + dt * o3, Om + dt * a3
+        a4 = (k * tips_torque(a, N, l, x0, q0, psi0, s + ds, p4, True, rear_ramp) - b_t * o4) / J
+        psi = psi + dt / 6.0 * (Om + 2 * o2 + 2 * o3 + o4)
+        Om = Om + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        x0, q0, psi0, s, x, q, sl = advance_tips(a, N, l, x0, q0, psi0, s, psi, ds)
+        if n % record_every == 0:
+            i = n // record_every
+            psi_rec[i], om_rec[i] = psi, Om
+            inside = slid = 0
+            for j in range(x.size):
+                if x[j] >= -a:
+                    inside += 1
+                    slid += sl[j]
+            sl_rec[i] = slid / inside if inside else 0.0
+    return x0, q0, psi0, s, psi, Om, psi_rec, om_rec, sl_rec, x, q, sl

@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .contact import TipState, periodic_contact
+from . import contact_kernels as kernels
+from .contact import REAR_RAMP, TipState, periodic_contact
 from .linear import reference_frequency
 from .parameters import ModelParameters
 
@@ -73,38 +74,27 @@ def simulate(
     n_steps = max(1, int(round(t_end / dt)))
     dt = t_end / n_steps
     st = state or initial_state(p, psi0, omega0, V * dt)
-    tips, psi, Om = st.tips, st.psi, st.Omega
     J = p.inertia(l)
-    ds = V * dt
-
-    def accel(psi_, Om_, travel):
-        return (tips.torque(p, l, psi_, travel) - p.b_t * Om_) / J
-
-    n_rec = n_steps // record_every + 1
-    t_rec, psi_rec, om_rec, sl_rec = np.empty(n_rec), np.empty(n_rec), np.empty(n_rec), np.zeros(n_rec)
-    t_rec[0], psi_rec[0], om_rec[0] = st.t, psi, Om
-    report = max(1, n_steps // 100)
-    x = q = sliding = None
-    for n in range(1, n_steps + 1):
-        a1 = accel(psi, Om, 0.0)
-        p2, o2 = psi + 0.5 * dt * Om, Om + 0.5 * dt * a1
-        a2 = accel(p2, o2, 0.5 * ds)
-        p3, o3 = psi + 0.5 * dt * o2, Om + 0.5 * dt * a2
-        a3 = accel(p3, o3, 0.5 * ds)
-        p4, o4 = psi + dt * o3, Om + dt * a3
-        a4 = accel(p4, o4, ds)
-        psi = psi + dt / 6.0 * (Om + 2 * o2 + 2 * o3 + o4)
-        Om = Om + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-        x, q, sliding = tips.advance(p, l, psi, ds)
-        if n % record_every == 0:
-            i = n // record_every
-            t_rec[i], psi_rec[i], om_rec[i] = st.t + n * dt, psi, Om
-            inside = x >= -p.a
-            sl_rec[i] = np.mean(sliding[inside]) if inside.any() else 0.0
-        if on_step is not None and n % report == 0:
-            on_step(n / n_steps)
+    x0, q0, psi0_, s = st.tips.x0, st.tips.q0, st.tips.psi0, st.tips.s
+    psi, Om = float(st.psi), float(st.Omega)
+    # the compiled loop runs in chunks (a multiple of record_every) so that progress can be told
+    chunk = n_steps if on_step is None else max(record_every, (n_steps // 100) // record_every * record_every)
+    pieces, done = [], 0
+    while done < n_steps:
+        m = min(chunk, n_steps - done)
+        x0, q0, psi0_, s, psi, Om, psi_r, om_r, sl_r, x, q, sliding = kernels.rk4_run(
+            p.a, p.sliding_coefficient, p.k, p.b_t, J, l, dt, V * dt, x0, q0, psi0_, s, psi, Om, m, record_every, REAR_RAMP
+        )
+        first = 0 if done == 0 else 1  # a chunk's row 0 is the previous chunk's last
+        pieces.append((psi_r[first:], om_r[first:], sl_r[first:]))
+        done += m
+        if on_step is not None:
+            on_step(done / n_steps)
+    psi_rec, om_rec, sl_rec = (np.concatenate(col) for col in zip(*pieces, strict=True))
+    t_rec = st.t + dt * record_every * np.arange(psi_rec.size)
+    tips = TipState(x0=x0, q0=q0, psi0=psi0_, s=s)
     final = CasterState(t=st.t + n_steps * dt, psi=psi, Omega=Om, tips=tips)
-    snapshot = dict(x=x, q=q, sliding=sliding) if x is not None else {}
+    snapshot = dict(x=x, q=q, sliding=sliding)
     return Simulation(t_rec, psi_rec, om_rec, sl_rec, final, snapshot)
 
 
