@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from ..numerics.newton import NewtonOptions, solve_complex
+from ..numerics.newton import solve_complex
 from ..numerics.semidiscretisation import (
     ReducedCharacteristic,
     dominant_root,
@@ -108,19 +108,25 @@ def speed_sensitivity(p: ModelParameters, lam, towing_speed, caster_length):
     return -dD_dV / dD_dlam
 
 
-def polish_root(p: ModelParameters, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50):
-    """Newton's method for D(λ) = 0 from lam0 (in Re λ, Im λ); the root, or None if it fails."""
-
-    def residual(x):
-        return characteristic_function(p, complex(x[0], x[1]), towing_speed, caster_length)
-
-    def jacobian(x):
-        dd, _ = characteristic_derivatives(p, complex(x[0], x[1]), towing_speed, caster_length)
-        return dd, 1j * dd  # D is analytic in λ
-
-    opts = NewtonOptions(tol=np.inf, step_tol=tol, max_iter=max_iter)
-    found = solve_complex(residual, (complex(lam0).real, complex(lam0).imag), jacobian, opts, positive=False)
-    return None if found is None else complex(*found)
+def polish_roots(p: ModelParameters, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50) -> np.ndarray:
+    """Newton's method λ ← λ - D/D_λ for D(λ) = 0 from every start in lam0 at once; each root,
+    nan where Newton does not settle (step below tol · max(1, |λ|)) within max_iter steps."""
+    lam = np.array(lam0, dtype=complex).ravel()
+    out = np.full(lam.shape, np.nan + 0j)
+    live = np.arange(lam.size)
+    with np.errstate(all="ignore"):  # far-left starts overflow e^{-z}: those fail, as they should
+        for _ in range(max_iter):
+            d_lam, _ = characteristic_derivatives(p, lam, towing_speed, caster_length)
+            step = -characteristic_function(p, lam, towing_speed, caster_length) / d_lam
+            lam = lam + step
+            ok = np.isfinite(lam)
+            done = ok & (np.abs(step) < tol * np.maximum(1.0, np.abs(lam)))
+            out[live[done]] = lam[done]
+            keep = ok & ~done
+            lam, live = lam[keep], live[keep]
+            if not live.size:
+                break
+    return out
 
 
 def characteristic_roots(p, towing_speed, caster_length, re_range=(-30.0, 10.0), im_max=200.0, n_starts=(9, 41)):
@@ -128,15 +134,15 @@ def characteristic_roots(p, towing_speed, caster_length, re_range=(-30.0, 10.0),
 
     Independent of any discretisation: meant as an oracle. Sorted by decreasing Re λ.
     """
+    re, im = np.meshgrid(np.linspace(*re_range, n_starts[0]), np.linspace(0.0, im_max, n_starts[1]), indexing="ij")
+    found = polish_roots(p, re + 1j * im, towing_speed, caster_length)
     roots: list[complex] = []
-    for re in np.linspace(*re_range, n_starts[0]):
-        for im in np.linspace(0.0, im_max, n_starts[1]):
-            lam = polish_root(p, complex(re, im), towing_speed, caster_length)
-            if lam is None or lam.imag < -1e-9 or not (re_range[0] - 5 <= lam.real <= re_range[1] + 5):
-                continue
-            lam = complex(lam.real, abs(lam.imag))
-            if all(abs(lam - r) > 1e-6 * max(1.0, abs(lam)) for r in roots):
-                roots.append(lam)
+    for lam in found:
+        if not np.isfinite(lam) or lam.imag < -1e-9 or not (re_range[0] - 5 <= lam.real <= re_range[1] + 5):
+            continue
+        lam = complex(lam.real, abs(lam.imag))
+        if all(abs(lam - r) > 1e-6 * max(1.0, abs(lam)) for r in roots):
+            roots.append(lam)
     return sorted(roots, key=lambda r: -r.real)
 
 

@@ -19,6 +19,7 @@ import json
 import logging
 import pickle
 import sys
+import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -225,9 +226,12 @@ class Resolver:
                 self.report(f"{name}: {culprit.name} is {reason}: computing it")
         elif self.dry:
             return self.done.setdefault(memo, StageOutput(name, meta, "detached", inputs=inputs))
+        t0 = time.perf_counter()
         tables, hit = cached_compute(
             name, meta["input_hash"], lambda: stage.compute(self.config.model, settings, inputs, self.executor), self.use_cache
         )
+        if not hit:
+            self.report(f"{name}: computed in {time.perf_counter() - t0:.1f} s")
         out = StageOutput(name, meta, "cached" if hit else "computed", inputs=inputs, _tables=dict(tables))
         if not is_detached:
             out.paths = self._write(stage, out)
