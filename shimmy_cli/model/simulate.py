@@ -137,32 +137,49 @@ def period_peaks(t, psi, period, periods) -> np.ndarray:
     return out
 
 
-def perturbation_factor(p: ModelParameters, towing_speed, caster_length, psi, Omega, period, periods=25, substeps=2, kick=2e-3):
+def perturbation_factor(
+    p: ModelParameters, towing_speed, caster_length, psi, Omega, period, periods=25, substeps=2, kick=2e-3, block=4
+):
     """Growth factor per period of a perturbation of a periodic orbit, measured by simulation.
 
     Two runs start on the orbit with Ω(0) raised by kick and by kick/2 (relative); the
     difference of their peak amplitudes per period cancels the small offset between the
     simulator's and the collocation's cycle and decays (or grows) like μ^k, μ the leading
     non-trivial multiplier. The time step is T / (N substeps), so that the initial tips sit on
-    the simulator's grid. Returns the factor (inf if the perturbation left the orbit's
-    neighbourhood, nan if it was lost in round-off).
+    the simulator's grid. The runs go on `block` periods at a time, at most `periods`, and stop
+    once the difference has fallen three decades (the fit is then decided) or a run has left
+    the orbit. Returns the factor (inf if the perturbation left the orbit's neighbourhood, nan
+    if it was lost in round-off).
     """
     V, l, T = float(towing_speed), float(caster_length), float(period)
     dt = T / (len(psi) * substeps)
     amp = float(np.max(np.abs(psi)))
     start = state_on_orbit(p, V, l, psi, Omega, T)
-    peaks = []
+    states = []
     for eps in (kick, kick / 2):
-        st = copy.deepcopy(start)  # the run moves its tips on
+        st = copy.deepcopy(start)  # each run moves its tips on
         st.Omega *= 1.0 + eps
-        run = simulate(p, V, l, periods * T, dt=dt, state=st)
-        peaks.append(period_peaks(run.t[:-1], run.psi[:-1], T, periods))
-    if np.any(np.abs(peaks[0] - amp) > 0.25 * amp):
-        return np.inf
-    k = np.arange(periods)
-    diff = np.abs(peaks[0] - peaks[1])
+        states.append(st)
+    tracks = [([], []), ([], [])]
+    done = 0
+    while done < periods:
+        m = min(block, periods - done)
+        for run_id, (ts, ps) in enumerate(tracks):
+            run = simulate(p, V, l, m * T, dt=dt, state=states[run_id])
+            states[run_id] = run.final
+            ts.append(run.t[:-1])  # the last point opens the next period
+            ps.append(run.psi[:-1])
+        done += m
+        peaks = [period_peaks(np.concatenate(ts), np.concatenate(ps), T, done) for ts, ps in tracks]
+        if np.any(np.abs(peaks[0] - amp) > 0.25 * amp):
+            return np.inf
+        diff = np.abs(peaks[0] - peaks[1])
+        floor = max(1e-3 * diff[0], 1e-9 * amp)
+        if done > 2 and np.any(diff[2:] <= floor):
+            break
+    k = np.arange(done)
     # skip the first periods (faster multipliers) and stop three decades down (round-off)
-    use = (k >= 2) & (diff > max(1e-3 * diff[0], 1e-9 * amp))
+    use = (k >= 2) & (diff > floor)
     use &= np.cumprod(use | (k < 2)).astype(bool)
     if use.sum() < 4:
         return np.nan
