@@ -82,10 +82,9 @@ def _refine_row(task: RowTask):
             guess = complex(g[k], task.omega[k])
         return linear.growth_rate(p, v, l, r, guess=guess)
 
-    def rate(v):
-        return exponent(v, r_at(v)).real
-
-    for lo, hi in sign_change_brackets(V, g, rate, zero_tol=NEUTRAL_TOL):
+    # a root pair between two grid speeds (no sign change on the grid) is left to
+    # _missed_crossings, which brackets it from the exact crossings
+    for lo, hi in sign_change_brackets(V, g, zero_tol=NEUTRAL_TOL):
         r = r_at(lo)
         lam_lo, lam_hi = exponent(lo, r), exponent(hi, r)
         if lam_lo.real * lam_hi.real >= 0:
