@@ -188,6 +188,23 @@ class PeriodicContact:
         return patch_integrals(p, caster_length, self.x, self.q_trial, self.sliding_allowed)
 
 
+def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, period, sliding=True):
+    """(torque [N m], lateral force [N]) at each mesh time of a periodic yaw history: the
+    integrals of `periodic_contact` (`PeriodicContact.integrals`) in one compiled pass."""
+    psi = np.ascontiguousarray(psi, dtype=float)
+    ds = towing_speed * period / psi.size
+    moment, force = kernels.periodic_integrals(
+        p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), bool(sliding), _max_steps(p, ds), REAR_RAMP
+    )
+    return p.k * moment, p.k * force
+
+
+def _max_steps(p: ModelParameters, ds) -> int:
+    # Follow until every tip has left. Yawing about the joint moves tips along x too, so the
+    # number of steps is not simply 2a/ds.
+    return 10 * int(np.ceil(2 * p.a / ds)) + 10
+
+
 def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, period, sliding=True) -> PeriodicContact:
     """Deformation over one period of a periodic yaw history on a uniform mesh.
 
@@ -198,10 +215,9 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     psi = np.asarray(psi, dtype=float)
     n = psi.size
     ds = towing_speed * period / n
-    # Follow until every tip has left. Yawing about the joint moves tips along x too, so the
-    # number of steps is not simply 2a/ds.
-    max_steps = 10 * int(np.ceil(2 * p.a / ds)) + 10
-    xs, qts = kernels.follow_tips(p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), bool(sliding), max_steps)
+    xs, qts = kernels.follow_tips(
+        p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), bool(sliding), _max_steps(p, ds)
+    )
     ages = len(xs)
     # At mesh time i the tip of age j entered at i - j: gather, oldest (largest age) first.
     j = np.arange(ages)[::-1, None]

@@ -350,3 +350,22 @@ def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, recor
                     slid += sl[j]
             sl_rec[i] = slid / inside if inside else 0.0
     return x0, q0, psi0, s, psi, Om, psi_rec, om_rec, sl_rec, x, q, sl
+
+
+@njit(cache=True)
+def periodic_integrals(a, N, l, psi, ds, sliding, max_steps, rear_ramp):
+    """(∫ (x - l) q dx, ∫ q dx) at each mesh time of a periodic yaw history: the tips of
+    `follow_tips` gathered by age at mesh time i (the tip of age j entered at i - j, wrapped),
+    oldest first, integrated by `instant_integrals`. What `contact.periodic_contact` followed by
+    `patch_integrals` gives, without forming the (ages × n) arrays."""
+    xs, qts = follow_tips(a, N, l, psi, ds, sliding, max_steps)
+    ages, n = xs.shape
+    moment, force = np.empty(n), np.empty(n)
+    x, g = np.empty(ages), np.empty(ages)
+    for i in range(n):
+        for r in range(ages):
+            j = ages - 1 - r
+            k = (i - j) % n
+            x[r], g[r] = xs[j, k], qts[j, k]
+        moment[i], force[i] = instant_integrals(a, N, l, x, g, sliding, rear_ramp)
+    return moment, force

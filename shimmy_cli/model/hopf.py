@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contact import periodic_contact
+from .contact import periodic_integrals
 from .linear import characteristic_derivatives, speed_sensitivity
 from .parameters import ModelParameters
 
@@ -32,8 +32,7 @@ def torque_first_harmonic(p: ModelParameters, towing_speed, caster_length, omega
     n = n or harmonic_mesh(p, towing_speed, omega)
     period = 2 * np.pi / omega
     t = np.arange(n) * period / n
-    field = periodic_contact(p, towing_speed, caster_length, amplitude * np.cos(omega * t), period, sliding)
-    torque, _ = field.integrals(p, caster_length)
+    torque, _ = periodic_integrals(p, towing_speed, caster_length, amplitude * np.cos(omega * t), period, sliding)
     return 2.0 / n * np.sum(torque * np.exp(-1j * omega * t))
 
 

@@ -8,7 +8,7 @@ continuation parameter. Equations:
     (1/T) D ψ - Ω = 0                                   (N, seed eq. 26)
     ψ_0 = 0                                              (phase, seed eq. 29)
 
-M is the contact torque on the periodic history (`contact.periodic_contact`): a tip enters at
+M is the contact torque on the periodic history (`contact.periodic_integrals`): a tip enters at
 every mesh time, so tips move one mesh step ds = V T / N per step. Units: rad, rad/s, s, m/s.
 """
 
@@ -20,7 +20,7 @@ import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import Inadmissible, NewtonOptions, newton
-from .contact import periodic_contact
+from .contact import periodic_integrals
 from .contact_jacobian import torque_delay_jacobian, torque_jacobian
 from .parameters import ModelParameters
 
@@ -57,8 +57,7 @@ class OrbitProblem:
 
     def torque(self, psi, period, towing_speed):
         self.admissible(psi, period, towing_speed)
-        field = periodic_contact(self.params, towing_speed, self.caster_length, psi, period)
-        return field.integrals(self.params, self.caster_length)[0]
+        return periodic_integrals(self.params, towing_speed, self.caster_length, psi, period)[0]
 
     def residual(self, u, towing_speed):
         """F(u; V), length 2N + 1."""
