@@ -138,7 +138,17 @@ def period_peaks(t, psi, period, periods) -> np.ndarray:
 
 
 def perturbation_factor(
-    p: ModelParameters, towing_speed, caster_length, psi, Omega, period, periods=25, substeps=2, kick=2e-3, block=4
+    p: ModelParameters,
+    towing_speed,
+    caster_length,
+    psi,
+    Omega,
+    period,
+    periods=25,
+    substeps=2,
+    kick=2e-3,
+    block=4,
+    decided_beyond=None,
 ):
     """Growth factor per period of a perturbation of a periodic orbit, measured by simulation.
 
@@ -147,9 +157,10 @@ def perturbation_factor(
     simulator's and the collocation's cycle and decays (or grows) like μ^k, μ the leading
     non-trivial multiplier. The time step is T / (N substeps), so that the initial tips sit on
     the simulator's grid. The runs go on `block` periods at a time, at most `periods`, and stop
-    once the difference has fallen three decades (the fit is then decided) or a run has left
-    the orbit. Returns the factor (inf if the perturbation left the orbit's neighbourhood, nan
-    if it was lost in round-off).
+    once the difference has fallen three decades (the fit is then decided), a run has left
+    the orbit, or (decided_beyond given) the factor fitted from at least 8 periods is more
+    than decided_beyond from 1. Returns the factor (inf if the perturbation left the orbit's
+    neighbourhood, nan if it was lost in round-off).
     """
     V, l, T = float(towing_speed), float(caster_length), float(period)
     dt = T / (len(psi) * substeps)
@@ -177,8 +188,15 @@ def perturbation_factor(
         floor = max(1e-3 * diff[0], 1e-9 * amp)
         if done > 2 and np.any(diff[2:] <= floor):
             break
-    k = np.arange(done)
-    # skip the first periods (faster multipliers) and stop three decades down (round-off)
+        if decided_beyond is not None and done >= 8 and abs(_fitted_factor(diff, floor) - 1) > decided_beyond:
+            break
+    return _fitted_factor(diff, floor)
+
+
+def _fitted_factor(diff, floor) -> float:
+    """exp of the slope of ln diff over the periods k ≥ 2 (the first ones carry the faster
+    multipliers) up to where diff first falls to `floor` (round-off); nan below 4 periods."""
+    k = np.arange(diff.size)
     use = (k >= 2) & (diff > floor)
     use &= np.cumprod(use | (k < 2)).astype(bool)
     if use.sum() < 4:

@@ -62,7 +62,10 @@ def other_unstable_pairs(pairs_at_point: int, criticality: str) -> int:
 
 def simulated_stable(p, V, l, psi, Omega, T, s: LabelSettings):
     """(verdict True/False/None, growth factor per period)."""
-    f = sim.perturbation_factor(p, V, l, psi, Omega, T, periods=s.periods, substeps=s.substeps, kick=s.kick)
+    # a factor more than ten margins from 1 after 8 periods is decided: the runs stop there
+    f = sim.perturbation_factor(
+        p, V, l, psi, Omega, T, periods=s.periods, substeps=s.substeps, kick=s.kick, decided_beyond=10 * s.margin
+    )
     if np.isnan(f):
         return None, f
     if f < 1 - s.margin:
