@@ -21,6 +21,7 @@ import pickle
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -176,6 +177,10 @@ class Resolver:
         self.dry = dry  # only find out what would be computed, and why (self.plan)
         self.done: dict = {}
         self.plan: dict[str, str] = {}
+        # Figures are drawn on one background thread while the next stage computes (in the
+        # executor's worker processes); finish() waits for them and lists their files.
+        self._figures = None
+        self._drawing: list = []
 
     def resolve(self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None):
         """overrides: this stage's settings overrides (the target's from the command line);
@@ -278,15 +283,37 @@ class Resolver:
         return paths + self._draw(stage, out)
 
     def _draw(self, stage: Stage, out: StageOutput) -> list[Path]:
-        paths = []
+        """Start drawing the stage's figures (their files join out.paths in finish())."""
         if stage.draw:
-            for fig_name, fig in stage.draw(self.config, out, out.inputs).items():
-                paths += store.save_figure(fig, self.out / fig_name)
+            if self._figures is None:
+                self._figures = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
+            self._drawing.append((out, self._figures.submit(self._draw_now, stage, out)))
+        return []
+
+    def _draw_now(self, stage: Stage, out: StageOutput) -> list[Path]:
+        paths = []
+        for fig_name, fig in stage.draw(self.config, out, out.inputs).items():
+            paths += store.save_figure(fig, self.out / fig_name)
         return paths
+
+    def finish(self, raise_errors=True):
+        """Wait for the figures being drawn; the first error in drawing is raised."""
+        error = None
+        for out, future in self._drawing:
+            try:
+                out.paths += future.result()
+            except Exception as exc:  # noqa: BLE001 - raised below, once every figure is done
+                error = error or exc
+        self._drawing = []
+        if self._figures is not None:
+            self._figures.shutdown()
+            self._figures = None
+        if error is not None and raise_errors:
+            raise error
 
     def _redraw_missing_figures(self, stage: Stage, out: StageOutput):
         if any(not (self.out / f"{n}.png").is_file() for n in stage.figures):
-            out.paths += self._draw(stage, out)
+            self._draw(stage, out)
 
 
 def _tuples(overrides: dict) -> dict:
@@ -311,7 +338,13 @@ def ensure(
     is told about every upstream stage that is recomputed, and why.
     """
     resolver = Resolver(config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None))
-    return resolver.resolve(name, _given(overrides), target=True)
+    try:
+        result = resolver.resolve(name, _given(overrides), target=True)
+    except BaseException:
+        resolver.finish(raise_errors=False)  # the stage's own error is the one to report
+        raise
+    resolver.finish()
+    return result
 
 
 def plan(name: str, config: Config, out_dir, overrides: dict | None = None) -> dict[str, str]:
