@@ -28,6 +28,15 @@ def _roll(l, x0, q0, psi0, s, psi, cp, sp):
 
 
 @njit(cache=True, inline="always")
+def _roll_cs(l, x0, q0, c0, s0, s, cp, sp):
+    """`_roll` with the anchor's yaw ψ0 given by c0, s0 = cos ψ0, sin ψ0: cos Δ, sin Δ by the
+    difference formulas, no transcendental call."""
+    cd, sd = cp * c0 + sp * s0, sp * c0 - cp * s0
+    rel = x0 - l
+    return l - s * cp + rel * cd + q0 * sd, s * sp - rel * sd + q0 * cd, cd, sd
+
+
+@njit(cache=True, inline="always")
 def _clamp(a, N, x, q):
     """q clamped to the sliding limits ±N (a² - x²) (`contact.clamp` for one tip)."""
     lim = N * max(a * a - x * x, 0.0)
@@ -47,7 +56,10 @@ def follow_tips(a, N, l, psi, ds, sliding, max_steps):
     qts = np.empty((max_steps, n))
     x0 = np.full(n, a)
     q0 = np.zeros(n)
-    psi0 = psi.copy()
+    # the yaw angles and the anchors' are mesh values: their cosines and sines once, and
+    # cos/sin of ψ - ψ0 by the difference formulas (no transcendental call per tip and step)
+    cos_psi, sin_psi = np.cos(psi), np.sin(psi)
+    c0, s0 = cos_psi.copy(), sin_psi.copy()
     s = np.zeros(n)
     xs[0, :] = a
     qts[0, :] = 0.0
@@ -55,16 +67,17 @@ def follow_tips(a, N, l, psi, ds, sliding, max_steps):
     for j in range(1, max_steps):
         all_out = True
         for k in range(n):
-            pn = psi[(k + j) % n]
+            i = (k + j) % n
+            cp, sp = cos_psi[i], sin_psi[i]
             sk = s[k] + ds
-            x, q, _, _ = _roll(l, x0[k], q0[k], psi0[k], sk, pn, math.cos(pn), math.sin(pn))
+            x, q, _, _ = _roll_cs(l, x0[k], q0[k], c0[k], s0[k], sk, cp, sp)
             xs[j, k] = x
             qts[j, k] = q
             s[k] = sk
             if sliding:
                 qc = _clamp(a, N, x, q)
                 if qc != q and x >= -a:  # slides: re-anchored on the limit
-                    s[k], x0[k], q0[k], psi0[k] = 0.0, x, qc, pn
+                    s[k], x0[k], q0[k], c0[k], s0[k] = 0.0, x, qc, cp, sp
             if not x < -a:
                 all_out = False
         if all_out:
@@ -89,8 +102,9 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
     dM_ds = np.zeros(n)
     dx0 = np.zeros(width)
     dq0 = np.zeros(width)
+    cos_psi, sin_psi = np.cos(psi), np.sin(psi)
     for k in range(n):
-        x0, q0, psi0, s_count = a, 0.0, psi[k], 0.0
+        x0, q0, c0, s0, s_count = a, 0.0, cos_psi[k], sin_psi[k], 0.0
         anchor = k if folded else 0  # column of ψ0
         dx0[:] = 0.0
         dq0[:] = 0.0
@@ -98,10 +112,9 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
         slid = False
         for j in range(1, ages):
             i = (k + j) % n
-            pn = psi[i]
-            cp, sp = math.cos(pn), math.sin(pn)
+            cp, sp = cos_psi[i], sin_psi[i]
             S = (s_count + 1) * ds
-            x, qt, cd, sd = _roll(l, x0, q0, psi0, S, pn, cp, sp)
+            x, qt, cd, sd = _roll_cs(l, x0, q0, c0, s0, S, cp, sp)
             A = qt - S * sp  # -rel sin d + q0 cos d
             B = x - l + S * cp  # rel cos d + q0 sin d
             w = width if folded else j + 1
@@ -131,7 +144,7 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
                 dx0[anchor] -= A
                 for o in range(w):
                     dq0[o] = slope * dx0[o]
-                x0, q0, psi0, s_count, anchor = x, qc, pn, 0.0, now
+                x0, q0, c0, s0, s_count, anchor = x, qc, cp, sp, 0.0, now
                 dx0_ds, dq0_ds = dx_ds, slope * dx_ds
                 slid = True
             else:
@@ -157,7 +170,7 @@ def _clamped_segment(a, N, l, m, c, lo, hi):
     """(moment, force, P1, P2) over [lo, hi] of the line m x + c clamped to ±L: g - L =
     N x² + m x + c - N a² is negative between its roots and g + L positive between its roots,
     so the line lies within ±L on one interval (the intersection), clamped to one sign before
-    and to one sign after it. P1, P2 = ∫ (x - l), ∫ x (x - l) over the unclamped piece."""
+    and to one sign after it. [p1, p2]: the unclamped piece."""
     d_up = m * m - 4 * N * (c - N * a * a)
     d_dn = m * m + 4 * N * (c + N * a * a)
     r_up, r_dn = math.sqrt(max(d_up, 0.0)), math.sqrt(max(d_dn, 0.0))
@@ -179,15 +192,19 @@ def _clamped_segment(a, N, l, m, c, lo, hi):
     mu, fu = _line_antiderivatives(l, m, c, p1)
     moment += mw - mu
     force += fw - fu
-    P1 = (p2 * p2 - p1 * p1) / 2 - l * (p2 - p1)
-    P2 = (p2**3 - p1**3) / 3 - l * (p2 * p2 - p1 * p1) / 2
-    return moment, force, P1, P2
+    return moment, force, p1, p2
+
+
+@njit(cache=True, inline="always")
+def _piece_moments(l, p1, p2):
+    """(∫ (x - l) dx, ∫ x (x - l) dx) over [p1, p2]."""
+    return (p2 * p2 - p1 * p1) / 2 - l * (p2 - p1), (p2 * p2 * p2 - p1 * p1 * p1) / 3 - l * (p2 * p2 - p1 * p1) / 2
 
 
 @njit(cache=True)
 def _segment(a, N, l, xa, ga, xb, gb, sliding, clip_rear):
-    """One segment of `segment_integrals`: (ok, moment, force, m, c, lo, hi, P1, P2), ok False
-    where the segment is empty (or outside the patch)."""
+    """One segment of `segment_integrals`: (ok, moment, force, m, c, lo, hi, p1, p2), ok False
+    where the segment is empty (or outside the patch); [p1, p2] the unclamped piece."""
     width = xb - xa
     if not width > 1e-15:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
@@ -199,13 +216,11 @@ def _segment(a, N, l, xa, ga, xb, gb, sliding, clip_rear):
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     # L - |g| is concave on a segment: the clamp acts inside it only if it acts at an end
     if sliding and (abs(m * lo + c) > N * max(a * a - lo * lo, 0.0) or abs(m * hi + c) > N * max(a * a - hi * hi, 0.0)):
-        M, F, P1, P2 = _clamped_segment(a, N, l, m, c, lo, hi)
-        return True, M, F, m, c, lo, hi, P1, P2
+        M, F, p1, p2 = _clamped_segment(a, N, l, m, c, lo, hi)
+        return True, M, F, m, c, lo, hi, p1, p2
     mw, fw = _line_antiderivatives(l, m, c, hi)
     mu, fu = _line_antiderivatives(l, m, c, lo)
-    P1 = (hi * hi - lo * lo) / 2 - l * (hi - lo)
-    P2 = (hi**3 - lo**3) / 3 - l * (hi * hi - lo * lo) / 2
-    return True, mw - mu, fw - fu, m, c, lo, hi, P1, P2
+    return True, mw - mu, fw - fu, m, c, lo, hi, lo, hi
 
 
 @njit(cache=True)
@@ -219,7 +234,7 @@ def segment_integrals(a, N, l, xa, ga, xb, gb, sliding, clip_rear, gradients):
     g_size = size if gradients else 0
     d_xa, d_ga, d_xb, d_gb = np.zeros(g_size), np.zeros(g_size), np.zeros(g_size), np.zeros(g_size)
     for s in range(size):
-        ok, M, F, m, c, lo, hi, P1, P2 = _segment(a, N, l, xa[s], ga[s], xb[s], gb[s], sliding, clip_rear[s])
+        ok, M, F, m, c, lo, hi, p1, p2 = _segment(a, N, l, xa[s], ga[s], xb[s], gb[s], sliding, clip_rear[s])
         if not ok:
             continue
         moment[s], force[s] = M, F
@@ -227,6 +242,7 @@ def segment_integrals(a, N, l, xa, ga, xb, gb, sliding, clip_rear, gradients):
             # only the unclamped piece depends on the tips; the ends add a boundary term where
             # they are the tips themselves
             width = xb[s] - xa[s]
+            P1, P2 = _piece_moments(l, p1, p2)
             d_ga[s] = (xb[s] * P1 - P2) / width
             d_gb[s] = (P2 - xa[s] * P1) / width
             d_xa[s], d_xb[s] = -m * d_ga[s], -m * d_gb[s]
@@ -363,9 +379,10 @@ def periodic_integrals(a, N, l, psi, ds, sliding, max_steps, rear_ramp):
     moment, force = np.empty(n), np.empty(n)
     x, g = np.empty(ages), np.empty(ages)
     for i in range(n):
+        k = (i - (ages - 1)) % n  # the oldest tip's entry; each younger one entered a step later
         for r in range(ages):
             j = ages - 1 - r
-            k = (i - j) % n
             x[r], g[r] = xs[j, k], qts[j, k]
+            k = k + 1 if k + 1 < n else 0
         moment[i], force[i] = instant_integrals(a, N, l, x, g, sliding, rear_ramp)
     return moment, force
