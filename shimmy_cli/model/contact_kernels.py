@@ -286,11 +286,17 @@ def instant_integrals(a, N, l, x, g, sliding, rear_ramp):
 def tips_torque(a, N, l, x0, q0, psi0, s, psi, sliding, rear_ramp):
     """∫ (x - l) q dx of tips with anchors (x0, q0, ψ0) and travel s since, at yaw ψ (the
     simulator's `TipState.torque` without the factor k)."""
+    return _tips_torque_cs(a, N, l, x0, q0, np.cos(psi0), np.sin(psi0), s, 0.0, psi, sliding, rear_ramp)
+
+
+@njit(cache=True)
+def _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, extra, psi, sliding, rear_ramp):
+    """`tips_torque` with the anchors' yaw as c0, s0 = cos ψ0, sin ψ0 and travel s + extra."""
     n = x0.size
     x, g = np.empty(n), np.empty(n)
     cp, sp = math.cos(psi), math.sin(psi)
     for k in range(n):
-        x[k], g[k], _, _ = _roll(l, x0[k], q0[k], psi0[k], s[k], psi, cp, sp)
+        x[k], g[k], _, _ = _roll_cs(l, x0[k], q0[k], c0[k], s0[k], s[k] + extra, cp, sp)
     return instant_integrals(a, N, l, x, g, sliding, rear_ramp)[0]
 
 
@@ -346,13 +352,14 @@ def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, recor
     x, q, sl = np.empty(0), np.empty(0), np.zeros(0, dtype=np.bool_)
     half = 0.5 * ds
     for n in range(1, n_steps + 1):
-        a1 = (k * tips_torque(a, N, l, x0, q0, psi0, s, psi, True, rear_ramp) - b_t * Om) / J
+        c0, s0 = np.cos(psi0), np.sin(psi0)  # the anchors are frozen over the step's stages
+        a1 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, 0.0, psi, True, rear_ramp) - b_t * Om) / J
         p2, o2 = psi + 0.5 * dt * Om, Om + 0.5 * dt * a1
-        a2 = (k * tips_torque(a, N, l, x0, q0, psi0, s + half, p2, True, rear_ramp) - b_t * o2) / J
+        a2 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, half, p2, True, rear_ramp) - b_t * o2) / J
         p3, o3 = psi + 0.5 * dt * o2, Om + 0.5 * dt * a2
-        a3 = (k * tips_torque(a, N, l, x0, q0, psi0, s + half, p3, True, rear_ramp) - b_t * o3) / J
+        a3 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, half, p3, True, rear_ramp) - b_t * o3) / J
         p4, o4 = psi + dt * o3, Om + dt * a3
-        a4 = (k * tips_torque(a, N, l, x0, q0, psi0, s + ds, p4, True, rear_ramp) - b_t * o4) / J
+        a4 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, ds, p4, True, rear_ramp) - b_t * o4) / J
         psi = psi + dt / 6.0 * (Om + 2 * o2 + 2 * o3 + o4)
         Om = Om + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
         x0, q0, psi0, s, x, q, sl = advance_tips(a, N, l, x0, q0, psi0, s, psi, ds)
