@@ -46,7 +46,25 @@ def _timed(args, env) -> float:
     return time.perf_counter() - t0
 
 
+def _warm_kernels():
+    """Compile the contact kernels into numba's on-disk cache before timing (once per machine
+    and code version; a user pays it once, and both runs would share it anyway)."""
+    import numpy as np
+
+    from shimmy_cli.config import load_config
+    from shimmy_cli.model import contact, contact_jacobian
+    from shimmy_cli.model import simulate as sim
+
+    p = load_config(ROOT / "configs" / "paper-damped.toml").model
+    psi = 0.05 * np.cos(2 * np.pi * np.arange(40) / 40)
+    contact.periodic_integrals(p, 0.7, 0.15, psi, 0.14)
+    contact_jacobian.torque_jacobian(p, 0.7, 0.15, psi, 0.14)
+    contact_jacobian.torque_delay_jacobian(p, 0.7, 0.15, psi, 0.14)
+    sim.simulate(p, 0.7, 0.15, 0.05, psi0=0.05)
+
+
 def main():
+    _warm_kernels()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         env = os.environ | {"SHIMMY_CACHE_DIR": str(tmp / "cache")}
