@@ -20,10 +20,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..numerics.continuation import ContinuationOptions, Status, continue_branch
 from ..numerics.newton import NewtonOptions, newton
+from ..numerics.roots import brentq
 from . import linear
 from .parameters import ModelParameters
 

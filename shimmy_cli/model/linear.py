@@ -19,9 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..numerics.newton import solve_complex
+from ..numerics.roots import brentq
 from ..numerics.semidiscretisation import (
     ReducedCharacteristic,
     dominant_root,
