@@ -16,6 +16,7 @@ Units: V [m/s], l [m], λ [1/s], ω [rad/s].
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -278,15 +279,16 @@ def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_le
     Newton from (towing_speed, omega) on the map's O(r) characteristic value; None if it fails.
     """
 
+    @functools.lru_cache(maxsize=4)  # the residual and the Jacobian at one iterate share it
     def chi(V):
         return ReducedCharacteristic(*_state_space(p, V, caster_length), steps)
 
     def residual(x):
-        V, w = x
+        V, w = float(x[0]), x[1]
         return chi(V).value(np.exp(1j * w * _step(p, V, steps)))
 
     def jacobian(x):  # ∂/∂ω analytic (dc/dz · i h z); ∂/∂V by a forward difference
-        V, w = x
+        V, w = float(x[0]), x[1]
         h = _step(p, V, steps)
         z = np.exp(1j * w * h)
         f, df = chi(V).value(z, derivative=True)
