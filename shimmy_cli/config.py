@@ -472,9 +472,10 @@ def floquet_settings(config: Config | None = None, **overrides) -> FloquetSettin
 class LabelSettings(_Settings):
     """Stability labels and the nonlinear chart.
 
-    Simulation judge: `periods` periods from the orbit with Ω(0) raised by `kick` (relative),
-    time step T / (N substeps); a growth factor per period below 1 - margin is stable, above
-    1 + margin unstable, in between undecided. sample: simulated points per stretch of equal
+    Simulation judge: at most `periods` periods from the orbit with Ω(0) raised by `kick`
+    (relative), time step T / (N substeps), stopped once the factor fitted from 8 or more
+    periods is more than 10 margins from 1; a growth factor per period below 1 - margin is
+    stable, above 1 + margin unstable, in between undecided. sample: simulated points per stretch of equal
     topology label (besides every Floquet/topology disagreement). n_v: speeds per section of
     the nonlinear chart.
     """
