@@ -280,15 +280,15 @@ class Resolver:
         paths = [
             store.write_table(out[name], path, out.meta) for name, path in zip(stage.writes, stage.files(self.out), strict=True)
         ]
-        return paths + self._draw(stage, out)
+        self._draw(stage, out)
+        return paths
 
-    def _draw(self, stage: Stage, out: StageOutput) -> list[Path]:
+    def _draw(self, stage: Stage, out: StageOutput):
         """Start drawing the stage's figures (their files join out.paths in finish())."""
         if stage.draw:
             if self._figures is None:
                 self._figures = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
             self._drawing.append((out, self._figures.submit(self._draw_now, stage, out)))
-        return []
 
     def _draw_now(self, stage: Stage, out: StageOutput) -> list[Path]:
         paths = []
