@@ -129,17 +129,20 @@ def _missed_crossings(task: RowTask, rows, exponent, r_at, fast):
     return out
 
 
-def link_curves(b: pd.DataFrame, contact_half_length: float, max_phase_jump=1.0, max_rel_dv=0.25) -> np.ndarray:
-    """Curve ids joining boundary points of neighbouring grid l, by nearest delay phase
-    φ = 2aω/V (continuous along a curve) and speed. Returns an id per row of `b`."""
+def link_curves(b: pd.DataFrame, contact_half_length: float, max_phase_jump=1.0, max_rel_dv=0.25, l_step=np.inf) -> np.ndarray:
+    """Curve ids joining boundary points of neighbouring grid l (at most l_step [m] apart: a
+    curve ends at a level without a boundary), by nearest delay phase φ = 2aω/V (continuous
+    along a curve) and speed. Returns an id per row of `b`."""
     if b.empty:
         return np.full(0, -1)
     phase = (2.0 * contact_half_length * b["omega"] / b["V"]).to_numpy()
-    V = b["V"].to_numpy()
+    V, ls = b["V"].to_numpy(), b["l"].to_numpy()
 
     def cost(row, last):
         dv = abs(V[row] - V[last]) / V[last]
-        return abs(phase[row] - phase[last]) / max_phase_jump + dv / max_rel_dv if dv <= max_rel_dv else None
+        if dv > max_rel_dv or ls[row] - ls[last] > 1.5 * l_step:
+            return None
+        return abs(phase[row] - phase[last]) / max_phase_jump + dv / max_rel_dv
 
     return link_nearest(b["l"].to_numpy(), cost)
 
@@ -172,7 +175,7 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
     rows = [r for row in executor.map(_refine_row, tasks, "boundaries") for r in row]
     cols_b = ["l", "V", "omega", "crossing", "V_exact", "omega_exact", "steps_per_delay", "inserted"]
     b = pd.DataFrame(rows, columns=cols_b).sort_values(["l", "V"], ignore_index=True)
-    b["curve_id"] = link_curves(b, p.a)
+    b["curve_id"] = link_curves(b, p.a, l_step=ls[1] - ls[0] if ls.size > 1 else np.inf)
     b["rel_error"] = b["V"] / b["V_exact"] - 1.0
     return chart, b[
         ["l", "V", "omega", "crossing", "curve_id", "V_exact", "omega_exact", "rel_error", "steps_per_delay", "inserted"]
