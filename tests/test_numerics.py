@@ -157,3 +157,21 @@ def test_corner_pass_finds_nothing_where_the_branch_just_ends():
     branch = cont.continue_branch(cont.FunctionProblem(F), [0.0], 0.0, [1.0, 1.0], cont.ContinuationOptions(step=0.1))
     assert branch.status == cont.Status.STEP_TOO_SMALL and branch.points[-1].kind == "end"
     assert 0.49 < branch.u[-1, 0] < 0.5
+
+
+def test_newton_stall_gives_up_early_where_no_root_exists_and_changes_nothing_where_one_does():
+    """x² + 1 = 0 has no real root (Newton wanders without ever halving |F| for long); x² = 2
+    converges to √2 in the same iterations with and without the stall rule."""
+    from shimmy_cli.numerics.newton import NewtonOptions, newton
+
+    def jac(x):
+        return np.array([[2 * x[0]]])
+
+    lost = newton(lambda x: x**2 + 1, jac, np.array([0.3]), NewtonOptions(max_iter=50, stall=2))
+    assert not lost.converged and lost.iterations < 50
+    plain = newton(lambda x: x**2 - 2, jac, np.array([3.0]), NewtonOptions(tol=1e-14, max_iter=50))
+    stalled = newton(lambda x: x**2 - 2, jac, np.array([3.0]), NewtonOptions(tol=1e-14, max_iter=50, stall=2))
+    assert stalled.converged and abs(stalled.x[0] - np.sqrt(2)) < 1e-14
+    assert stalled.iterations == plain.iterations
+    with pytest.raises(ValueError, match="stall"):
+        NewtonOptions(stall=0)

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
+from ..numerics.continuation import continue_branch, tangent_at
 from .contact import periodic_contact
 from .orbit import OrbitProblem
 from .parameters import ModelParameters
@@ -175,9 +176,8 @@ def side_tangents(problem: KinkFoldProblem, x, l, offset=1e-4):
     for side in (-1.0, 1.0):
         y = x + side * offset * max(float(np.max(np.abs(x[:-1]))), 1e-6) * n
         F_u, F_V = problem.orbits.jacobian(y[:-1], y[-1], l)
-        t = np.linalg.svd(np.column_stack([F_u, F_V]))[2][-1]
-        t = t if t @ J[-1] > 0 else -t
-        out.append(float(t[-1] / np.linalg.norm(t)))
+        t = tangent_at(np.column_stack([F_u, F_V]), previous=n)  # bordered by n: towards h > 0
+        out.append(float(t[-1]))
     return tuple(out)
 
 
@@ -213,7 +213,6 @@ def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0))
     interpolated where the side tangent's V-part vanishes) or a failure ('end'). Returns
     (points [(u, V, l, kind, newton_iterations, residual)], message), or (None, why) where x0
     is no fold at a kink. problem_args: the `TurningKink` fields."""
-    from ..numerics.continuation import continue_branch
     from ..numerics.newton import NewtonOptions, newton
 
     first = TurningKink(**problem_args)
@@ -275,60 +274,77 @@ class LineProblem:
         return {"psi_max": self.orbits.at(self.at(s)[1]).amplitude(u)}
 
 
+BEND = 0.01  # scaled plane: the corrector's aimed offset from the predicted point (about h² × curvature / 2)
 FAILED = 1e6  # s where Newton failed: finite, so that Brent's arithmetic stays finite
 CHORD_ITERATIONS = 25
+CHORD_RATE = 0.5  # chord iterations stop where the residual falls slower than this per iteration
 
 
 def _amplitude_solver(problem: LineProblem, options):
     """s(A): the place on the line of the cycle with Ω(0) = A [rad/s] (Ω at ψ = 0, the phase
-    condition's point), by Newton on (u, s), warm-started from the nearest A solved so far.
-    The cycles of one call lie close together: after the first full Newton solve, the others
-    are chord iterations with its factorised Jacobian (a residual each), full Newton where
-    those do not converge. Returns (function A -> s, FAILED where Newton fails; the solutions
-    {A: (u, s, result)}; solve(A, u0, s0) -> NewtonResult)."""
+    condition's point), by Newton on (u, s). The cycles of one call lie close together: each
+    solve starts from the line through the two solved cycles nearest in A (the nearest alone
+    while there is one) and runs chord iterations with the factorised Jacobian of the full
+    Newton solve nearest in A (at a corner of the family, those on its two sides differ); full
+    Newton where those do not converge. Returns (function A -> s, FAILED where Newton fails;
+    the solutions {A: (u, s, result)}; solve(A, u0, s0) -> NewtonResult)."""
     from scipy.linalg import lu_factor, lu_solve
 
     from ..numerics.newton import Inadmissible, NewtonResult, newton
 
     solved: dict[float, tuple] = {}
-    chord: list = []
+    factors: dict[float, tuple] = {}  # A -> LU of a Jacobian at the cycle of Ω(0) = A
+
+    def F(x, A):
+        return np.append(problem.residual(x[:-1], x[-1]), x[0] - A)
+
+    def J(x):
+        F_u, F_s = problem.jacobian(x[:-1], x[-1])
+        row = np.zeros(x.size)
+        row[0] = 1.0
+        return np.vstack([np.column_stack([F_u, F_s]), row])
+
+    def chord(x, A):
+        lu = factors[min(factors, key=lambda a: abs(a - A))]
+        try:
+            f = F(x, A)
+            last = np.inf
+            for it in range(1, CHORD_ITERATIONS + 1):
+                x = x - lu_solve(lu, f)
+                f = F(x, A)
+                res = float(np.max(np.abs(f)))
+                if res < options.tol:
+                    return NewtonResult(x, it, res, True, None)
+                if not res < CHORD_RATE * last:
+                    return None  # too slow (or diverging): this Jacobian is too far from here
+                last = res
+        except Inadmissible:  # an iterate left the model's domain (T < 0, too fast)
+            pass
+        return None
 
     def solve(A, u0, s0):
-        def F(x):
-            return np.append(problem.residual(x[:-1], x[-1]), x[0] - A)
-
-        def J(x):
-            F_u, F_s = problem.jacobian(x[:-1], x[-1])
-            row = np.zeros(x.size)
-            row[0] = 1.0
-            return np.vstack([np.column_stack([F_u, F_s]), row])
-
-        x = np.append(u0, s0)
-        if chord:
-            try:
-                f = F(x)
-                for it in range(1, CHORD_ITERATIONS + 1):
-                    x = x - lu_solve(chord[0], f)
-                    f = F(x)
-                    res = float(np.max(np.abs(f)))
-                    if res < options.tol:
-                        return NewtonResult(x, it, res, True, None)
-                    if not np.isfinite(res):
-                        break
-            except Inadmissible:  # an iterate left the model's domain (T < 0, too fast)
-                pass
-            x = np.append(u0, s0)
-        result = newton(F, J, x, options)
-        if result.converged and result.jacobian is not None:
-            chord[:] = [lu_factor(result.jacobian)]
+        x0 = np.append(u0, s0)
+        result = chord(x0, A) if factors else None
+        if result is None:
+            result = newton(lambda x: F(x, A), J, x0, options)
+            if result.converged and result.jacobian is not None:
+                factors[A] = lu_factor(result.jacobian)
         return result
+
+    def guess(A):
+        """(u, s) on the line through the two solved cycles nearest in A."""
+        near = sorted((a for a in solved if solved[a][1] < FAILED), key=lambda a: abs(a - A))
+        u0, s0, _ = solved[near[0]]
+        if len(near) < 2:
+            return u0, s0
+        u1, s1, _ = solved[near[1]]
+        f = (A - near[0]) / (near[1] - near[0])
+        return u0 + f * (u1 - u0), s0 + f * (s1 - s0)
 
     def s_of(A):
         A = float(A)
         if A not in solved:
-            near = min((a for a in solved if solved[a][1] < FAILED), key=lambda a: abs(a - A))
-            u0, s0, _ = solved[near]
-            r = solve(A, u0, s0)
+            r = solve(A, *guess(A))
             solved[A] = (r.x[:-1], float(r.x[-1]), r) if r.converged else (None, FAILED, r)
         return solved[A][1]
 
@@ -346,12 +362,12 @@ def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, width=0.04, tol=
 
     from ..numerics.newton import NewtonOptions
 
-    options = NewtonOptions(tol=1e-10, max_iter=10)
+    options = NewtonOptions(tol=1e-10, max_iter=8, stall=2)
     s_of, solved, solve = _amplitude_solver(problem, options)
     N = orbits.mesh.size
-    A0 = float(u_guess[0])
-    if A0 <= 0:
+    if u_guess[0] <= 0:
         return None  # not a cycle's Ω(0) (a predictor overshot)
+    A0 = float(u_guess[0])
     first = solve(A0, u_guess, 0.0)
     if not first.converged or np.max(np.abs(first.x[N : 2 * N])) < 0.2 * np.max(np.abs(u_guess[N : 2 * N])):
         return None  # no cycle of this size near the line, or Newton fell onto ψ ≡ 0
@@ -380,11 +396,13 @@ def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, width=0.04, tol=
     return u, V, l, result.iterations, result.residual, smooth
 
 
-def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, step=0.4, max_points=60):
+def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, step=0.4, step_max=1.6, max_points=60):
     """The fold curve from (u, V, l) onwards, heading (dV, dl) its direction there, by a
     predictor along the curve and, as corrector, the turning point of the cycles on the line
     through the predicted point normal to it (`fold_on_line`): for smooth and non-smooth folds
-    alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m). Ends where the
+    alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m); the step along
+    the curve adapts to its bending (the corrector's distance from the predicted point kept
+    near BEND, the step between step / 16 and step_max), starting at `step`. Ends where the
     fold cycle is below stop_amplitude [rad] ('small': next to a degenerate Hopf point), at the
     window (V, l) ∈ [v_min, v_max] × [l_min, l_max] or where no fold is found ('end').
     Returns [(u, V, l, kind, newton iterations, residual, smooth)]."""
@@ -421,6 +439,7 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
             out.append((u, V, l, "end", 0, np.nan, True))
             return out
         u_new, V_new, l_new, its, res, smooth = found
+        bend = abs(float(np.dot((np.array([V_new, l_new]) / unit - centre), n)))
         amp = orbits.at(l_new).amplitude(u_new)
         inside = window[0] <= V_new <= window[1] and window[2] <= l_new <= window[3]
         kind = "small" if amp < stop_amplitude else ("fold" if inside else "window")
@@ -431,6 +450,10 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
         t, n_prev = d / np.linalg.norm(d), n
         du = (u_new - u) / np.linalg.norm(d)
         u, V, l = u_new, V_new, l_new
-        # finer next to the degenerate Hopf point: the curve bends onto the Hopf curve there
-        h = min(step if amp > 10 * stop_amplitude else step / 4, 1.5 * h)
+        # the corrector's offset grows like h² × curvature: aim at BEND (the curve bends onto
+        # the Hopf curve next to the degenerate Hopf point, and the steps shrink there)
+        if smooth and out[-2:-1] and out[-2][6]:
+            h = min(step_max, h * float(np.clip(np.sqrt(BEND / max(bend, 1e-12)), 0.5, 2.0)))
+        else:  # at corners (a corner's minimum is where the cycles beyond it stop) as before
+            h = min(step if amp > 10 * stop_amplitude else step / 4, 1.5 * h)
     return out

@@ -23,12 +23,15 @@ class Inadmissible(ValueError):
 class NewtonOptions:
     """Converged when max|F(x)| ≤ tol and max|Δx| ≤ step_tol · max(1, max|x|).
 
-    tol = inf checks the step only; step_tol = None sets it to 1000 tol.
+    tol = inf checks the step only; step_tol = None sets it to 1000 tol. stall: give up
+    once max|F| has not halved in that many iterations in a row (None: never), where Newton
+    cycles between the pieces of a non-smooth problem that has no solution nearby.
     """
 
     tol: float = 1e-9
     max_iter: int = 12
     step_tol: float | None = None
+    stall: int | None = None
 
     def __post_init__(self):
         if not self.tol > 0:
@@ -37,6 +40,8 @@ class NewtonOptions:
             raise ValueError(f"NewtonOptions: max_iter = {self.max_iter!r} must be a positive integer")
         if self.step_tol is not None and not self.step_tol > 0:
             raise ValueError(f"NewtonOptions: step_tol = {self.step_tol!r} must be positive")
+        if self.stall is not None and not (isinstance(self.stall, int) and self.stall >= 1):
+            raise ValueError(f"NewtonOptions: stall = {self.stall!r} must be a positive integer")
 
     @property
     def effective_step_tol(self) -> float:
@@ -72,6 +77,7 @@ def newton(residual, jacobian, x0, options: NewtonOptions | None = None) -> Newt
     J = None
     try:
         f = residual(x)
+        best, since = float(np.max(np.abs(f))), 0
         for it in range(1, o.max_iter + 1):
             J = jacobian(x)
             try:
@@ -85,6 +91,9 @@ def newton(residual, jacobian, x0, options: NewtonOptions | None = None) -> Newt
             res = float(np.max(np.abs(f)))
             if res <= o.tol and np.max(np.abs(dx)) < o.effective_step_tol * max(1.0, np.max(np.abs(x))):
                 return NewtonResult(x, it, res, True, J)
+            best, since = (res, 0) if res <= 0.5 * best else (best, since + 1)
+            if o.stall is not None and since >= o.stall:
+                return NewtonResult(x, it, res, False, J)
         return NewtonResult(x, o.max_iter, float(np.max(np.abs(f))), False, J)
     except Inadmissible:
         return NewtonResult(np.array(x0, dtype=float), o.max_iter, math.inf, False, J)
