@@ -141,21 +141,17 @@ def _check_caster_lengths(lengths):
 
 def _stage(name, config, out, executor, overrides, no_cache, no_upstream=False):
     """Run stage `name` through the stage graph (upstream stages as needed)."""
-    from .stages.graph import ensure
+    return _stages([(name, overrides)], config, out, executor, no_cache, no_upstream)[0]
+
+
+def _stages(targets, config, out, executor, no_cache, no_upstream=False):
+    """Run the (stage, overrides) targets in turn through one resolution of the stage graph."""
+    from .stages.graph import ensure_all
 
     def report(message):
         typer.echo(message, err=True)
 
-    return ensure(
-        name,
-        config,
-        _out_dir(out, config),
-        executor,
-        overrides=overrides,
-        use_cache=not no_cache,
-        upstream=not no_upstream,
-        report=report,
-    )
+    return ensure_all(targets, config, _out_dir(out, config), executor, not no_cache, not no_upstream, report)
 
 
 def _origin(result) -> str:
@@ -296,7 +292,8 @@ def curves(
         fold_curve_settings(cfg)
         domain_settings(cfg)
     executor = _executor(jobs, quiet)
-    run = _stage("curves", cfg, out, executor, overrides, no_cache, no_upstream)
+    targets = [("curves", overrides)] + ([("fold_curves", {}), ("domains", {})] if folds else [])
+    run, *fold_runs = _stages(targets, cfg, out, executor, no_cache, no_upstream)
     table, codim2, check = run["hopf_curves"], run["codim2"], run["chart_check"]
     kinds = codim2["kind"].value_counts()
     must = check[check["changes_stability"]]
@@ -315,7 +312,7 @@ def curves(
         typer.echo(f"  warning: the chart misses the crossing at l = {row.l:.6g} m, V = {row.V_curve:.6g} m/s", err=True)
     _report_written(run.paths)
     if folds:
-        fold_run = _stage("fold_curves", cfg, out, executor, {}, no_cache, no_upstream)
+        fold_run, domain_run = fold_runs
         f = fold_run["fold_curves"]
         ends = f.groupby("curve_id")["kind"].agg(lambda k: f"{k.iloc[0]}-{k.iloc[-1]}")
         typer.echo(
@@ -323,7 +320,6 @@ def curves(
             f"ends: {', '.join(ends) or 'none'}" + _origin(fold_run)
         )
         _report_written(fold_run.paths)
-        domain_run = _stage("domains", cfg, out, executor, {}, no_cache, no_upstream)
         _print_domains(cfg.name + _origin(domain_run), domain_run)
         _report_written(domain_run.paths)
 

@@ -154,3 +154,22 @@ def test_a_second_identical_run_computes_nothing(study, tmp_path, monkeypatch):
     fresh = graph.ensure("compare", config, tmp_path / "fresh", SERIAL, overrides=overrides)
     assert fresh.status == "cached" and all(fresh.inputs[k].status == "cached" for k in fresh.inputs)
     assert (tmp_path / "fresh" / "floquet.parquet").is_file()
+
+
+def test_missing_figures_are_drawn_once_each_when_several_targets_share_them(study, tmp_path, monkeypatch):
+    """Two targets in one resolution (label, then compare, which reads label): with every
+    figure deleted, each stage's figures are drawn once, not once per stage that reads it."""
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(study["cache"]))
+    out = _copy(study, tmp_path)
+    for f in list(out.glob("*.png")) + list(out.glob("*.pdf")):
+        f.unlink()
+    saved = []
+    real = store.save_figure
+    monkeypatch.setattr(store, "save_figure", lambda fig, path, **kw: saved.append(path.name) or real(fig, path, **kw))
+    config = load_config(study["tmp"] / "small.toml")
+    label, compare = graph.ensure_all(
+        [("label", {}), ("compare", dict(measurements=str(study["measured"])))], config, out, SERIAL
+    )
+    assert label.status == compare.status == "current"
+    assert saved and len(saved) == len(set(saved)), saved
+    assert {p.stem for p in out.glob("*.png")} == set(saved)

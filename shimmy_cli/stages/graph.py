@@ -181,6 +181,7 @@ class Resolver:
         # executor's worker processes); finish() waits for them and lists their files.
         self._figures = None
         self._drawing: list = []
+        self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
 
     def resolve(self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None):
         """overrides: this stage's settings overrides (the target's from the command line);
@@ -284,8 +285,10 @@ class Resolver:
         return paths
 
     def _draw(self, stage: Stage, out: StageOutput):
-        """Start drawing the stage's figures (their files join out.paths in finish())."""
-        if stage.draw:
+        """Start drawing the stage's figures (their files join out.paths in finish()), once
+        per resolution."""
+        if stage.draw and stage.name not in self._drawn:
+            self._drawn.add(stage.name)
             if self._figures is None:
                 self._figures = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
             self._drawing.append((out, self._figures.submit(self._draw_now, stage, out)))
@@ -337,14 +340,29 @@ def ensure(
     refuses (ShimmyInputError) to recompute a missing or stale upstream stage. report(message)
     is told about every upstream stage that is recomputed, and why.
     """
+    return ensure_all([(name, overrides)], config, out_dir, executor, use_cache, upstream, report)[0]
+
+
+def ensure_all(
+    targets: list[tuple[str, dict | None]],
+    config: Config,
+    out_dir,
+    executor: Executor | None = None,
+    use_cache: bool = True,
+    upstream: bool = True,
+    report: Callable[[str], None] | None = None,
+) -> list[StageOutput]:
+    """`ensure` for several (stage, overrides) targets in turn, in one resolution: a stage
+    upstream of several is resolved once, and the figures of each are drawn while the next
+    computes (all waited for at the end)."""
     resolver = Resolver(config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None))
     try:
-        result = resolver.resolve(name, _given(overrides), target=True)
+        results = [resolver.resolve(name, _given(overrides), target=True) for name, overrides in targets]
     except BaseException:
         resolver.finish(raise_errors=False)  # the stage's own error is the one to report
         raise
     resolver.finish()
-    return result
+    return results
 
 
 def plan(name: str, config: Config, out_dir, overrides: dict | None = None) -> dict[str, str]:
