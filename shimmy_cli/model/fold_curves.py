@@ -365,9 +365,9 @@ def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, width=0.04, tol=
     options = NewtonOptions(tol=1e-10, max_iter=8, stall=2)
     s_of, solved, solve = _amplitude_solver(problem, options)
     N = orbits.mesh.size
-    if u_guess[0] <= 0:
-        return None  # not a cycle's Ω(0) (a predictor overshot)
     A0 = float(u_guess[0])
+    if A0 <= 0:
+        return None  # not a cycle's Ω(0) (a predictor overshot)
     first = solve(A0, u_guess, 0.0)
     if not first.converged or np.max(np.abs(first.x[N : 2 * N])) < 0.2 * np.max(np.abs(u_guess[N : 2 * N])):
         return None  # no cycle of this size near the line, or Newton fell onto ψ ≡ 0
@@ -400,9 +400,11 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
     """The fold curve from (u, V, l) onwards, heading (dV, dl) its direction there, by a
     predictor along the curve and, as corrector, the turning point of the cycles on the line
     through the predicted point normal to it (`fold_on_line`): for smooth and non-smooth folds
-    alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m); the step along
-    the curve adapts to its bending (the corrector's distance from the predicted point kept
-    near BEND, the step between step / 16 and step_max), starting at `step`. Ends where the
+    alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m). After two
+    smooth folds in a row the step adapts to the curve's bending (the corrector's offset from
+    the predicted point kept near BEND, the step at most step_max); otherwise (the start,
+    corners) it grows by half up to step, or step / 4 where the fold cycle is below
+    10 stop_amplitude; it is halved, down to step / 16, where no fold is found. Ends where the
     fold cycle is below stop_amplitude [rad] ('small': next to a degenerate Hopf point), at the
     window (V, l) ∈ [v_min, v_max] × [l_min, l_max] or where no fold is found ('end').
     Returns [(u, V, l, kind, newton iterations, residual, smooth)]."""
