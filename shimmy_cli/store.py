@@ -80,7 +80,7 @@ def save_figure(fig, path, formats=("png", "pdf")) -> list[Path]:
     for fmt in formats:
         target = Path(path).parent / f"{Path(path).name}.{fmt}"
         with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=150, bbox_inches="tight")
+            fig.savefig(tmp, format=fmt, dpi=150)  # each figure lays itself out (tight_layout)
         out.append(target)
     fig.clf()
     import matplotlib.pyplot as plt
