@@ -203,3 +203,19 @@ def test_contact_jacobian_equals_central_differences(undamped, caster_length, sp
     for d in range(by_delay.shape[1]):
         np.add.at(wrapped, (rows, (rows - d) % n), by_delay[:, d])
     assert np.max(np.abs(wrapped - dM_dpsi)) < 1e-12 * np.max(np.abs(fd))
+
+
+@pytest.mark.parametrize("amplitude", [1e-4, 0.02])
+def test_half_period_mirror_gives_the_full_periodic_integrals(damped, amplitude):
+    """A yaw history odd over half a period (with sliding at the larger amplitude): the torque
+    and force from half the tips (odd=True) equal those from all of them."""
+    p = damped.model
+    n, period = 180, 0.2
+    half = amplitude * (np.cos(2 * np.pi * np.arange(n // 2) / n) + 0.3 * np.sin(6 * np.pi * np.arange(n // 2) / n))
+    psi = np.concatenate([half, -half])
+    full = contact.periodic_integrals(p, 0.6, 0.15, psi, period)
+    mirrored = contact.periodic_integrals(p, 0.6, 0.15, psi, period, odd=True)
+    scale = [np.max(np.abs(v)) for v in full]
+    assert all(np.max(np.abs(m - f)) <= 1e-13 * s for m, f, s in zip(mirrored, full, scale, strict=True))
+    with pytest.raises(ValueError, match="odd"):
+        contact.periodic_integrals(p, 0.6, 0.15, psi[:-1], period, odd=True)

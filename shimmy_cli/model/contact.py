@@ -188,13 +188,25 @@ class PeriodicContact:
         return patch_integrals(p, caster_length, self.x, self.q_trial, self.sliding_allowed)
 
 
-def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, period, sliding=True):
+def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, period, sliding=True, odd=False):
     """(torque [N m], lateral force [N]) at each mesh time of a periodic yaw history: the
-    integrals of `periodic_contact` (`PeriodicContact.integrals`) in one compiled pass."""
+    integrals of `periodic_contact` (`PeriodicContact.integrals`) in one compiled pass.
+    odd=True: ψ is odd over half a period (an even number of points, ψ[k + n/2] = -ψ[k]
+    exactly), and half the work is done (the second half is the mirror image)."""
     psi = np.ascontiguousarray(psi, dtype=float)
+    if odd and (psi.size % 2 or not np.array_equal(psi[psi.size // 2 :], -psi[: psi.size // 2])):
+        raise ValueError("odd=True needs an even number of points with psi[k + n/2] = -psi[k]")
     ds = towing_speed * period / psi.size
     moment, force = kernels.periodic_integrals(
-        p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), bool(sliding), _max_steps(p, ds), REAR_RAMP
+        p.a,
+        p.sliding_coefficient,
+        float(caster_length),
+        psi,
+        float(ds),
+        bool(sliding),
+        _max_steps(p, ds),
+        REAR_RAMP,
+        bool(odd),
     )
     return p.k * moment, p.k * force
 

@@ -51,22 +51,28 @@ def follow_tips(a, N, l, psi, ds, sliding, max_steps):
     a: contact half-length, N: sliding coefficient (s±(x) = ±N (a² - x²)), l: caster length,
     psi: the periodic yaw history on the mesh, ds: travel per mesh step. sliding=False: no clamp.
     """
+    return _follow_first(a, N, l, psi, ds, sliding, max_steps, psi.size)
+
+
+@njit(cache=True)
+def _follow_first(a, N, l, psi, ds, sliding, max_steps, m):
+    """`follow_tips` for the tips that entered at mesh times k < m only (columns 0..m-1)."""
     n = psi.size
-    xs = np.empty((max_steps, n))
-    qts = np.empty((max_steps, n))
-    x0 = np.full(n, a)
-    q0 = np.zeros(n)
+    xs = np.empty((max_steps, m))
+    qts = np.empty((max_steps, m))
+    x0 = np.full(m, a)
+    q0 = np.zeros(m)
     # the yaw angles and the anchors' are mesh values: their cosines and sines once, and
     # cos/sin of ψ - ψ0 by the difference formulas (no transcendental call per tip and step)
     cos_psi, sin_psi = np.cos(psi), np.sin(psi)
-    c0, s0 = cos_psi.copy(), sin_psi.copy()
-    s = np.zeros(n)
+    c0, s0 = cos_psi[:m].copy(), sin_psi[:m].copy()
+    s = np.zeros(m)
     xs[0, :] = a
     qts[0, :] = 0.0
     steps = max_steps
     for j in range(1, max_steps):
         all_out = True
-        for k in range(n):
+        for k in range(m):
             i = (k + j) % n
             cp, sp = cos_psi[i], sin_psi[i]
             sk = s[k] + ds
@@ -376,20 +382,31 @@ def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, recor
 
 
 @njit(cache=True)
-def periodic_integrals(a, N, l, psi, ds, sliding, max_steps, rear_ramp):
+def periodic_integrals(a, N, l, psi, ds, sliding, max_steps, rear_ramp, odd):
     """(∫ (x - l) q dx, ∫ q dx) at each mesh time of a periodic yaw history: the tips of
     `follow_tips` gathered by age at mesh time i (the tip of age j entered at i - j, wrapped),
     oldest first, integrated by `instant_integrals`. What `contact.periodic_contact` followed by
-    `patch_integrals` gives, without forming the (ages × n) arrays."""
-    xs, qts = follow_tips(a, N, l, psi, ds, sliding, max_steps)
-    ages, n = xs.shape
+    `patch_integrals` gives, without forming the (ages × n) arrays.
+
+    odd: the history is odd over half a period (n even, ψ[k + n/2] = -ψ[k]); the contact is
+    then the mirror image half a period on (the same x, q negated: the model is symmetric
+    under ψ, q -> -ψ, -q), so only the first half of the tips and instants are computed."""
+    n = psi.size
+    m = n // 2 if odd else n
+    xs, qts = _follow_first(a, N, l, psi, ds, sliding, max_steps, m)
+    ages = xs.shape[0]
     moment, force = np.empty(n), np.empty(n)
     x, g = np.empty(ages), np.empty(ages)
-    for i in range(n):
+    for i in range(m):
         k = (i - (ages - 1)) % n  # the oldest tip's entry; each younger one entered a step later
         for r in range(ages):
             j = ages - 1 - r
-            x[r], g[r] = xs[j, k], qts[j, k]
+            if k < m:
+                x[r], g[r] = xs[j, k], qts[j, k]
+            else:
+                x[r], g[r] = xs[j, k - m], -qts[j, k - m]
             k = k + 1 if k + 1 < n else 0
         moment[i], force[i] = instant_integrals(a, N, l, x, g, sliding, rear_ramp)
+    for i in range(m, n):
+        moment[i], force[i] = -moment[i - m], -force[i - m]
     return moment, force

@@ -22,17 +22,25 @@ from .parameters import ModelParameters
 
 
 def harmonic_mesh(p: ModelParameters, towing_speed, omega, tips_per_patch=200, min_points=128):
-    """Mesh points per period: at least min_points and tips_per_patch tips in the patch."""
+    """Mesh points per period: at least min_points and tips_per_patch tips in the patch, an
+    even number (ψ = r cos ωt is then odd over half a period on the mesh)."""
     period = 2 * np.pi / omega
-    return int(max(min_points, np.ceil(tips_per_patch * towing_speed * period / (2 * p.a))))
+    n = int(max(min_points, np.ceil(tips_per_patch * towing_speed * period / (2 * p.a))))
+    return n + n % 2
 
 
 def torque_first_harmonic(p: ModelParameters, towing_speed, caster_length, omega, amplitude, n=None, sliding=True):
-    """First harmonic M̂ = (2/T) ∫ M(t) e^{-iωt} dt of the contact torque for ψ = r cos ωt."""
+    """First harmonic M̂ = (2/T) ∫ M(t) e^{-iωt} dt of the contact torque for ψ = r cos ωt.
+    On an even mesh the second half period is the mirror image of the first (ψ set to exactly
+    minus the first half's values): the contact is computed over half a period."""
     n = n or harmonic_mesh(p, towing_speed, omega)
     period = 2 * np.pi / omega
     t = np.arange(n) * period / n
-    torque, _ = periodic_integrals(p, towing_speed, caster_length, amplitude * np.cos(omega * t), period, sliding)
+    psi = amplitude * np.cos(omega * t)
+    odd = n % 2 == 0
+    if odd:
+        psi[n // 2 :] = -psi[: n // 2]
+    torque, _ = periodic_integrals(p, towing_speed, caster_length, psi, period, sliding, odd=odd)
     return 2.0 / n * np.sum(torque * np.exp(-1j * omega * t))
 
 
