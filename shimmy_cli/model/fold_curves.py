@@ -403,8 +403,8 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
     alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m). After two
     smooth folds in a row the step adapts to the curve's bending (the corrector's offset from
     the predicted point kept near BEND, the step at most step_max); otherwise (the start,
-    corners) it grows by half up to step, or step / 4 where the fold cycle is below
-    10 stop_amplitude; it is halved, down to step / 16, where no fold is found. Ends where the
+    corners) it grows by half up to step (at a smooth fold whose cycle is below
+    10 stop_amplitude, step / 4); it is halved, down to step / 16, where no fold is found. Ends where the
     fold cycle is below stop_amplitude [rad] ('small': next to a degenerate Hopf point), at the
     window (V, l) ∈ [v_min, v_max] × [l_min, l_max] or where no fold is found ('end').
     Returns [(u, V, l, kind, newton iterations, residual, smooth)]."""
@@ -456,6 +456,6 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
         # the Hopf curve next to the degenerate Hopf point, and the steps shrink there)
         if smooth and out[-2:-1] and out[-2][6]:
             h = min(step_max, h * float(np.clip(np.sqrt(BEND / max(bend, 1e-12)), 0.5, 2.0)))
-        else:  # at corners (a corner's minimum is where the cycles beyond it stop) as before
-            h = min(step if amp > 10 * stop_amplitude else step / 4, 1.5 * h)
+        else:  # the start, and corners (a corner's minimum is where the cycles beyond it stop)
+            h = min(step if amp > 10 * stop_amplitude or not smooth else step / 4, 1.5 * h)
     return out
