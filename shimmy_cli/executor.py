@@ -32,9 +32,17 @@ class Executor:
         if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
             raise ShimmyInputError(f"jobs = {self.jobs!r} must be a positive integer")
 
-    def map(self, func, items, description: str = "") -> list:
-        """[func(item) for item in items], in order."""
+    def map(self, func, items, description: str = "", cost=None) -> list:
+        """[func(item) for item in items], in order. cost(item): a guess of its work; the
+        dearest are started first (so that the last to finish is not a dear one started late)."""
         items = list(items)
+        if cost is not None and len(items) > 1:
+            order = sorted(range(len(items)), key=lambda i: cost(items[i]), reverse=True)
+            done = self.map(func, [items[i] for i in order], description)
+            results = [None] * len(items)
+            for i, r in zip(order, done, strict=True):
+                results[i] = r
+            return results
         if self.backend == "dask":
             return _dask_map(func, items, self.scheduler)
         if self.jobs == 1 or len(items) <= 1:

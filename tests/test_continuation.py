@@ -224,3 +224,15 @@ def test_a_branch_in_the_chessboard_stays_in_its_lobe(undamped):
     V = np.array([pt.p for pt in branch.points])
     assert branch.status == "stopped" and V[-1] == pytest.approx(upper, abs=5e-3)
     assert V.max() < upper + 1e-3 and np.abs(np.diff(V)).max() < cstage.step_limit(speeds, V_cr)
+
+
+def test_dearest_items_start_first_and_results_keep_the_items_order():
+    calls = []
+
+    def work(x):
+        calls.append(x)
+        return x * 10
+
+    items = [3, 1, 4, 1.5, 9, 2]
+    assert SERIAL.map(work, items, cost=lambda x: x) == [x * 10 for x in items]
+    assert calls == sorted(items, reverse=True)

@@ -210,7 +210,10 @@ def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSetting
     hopf_table: the Hopf stage's rows (None: Hopf points evaluated at every section)."""
     executor = executor or Executor()
     tasks = [SectionTask(p, l, tuple(hopf_points_at(p, l, hopf_table, s, hs)), s) for l in section_lengths(s)]
-    parts = executor.map(continue_section, tasks, "sections")
+    # dearest first: more Hopf points (branches), then slower ones (more tips in the patch)
+    parts = executor.map(
+        continue_section, tasks, "sections", cost=lambda t: (len(t.points), -min((pt[0] for pt in t.points), default=0))
+    )
     branches = pd.DataFrame([r for part in parts for r in part[0]], columns=BRANCH_COLUMNS)
     orbit_frames = [f for part in parts for f in part[1]]
     orbits = (

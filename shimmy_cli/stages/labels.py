@@ -252,7 +252,7 @@ def compute_labels(p: ModelParameters, sections, branches, orbits, floquet, s: L
         return df[np.isclose(df["l"], l, rtol=0, atol=1e-12)]
 
     tasks = [LabelTask(p, float(l), at(branches, l), at(orbits, l), at(floquet, l), s, tuple(v_window)) for l in sections]
-    parts = executor.map(label_section, tasks, "labels")
+    parts = executor.map(label_section, tasks, "labels", cost=lambda t: len(t.branches))  # most branch points first
     labels = pd.concat([part[0] for part in parts], ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
     labels = labels.astype({"stable_topology": bool, "stable": bool})
     for col in ("stable_floquet", "stable_simulation"):
