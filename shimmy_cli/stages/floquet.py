@@ -60,6 +60,7 @@ def refined_orbit(problem: OrbitProblem, u, towing_speed, intervals: int):
     return (fine, u_fine) if ok else None
 
 
+CHUNK = 16  # branch points per task: the points are independent, and a few sections balance over the cores
 AT_STAKE = 5.0  # refine where |μ_max - 1| < AT_STAKE × trivial error: the verdict could flip
 
 
@@ -143,11 +144,11 @@ def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor |
     executor = executor or Executor()
     fs = settings or FloquetSettings()
     tasks = [
-        replace(t, trivial_tol=fs.trivial_tol, max_intervals=fs.max_intervals)
+        replace(t, points=t.points[i : i + CHUNK], trivial_tol=fs.trivial_tol, max_intervals=fs.max_intervals)
         for t in section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
+        for i in range(0, len(t.points), CHUNK)
     ]
-    tasks.sort(key=lambda t: -len(t.points))  # longest first, for load balance
-    parts = executor.map(_section, tasks, "floquet")
+    parts = executor.map(_section, tasks, "floquet", cost=lambda t: len(t.points))  # longest first, for load balance
     table = pd.DataFrame([r for part in parts for r in part], columns=COLUMNS)
     return table.sort_values(["l", "branch_id", "point"], ignore_index=True)
 
