@@ -206,3 +206,25 @@ def test_a_bad_domains_table_is_refused_before_any_work(damped, tmp_path):
     result = CliRunner().invoke(app, ["curves", "--config", str(cfg), "--out", str(out), "--quiet"])
     assert result.exit_code == 2 and "[domains] n_v = 1" in result.output and "Traceback" not in result.output
     assert not out.exists()
+
+
+def test_samples_away_from_a_face_edge_are_those_the_exact_distance_keeps():
+    """The shrunk-face shortcut keeps exactly the samples the point-by-point distance keeps,
+    on a face with convex and reflex corners and curved edges."""
+    import shapely
+    from shapely.geometry import Point
+
+    from shimmy_cli.model import domains as dm
+
+    face = (
+        Point(0.5, 0.5)
+        .buffer(0.3, quad_segs=64)
+        .difference(Point(0.7, 0.5).buffer(0.15))
+        .difference(shapely.box(0.2, 0.2, 0.35, 0.35))
+    )
+    rng = np.random.default_rng(1)
+    sx, sy = rng.random(40000), rng.random(40000)
+    inside = np.flatnonzero(shapely.contains_xy(face, sx, sy))
+    for margin in (1e-3, 0.01, 0.05):
+        exact = inside[shapely.distance(face.boundary, shapely.points(sx[inside], sy[inside])) > margin]
+        assert np.array_equal(dm._away_from_edge(face, sx, sy, inside, margin), exact)

@@ -174,8 +174,7 @@ def label_faces(polys, scale: Scale, pair_count, sections, grid_step: float) -> 
     for f in polys:
         idx = np.flatnonzero(shapely.contains_xy(f, sx, sy))
         if len(idx):
-            far = shapely.distance(f.boundary, shapely.points(sx[idx], sy[idx])) > max(EDGE_MARGIN * grid_step, EDGE_MIN)
-            idx = idx[far] if far.any() else idx
+            idx = _away_from_edge(f, sx, sy, idx, max(EDGE_MARGIN * grid_step, EDGE_MIN))
         if len(idx):
             pairs, n = _majority(linear[idx]), _majority(cycles[idx])
             agree = names[idx] == domain_name(pairs, n) if names is not None else (cycles[idx] == n) & (linear[idx] == pairs)
@@ -191,6 +190,18 @@ def label_faces(polys, scale: Scale, pair_count, sections, grid_step: float) -> 
             if best is not None and best.stable_cycles >= 0:
                 out[k] = Face(face.polygon, best.unstable_pairs, best.stable_cycles, 0, float("nan"))
     return out
+
+
+def _away_from_edge(f: Polygon, sx, sy, idx, margin: float):
+    """Of the samples idx inside f, those further than margin from its edge (all of them if
+    none is). Inside f shrunk by 1.01 margin they are (the buffer's arcs are chords, within
+    0.5 % of the radius); the exact distance only for the rest, the band along the edge."""
+    sure = shapely.contains_xy(f.buffer(-1.01 * margin), sx[idx], sy[idx])
+    far = sure.copy()
+    band = np.flatnonzero(~sure)
+    if len(band):
+        far[band] = shapely.distance(f.boundary, shapely.points(sx[idx[band]], sy[idx[band]])) > margin
+    return idx[far] if far.any() else idx
 
 
 def _majority(values) -> int:
