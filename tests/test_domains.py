@@ -214,8 +214,6 @@ def test_samples_away_from_a_face_edge_are_those_the_exact_distance_keeps():
     import shapely
     from shapely.geometry import Point
 
-    from shimmy_cli.model import domains as dm
-
     face = (
         Point(0.5, 0.5)
         .buffer(0.3, quad_segs=64)
