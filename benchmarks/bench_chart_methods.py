@@ -37,7 +37,10 @@ def main():
         p = cfg.model
         V = np.linspace(GRID["v_min"], GRID["v_max"], GRID["n_v"])
         ls = np.linspace(GRID["l_min"], GRID["l_max"], GRID["n_l"])
-        ex.map(column, [(p, V[0], ls[:2], 40)] * 2)  # warm the worker pool
+        ex.map(column, [(p, V[0], ls[:2], 40)] * 2)  # warm the worker pool: the reference's code
+        warm = dict(GRID, n_v=4, n_l=2)
+        for method in ("fast", "dense"):  # and the chart's (imports, first calls), as for the reference
+            compute_chart(p, chart_settings(cfg, **warm, method=method), ex)
         t0 = time.perf_counter()
         ref = np.array(ex.map(column, [(p, v, ls, 40) for v in V])).T  # (n_l, n_v)
         t_ref = time.perf_counter() - t0
