@@ -121,3 +121,17 @@ def test_curves_stage_on_paper_damped(damped):
     # crossings the chart rightly lacks: another root pair is unstable on both sides
     for row in check[~check["in_chart"]].itertuples():
         assert count_roots_right_of(p, row.V_curve, row.l, re_min=0.02) > 0
+
+
+def test_segment_crossings_of_a_sine_and_a_line_and_of_a_figure_eight():
+    """y = sin x crosses y = 0.3 where x = asin 0.3 + 2kπ or π - asin 0.3 + 2kπ; a figure
+    eight (x, y) = (sin 2t, sin t) crosses itself once, at the origin."""
+    x = np.linspace(0, 4 * np.pi, 2001)
+    sine, line = np.column_stack([x, np.sin(x)]), np.array([[0.0, 0.3], [4 * np.pi, 0.3]])
+    found = sorted(sine[i, 0] + s * (sine[i + 1, 0] - sine[i, 0]) for i, _, s, _ in hc._segment_intersections(sine, line, False))
+    a = np.arcsin(0.3)
+    assert np.allclose(found, [a, np.pi - a, a + 2 * np.pi, 3 * np.pi - a], atol=1e-5)
+    t = np.linspace(0.01, 2 * np.pi, 777)
+    eight = np.column_stack([np.sin(2 * t), np.sin(t)])
+    (i, j, s, u), *rest = hc._segment_intersections(eight, eight, True)
+    assert not rest and np.allclose(eight[i] + s * (eight[i + 1] - eight[i]), 0.0, atol=1e-4)

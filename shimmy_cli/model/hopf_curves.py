@@ -276,24 +276,23 @@ def _segment_intersections(a: np.ndarray, b: np.ndarray, same: bool):
     a[i] + s (a[i+1] - a[i]); same: a and b are one polyline (neighbouring segments skipped)."""
     out = []
     da, db = np.diff(a, axis=0), np.diff(b, axis=0)
-    for i in range(len(da)):
-        lo, hi = np.minimum(a[i], a[i + 1]), np.maximum(a[i], a[i + 1])
-        cand = np.flatnonzero(
-            (np.maximum(b[:-1, 0], b[1:, 0]) >= lo[0])
-            & (np.minimum(b[:-1, 0], b[1:, 0]) <= hi[0])
-            & (np.maximum(b[:-1, 1], b[1:, 1]) >= lo[1])
-            & (np.minimum(b[:-1, 1], b[1:, 1]) <= hi[1])
-        )
-        for j in cand:
-            if same and abs(int(j) - i) <= 1:
-                continue
-            M = np.array([da[i], -db[j]]).T
-            det = np.linalg.det(M)
-            if abs(det) < 1e-300:
-                continue
-            s, t = np.linalg.solve(M, b[j] - a[i])
-            if 0 <= s < 1 and 0 <= t < 1 and (not same or j > i):
-                out.append((i, int(j), float(s), float(t)))
+    a_lo, a_hi = np.minimum(a[:-1], a[1:]), np.maximum(a[:-1], a[1:])
+    b_lo, b_hi = np.minimum(b[:-1], b[1:]), np.maximum(b[:-1], b[1:])
+    pairs = []  # the pairs whose bounding boxes overlap, by i then j (blocks of rows: bounded memory)
+    for start in range(0, len(da), 256):
+        rows = slice(start, start + 256)
+        overlap = np.all((b_hi[None, :, :] >= a_lo[rows, None, :]) & (b_lo[None, :, :] <= a_hi[rows, None, :]), axis=2)
+        pairs += [(start + int(i), int(j)) for i, j in zip(*np.nonzero(overlap), strict=True)]
+    for i, j in pairs:
+        if same and abs(j - i) <= 1:
+            continue
+        M = np.array([da[i], -db[j]]).T
+        det = np.linalg.det(M)
+        if abs(det) < 1e-300:
+            continue
+        s, t = np.linalg.solve(M, b[j] - a[i])
+        if 0 <= s < 1 and 0 <= t < 1 and (not same or j > i):
+            out.append((i, j, float(s), float(t)))
     return out
 
 
