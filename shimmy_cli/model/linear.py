@@ -36,32 +36,30 @@ _SERIES_BELOW = 1e-4  # |z| below which g1, g2 and their derivatives use Taylor 
 
 
 def _g(z):
-    """g1, g2 and their derivatives g1', g2' for complex z (array-friendly)."""
+    """g1, g2 and their derivatives g1', g2' for complex z (array-friendly; one z by cmath, as
+    the curve tracers and root finders call it point by point, where numpy's per-call overhead
+    would be most of the cost)."""
     if np.ndim(z) == 0:
-        return _g_scalar(complex(z))
+        z = complex(z)
+        return _g_series(z) if abs(z) < _SERIES_BELOW else _g_closed(z, cmath.exp(-z))
     z = np.asarray(z, dtype=complex)
     small = np.abs(z) < _SERIES_BELOW
     zs = np.where(small, 1.0, z)  # avoid 0/0 on the series branch
-    e = np.exp(-zs)
-    num2 = 1.0 - e * (1.0 + zs)
-    g1 = np.where(small, 1 - z / 2 + z**2 / 6 - z**3 / 24, (1.0 - e) / zs)
-    g2 = np.where(small, 0.5 - z / 3 + z**2 / 8 - z**3 / 30, num2 / zs**2)
-    dg1 = np.where(small, -0.5 + z / 3 - z**2 / 8, (zs * e - (1.0 - e)) / zs**2)
-    dg2 = np.where(small, -1 / 3 + z / 4 - z**2 / 10, (zs**2 * e - 2.0 * num2) / zs**3)
-    return g1, g2, dg1, dg2
+    return tuple(np.where(small, a, b) for a, b in zip(_g_series(z), _g_closed(zs, np.exp(-zs)), strict=True))
 
 
-def _g_scalar(z: complex):
-    """`_g` for one z, by cmath (the curve tracers and root finders call it point by point,
-    where numpy's per-call overhead is most of the cost)."""
-    if abs(z) < _SERIES_BELOW:
-        return (
-            1 - z / 2 + z**2 / 6 - z**3 / 24,
-            0.5 - z / 3 + z**2 / 8 - z**3 / 30,
-            -0.5 + z / 3 - z**2 / 8,
-            -1 / 3 + z / 4 - z**2 / 10,
-        )
-    e = cmath.exp(-z)
+def _g_series(z):
+    """(g1, g2, g1', g2') by their Taylor series at 0 (for |z| < _SERIES_BELOW)."""
+    return (
+        1 - z / 2 + z**2 / 6 - z**3 / 24,
+        0.5 - z / 3 + z**2 / 8 - z**3 / 30,
+        -0.5 + z / 3 - z**2 / 8,
+        -1 / 3 + z / 4 - z**2 / 10,
+    )
+
+
+def _g_closed(z, e):
+    """(g1, g2, g1', g2') in closed form, e = exp(-z) (z ≠ 0)."""
     num2 = 1.0 - e * (1.0 + z)
     return (1.0 - e) / z, num2 / z**2, (z * e - (1.0 - e)) / z**2, (z**2 * e - 2.0 * num2) / z**3
 
