@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from joblib import Parallel, delayed, parallel_config
@@ -48,8 +50,12 @@ class Executor:
         if self.jobs == 1 or len(items) <= 1:
             return self._collect(map(func, items), len(items), description)
         # Workers ignore Ctrl-C: the parent gets it, and joblib ends the workers on the way out.
+        # They ignore it from birth (an ignored signal stays ignored across exec): the parent
+        # ignores it while the call starts (and spawns) them, so that a Ctrl-C while a worker
+        # is still importing prints no traceback of the worker's.
         with parallel_config(backend="loky", initializer=_ignore_sigint):
-            iterator = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
+            with _sigint_ignored():
+                iterator = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
             return self._collect(iterator, len(items), description)
 
     def _collect(self, iterator, total: int, description: str) -> list:
@@ -68,6 +74,19 @@ class Executor:
 
 
 SERIAL = Executor(jobs=1, progress=False)
+
+
+@contextmanager
+def _sigint_ignored():
+    """SIGINT ignored in this process for the block (main thread only; elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _ignore_sigint():
