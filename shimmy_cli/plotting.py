@@ -7,7 +7,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, PathPatch  # noqa: E402
 from matplotlib.path import Path as MPath  # noqa: E402
@@ -19,10 +18,13 @@ def _chart_axes(chart, params, title, alpha=1.0):
     """A (V, l) figure with the linear chart's stable/unstable regions and the line l = a."""
     V = np.sort(chart["V"].unique())
     ls = np.sort(chart["l"].unique())
-    grid = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy()
+    stable = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy().astype(bool)
+    growth = chart.pivot(index="l", columns="V", values="growth_rate").loc[ls, V].to_numpy()
+    # the regions as the zero contour of the growth rate, signed by the stability flags: the
+    # boundary interpolated between grid points (a curve, not the grid's cells)
+    signed = np.where(stable, -1.0, 1.0) * np.maximum(np.abs(growth), 1e-300)
     fig, ax = plt.subplots(figsize=(7, 4.8))
-    cmap = ListedColormap([STABLE_COLOUR, UNSTABLE_COLOUR])
-    ax.pcolormesh(V, ls, (~grid).astype(float), cmap=cmap, shading="nearest", vmin=0, vmax=1, alpha=alpha)
+    ax.contourf(V, ls, signed, levels=[-np.inf, 0.0, np.inf], colors=[STABLE_COLOUR, UNSTABLE_COLOUR], alpha=alpha)
     ax.axhline(params.a, color="k", ls="--", lw=0.8)
     ax.set_xlabel("towing speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
