@@ -454,7 +454,7 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
         u, V, l = u_new, V_new, l_new
         # the corrector's offset grows like h² × curvature: aim at BEND (the curve bends onto
         # the Hopf curve next to the degenerate Hopf point, and the steps shrink there)
-        if smooth and out[-2:-1] and out[-2][6]:
+        if smooth and len(out) >= 2 and out[-2][6]:  # this fold and the one before it smooth
             h = min(step_max, h * float(np.clip(np.sqrt(BEND / max(bend, 1e-12)), 0.5, 2.0)))
         else:  # the start, and corners (a corner's minimum is where the cycles beyond it stop)
             h = min(step if amp > 10 * stop_amplitude or not smooth else step / 4, 1.5 * h)
