@@ -236,3 +236,11 @@ def test_dearest_items_start_first_and_results_keep_the_items_order():
     items = [3, 1, 4, 1.5, 9, 2]
     assert SERIAL.map(work, items, cost=lambda x: x) == [x * 10 for x in items]
     assert calls == sorted(items, reverse=True)
+
+
+def test_fold_curves_are_not_linked_across_a_section_without_folds():
+    folds = pd.DataFrame(dict(l=[0.1, 0.2, 0.3], V=[0.50, 0.51, 0.52], psi_max=[0.1, 0.1, 0.1]))
+    assert len(set(cstage.link_folds(folds, [0.1, 0.2, 0.3]))) == 1
+    gap = folds.drop(index=1)
+    assert len(set(cstage.link_folds(gap, [0.1, 0.3]))) == 1  # neighbouring sections
+    assert len(set(cstage.link_folds(gap, [0.1, 0.2, 0.3]))) == 2  # the section at 0.2 has no fold

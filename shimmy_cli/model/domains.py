@@ -209,13 +209,21 @@ def _majority(values) -> int:
     return int(v[np.argmax(c)])
 
 
+def domain_of(unstable_pairs, stable_cycles):
+    """The nonlinear chart's domain names from the counts of unstable root pairs of the
+    straight motion and of stable cycles (arrays or scalars): stable, bistable, unstable,
+    two_stable_cycles; 'unlabelled' where stable_cycles < 0 (a face no section crosses)."""
+    lin_stable = np.asarray(unstable_pairs) == 0
+    cycles = np.asarray(stable_cycles)
+    named = np.where(
+        lin_stable, np.where(cycles > 0, "bistable", "stable"), np.where(cycles >= 2, "two_stable_cycles", "unstable")
+    )
+    return np.where(cycles < 0, "unlabelled", named)
+
+
 def domain_name(unstable_pairs: int, stable_cycles: int) -> str:
-    """The chart's domain for a face ('unlabelled' where no section crosses it)."""
-    if stable_cycles < 0:
-        return "unlabelled"
-    if unstable_pairs == 0:
-        return "bistable" if stable_cycles > 0 else "stable"
-    return "two_stable_cycles" if stable_cycles >= 2 else "unstable"
+    """`domain_of` of one face."""
+    return str(domain_of(unstable_pairs, stable_cycles))
 
 
 def merged(labelled: list[Face]) -> list[tuple[str, Polygon]]:

@@ -194,15 +194,20 @@ def continue_section(task: SectionTask):
     return branch_rows, orbit_rows
 
 
-def link_folds(folds: pd.DataFrame, max_rel_dv=0.1) -> np.ndarray:
-    """fold ids joining fold points of neighbouring sections, nearest in (V, ψ_max)."""
-    V, psi = folds["V"].to_numpy(), folds["psi_max"].to_numpy()
+def link_folds(folds: pd.DataFrame, sections=(), max_rel_dv=0.1) -> np.ndarray:
+    """fold ids joining fold points of neighbouring sections, nearest in (V, ψ_max). sections:
+    every section's caster length [m]; a fold curve ends at a section without a fold near it
+    (it is not linked across one)."""
+    V, psi, ls = folds["V"].to_numpy(), folds["psi_max"].to_numpy(), folds["l"].to_numpy()
+    levels = np.sort(np.asarray(sections, dtype=float))
 
     def cost(row, last):
+        if np.any((levels > ls[last]) & (levels < ls[row])):
+            return None
         dv = abs(V[row] / V[last] - 1)
         return dv + abs(psi[row] / psi[last] - 1) if dv < max_rel_dv else None
 
-    return link_nearest(folds["l"].to_numpy(), cost)
+    return link_nearest(ls, cost)
 
 
 def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSettings, executor: Executor | None = None):
@@ -222,7 +227,7 @@ def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSetting
         else pd.DataFrame(columns=["l", "branch_id", "point", "t", "psi", "Omega"])
     )
     folds = branches[branches["kind"] == "fold"][["l", "V", "psi_max", "smooth"]].reset_index(drop=True)
-    folds["fold_id"] = link_folds(folds)
+    folds["fold_id"] = link_folds(folds, [t.l for t in tasks])
     return branches, orbits, folds
 
 

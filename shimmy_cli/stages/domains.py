@@ -97,7 +97,7 @@ def compute_domains(p, hopf_curves, codim2, fold_curves, sections, window: Windo
         dict(
             V=V,
             l=l,
-            domain=np.where(cycles < 0, "unlabelled", label_stage.domain_of(unstable, cycles)),  # the label stage's rule
+            domain=dm.domain_of(unstable, cycles),
             stable_cycles=cycles,
             unstable_pairs=unstable,
         ),

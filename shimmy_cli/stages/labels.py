@@ -28,6 +28,7 @@ from ..config import LabelSettings, label_settings
 from ..executor import Executor
 from ..model import linear
 from ..model import simulate as sim
+from ..model.domains import domain_of
 from ..model.parameters import ModelParameters
 from .graph import Stage
 
@@ -142,15 +143,6 @@ def stable_cycle_count(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.nd
                 distinct.append((amp, T))
         count[i] = len(distinct)
     return count
-
-
-def domain_of(unstable_pairs, stable_cycles):
-    """The nonlinear chart's domain names from the linear and the cycle counts."""
-    lin_stable = np.asarray(unstable_pairs) == 0
-    cycles = np.asarray(stable_cycles)
-    return np.where(
-        lin_stable, np.where(cycles > 0, "bistable", "stable"), np.where(cycles >= 2, "two_stable_cycles", "unstable")
-    )
 
 
 @dataclass(frozen=True)
