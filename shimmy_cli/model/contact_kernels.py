@@ -19,21 +19,25 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def _roll(l, x0, q0, psi0, s, psi, cp, sp):
-    """`contact.roll` for one tip (cp, sp = cos ψ, sin ψ): (x, q, cos Δ, sin Δ)."""
-    d = psi - psi0
-    cd, sd = math.cos(d), math.sin(d)
+def _rolled(l, x0, q0, s, cp, sp, cd, sd):
+    """`contact.roll` for one tip (cp, sp = cos ψ, sin ψ; cd, sd = cos, sin of ψ - ψ0):
+    (x, q, cos Δ, sin Δ)."""
     rel = x0 - l
     return l - s * cp + rel * cd + q0 * sd, s * sp - rel * sd + q0 * cd, cd, sd
 
 
 @njit(cache=True, inline="always")
+def _roll(l, x0, q0, psi0, s, psi, cp, sp):
+    """`_rolled` with the anchor's yaw ψ0."""
+    d = psi - psi0
+    return _rolled(l, x0, q0, s, cp, sp, math.cos(d), math.sin(d))
+
+
+@njit(cache=True, inline="always")
 def _roll_cs(l, x0, q0, c0, s0, s, cp, sp):
-    """`_roll` with the anchor's yaw ψ0 given by c0, s0 = cos ψ0, sin ψ0: cos Δ, sin Δ by the
+    """`_rolled` with the anchor's yaw ψ0 given by c0, s0 = cos ψ0, sin ψ0: cos Δ, sin Δ by the
     difference formulas, no transcendental call."""
-    cd, sd = cp * c0 + sp * s0, sp * c0 - cp * s0
-    rel = x0 - l
-    return l - s * cp + rel * cd + q0 * sd, s * sp - rel * sd + q0 * cd, cd, sd
+    return _rolled(l, x0, q0, s, cp, sp, cp * c0 + sp * s0, sp * c0 - cp * s0)
 
 
 @njit(cache=True, inline="always")
