@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -13,6 +14,11 @@ from joblib import Parallel, delayed, parallel_config
 from .errors import ShimmyInputError
 
 BACKENDS = ("loky", "dask")
+# loky replaces a worker whose memory, after garbage collection, has grown by 300 MB since its
+# first task, and warns of a "memory leak" on the user's terminal; the Floquet stage's
+# monodromy matrices in the undamped low-speed lobes (thousands of rows where the mesh is
+# refined) leave the heap that large. The replacement costs a worker start and changes nothing.
+warnings.filterwarnings("ignore", message="A worker stopped while some jobs were given to the executor", category=UserWarning)
 
 
 @dataclass(frozen=True)
