@@ -80,6 +80,15 @@ def test_characteristic_value_vanishes_at_eigenvalues(damped):
     assert abs(sd.characteristic_value(*system, r, 1.05 * z[0])) > 1e-4
 
 
+@pytest.mark.parametrize("steps", [1, 2, 7, 400])
+def test_closed_form_hat_weights_of_a_linear_kernel_equal_the_quadrature(steps):
+    w0, w1, delay = 3.0e4, -2.5e5, 0.07
+    quadrature = sd.hat_weights(lambda theta: w0 + w1 * theta, delay, steps)
+    closed = sd.hat_weights((w0, w1), delay, steps)
+    assert np.allclose(closed, quadrature, rtol=1e-13, atol=1e-13 * np.max(np.abs(quadrature)))
+    assert np.isclose(closed.sum(), w0 * delay + w1 * delay**2 / 2, rtol=1e-13)  # the hats sum to 1
+
+
 def test_line_l_equals_a_is_neutral_without_damping(undamped):
     p = undamped.model
     for V in (0.2, 0.9, 2.5):

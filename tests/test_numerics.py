@@ -175,3 +175,18 @@ def test_newton_stall_gives_up_early_where_no_root_exists_and_changes_nothing_wh
     assert stalled.iterations == plain.iterations
     with pytest.raises(ValueError, match="stall"):
         NewtonOptions(stall=0)
+
+
+def test_bracketed_roots_agree_with_brent_on_each_bracket():
+    from shimmy_cli.numerics.roots import bracketed_roots, brentq
+
+    funcs = [np.cos, lambda x: x**3 - 2, lambda x: np.exp(x) - 5, lambda x: np.tanh(50 * (x - 0.3)), lambda x: x - 1]
+    lo, hi = np.array([1.0, 0.0, 0.0, -1.0, 1.0]), np.array([2.0, 3.0, 4.0, 2.0, 3.0])
+
+    def f(x, k):
+        return np.array([funcs[j](v) for v, j in zip(np.atleast_1d(x), np.atleast_1d(k), strict=True)])
+
+    roots = bracketed_roots(f, lo, hi, xtol=1e-14, rtol=1e-14)
+    expected = [brentq(g, a, b, xtol=1e-14, rtol=1e-14) for g, a, b in zip(funcs[:4], lo, hi, strict=False)]
+    assert np.allclose(roots, [*expected, 1.0], rtol=1e-13)  # a root at a bracket's end is that end
+    assert np.isnan(bracketed_roots(f, [0.0], [1.0])[0])  # cos has no sign change on [0, 1]

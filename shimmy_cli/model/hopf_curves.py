@@ -23,7 +23,7 @@ import numpy as np
 
 from ..numerics.continuation import ContinuationOptions, Status, continue_branch
 from ..numerics.newton import NewtonOptions, newton
-from ..numerics.roots import brentq
+from ..numerics.roots import bracketed_roots
 from . import linear
 from .parameters import ModelParameters
 
@@ -66,6 +66,10 @@ def speed_and_frequency(p: ModelParameters, phi, l):
 
 def _residual(p, phi, l):
     return float(linear.imaginary_axis_residual(p, phi, l)[1])
+
+
+def _residuals(p, phi, l):
+    return np.asarray(linear.imaginary_axis_residual(p, phi, l)[1], dtype=float)
 
 
 def _gradient(p, phi, l):
@@ -170,18 +174,16 @@ def scan_starts(p: ModelParameters, window: Window, n_l_levels=25, n_phi_levels=
     l_levels = np.linspace(window.l_min, window.l_max, n_l_levels)
     phi = np.arange(phi_step, phase_range(p, window) + phi_step, phi_step)
     starts = []
-    for l in l_levels:
-        res = linear.imaginary_axis_residual(p, phi, l)[1]
-        for i in np.flatnonzero(np.sign(res[:-1]) * np.sign(res[1:]) < 0):
-            root = brentq(lambda f, l=l: _residual(p, f, l), phi[i], phi[i + 1], xtol=1e-13, rtol=1e-13)
-            starts.append((root, float(l), "l"))
+    res = linear.imaginary_axis_residual(p, phi[None, :], l_levels[:, None])[1]
+    i, j = np.nonzero(np.sign(res[:, :-1]) * np.sign(res[:, 1:]) < 0)
+    roots = bracketed_roots(lambda f, k: _residuals(p, f, l_levels[i[k]]), phi[j], phi[j + 1], xtol=1e-13, rtol=1e-13)
+    starts += [(float(r), float(l_levels[a]), "l") for r, a in zip(roots, i, strict=True) if np.isfinite(r)]
     l_fine = np.linspace(window.l_min, window.l_max, 40 * n_l_levels)
     phi_levels = np.linspace(phi_step, phi[-1], n_phi_levels)
     res = linear.imaginary_axis_residual(p, phi_levels[:, None], l_fine[None, :])[1]
-    for i, j in zip(*np.nonzero(np.sign(res[:, :-1]) * np.sign(res[:, 1:]) < 0), strict=True):
-        f = float(phi_levels[i])
-        root = brentq(lambda x, f=f: _residual(p, f, x), l_fine[j], l_fine[j + 1], xtol=1e-14, rtol=1e-14)
-        starts.append((f, root, "phi"))
+    i, j = np.nonzero(np.sign(res[:, :-1]) * np.sign(res[:, 1:]) < 0)
+    roots = bracketed_roots(lambda x, k: _residuals(p, phi_levels[i[k]], x), l_fine[j], l_fine[j + 1], xtol=1e-14, rtol=1e-14)
+    starts += [(float(phi_levels[a]), float(r), "phi") for r, a in zip(roots, i, strict=True) if np.isfinite(r)]
     keep = []
     for phi0, l0, level in starts:
         V, _ = speed_and_frequency(p, phi0, l0)

@@ -17,13 +17,12 @@ Units: V [m/s], l [m], λ [1/s], ω [rad/s].
 from __future__ import annotations
 
 import cmath
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..numerics.newton import solve_complex
-from ..numerics.roots import brentq
+from ..numerics.roots import bracketed_roots, brentq
 from ..numerics.semidiscretisation import (
     ReducedCharacteristic,
     dominant_root,
@@ -217,15 +216,16 @@ def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2
         return []
     phi = np.arange(phi_step, phi_max + phi_step, phi_step)
     _, res = imaginary_axis_residual(p, phi, l)
+    i = np.flatnonzero(np.sign(res[:-1]) * np.sign(res[1:]) < 0)
+    roots = bracketed_roots(lambda f, _: imaginary_axis_residual(p, f, l)[1], phi[i], phi[i + 1], xtol=1e-14, rtol=1e-14)
     out = []
-    for i in np.flatnonzero(np.sign(res[:-1]) * np.sign(res[1:]) < 0):
-        root = brentq(lambda f: imaginary_axis_residual(p, f, l)[1], phi[i], phi[i + 1], xtol=1e-14, rtol=1e-14)
+    for root in roots[np.isfinite(roots)]:
         omega = float(imaginary_axis_residual(p, root, l)[0])
         if not omega > 0:
             continue
         V = omega * L / root
         if v_min <= V <= v_max:
-            out.append((V, omega))
+            out.append((float(V), omega))
     return sorted(out)
 
 
@@ -277,10 +277,11 @@ def semi_discretisation_steps(p: ModelParameters, towing_speed, caster_length, s
 
 
 def _state_space(p: ModelParameters, towing_speed, caster_length):
-    """(A, b, c, kernel, delay) of y = (ψ, Ω): y' = A y + b ∫ w(θ) c·y(t - θ) dθ."""
+    """(A, b, c, kernel, delay) of y = (ψ, Ω): y' = A y + b ∫ w(θ) c·y(t - θ) dθ, the kernel
+    w = w0 + w1 θ as its coefficients (w0, w1) (closed-form hat weights)."""
     m = linear_dde(p, towing_speed, caster_length)
     A = np.array([[0.0, 1.0], [-m.stiffness, -m.damping]])
-    return A, (0.0, 1.0), (1.0, 0.0), m.kernel, m.delay
+    return A, (0.0, 1.0), (1.0, 0.0), (m.w0, m.w1), m.delay
 
 
 def semi_discretised_map(p: ModelParameters, towing_speed, caster_length, steps: int):
@@ -289,29 +290,43 @@ def semi_discretised_map(p: ModelParameters, towing_speed, caster_length, steps:
     return one_step_map(*system, steps), system[-1] / steps
 
 
-def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_length, steps: int):
+def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_length, steps: int, max_iter=40):
     """(V, ω) where the semi-discretised map (r = steps per delay) has an eigenvalue e^{iωh}.
 
-    Newton from (towing_speed, omega) on the map's O(r) characteristic value; None if it fails.
+    Newton from (towing_speed, omega) on the map's O(r) characteristic value f(V, ω): ∂f/∂ω
+    analytic (dc/dz · i h z); ∂f/∂V by a forward difference at the start, then updated from
+    each step (the secant in V, the step's ω-part taken out with the mean ∂f/∂ω of its ends),
+    so that one reduced characteristic is built per iterate. Converged when a step is below
+    1e-12 relative; None if it fails or leaves V, ω > 0.
     """
 
-    @functools.lru_cache(maxsize=4)  # the residual and the Jacobian at one iterate share it
-    def chi(V):
-        return ReducedCharacteristic(*_state_space(p, V, caster_length), steps)
-
-    def residual(x):
-        V, w = float(x[0]), x[1]
-        return chi(V).value(np.exp(1j * w * _step(p, V, steps)))
-
-    def jacobian(x):  # ∂/∂ω analytic (dc/dz · i h z); ∂/∂V by a forward difference
-        V, w = float(x[0]), x[1]
+    def at(V, w):
+        chi = ReducedCharacteristic(*_state_space(p, V, caster_length), steps)
         h = _step(p, V, steps)
         z = np.exp(1j * w * h)
-        f, df = chi(V).value(z, derivative=True)
-        dV = 1e-7 * V
-        return (residual((V + dV, w)) - f) / dV, df * 1j * h * z
+        f, df = chi.value(z, derivative=True)
+        return complex(f), complex(df * 1j * h * z)
 
-    return solve_complex(residual, (towing_speed, omega), jacobian)
+    V, w = float(towing_speed), float(omega)
+    f, f_w = at(V, w)
+    dV = 1e-7 * V
+    f_V = (at(V + dV, w)[0] - f) / dV
+    for _ in range(max_iter):
+        J = np.array([[f_V.real, f_w.real], [f_V.imag, f_w.imag]])
+        try:
+            dx = np.linalg.solve(J, [-f.real, -f.imag])
+        except np.linalg.LinAlgError:
+            return None
+        V_new, w_new = V + dx[0], w + dx[1]
+        if not (np.isfinite(V_new) and np.isfinite(w_new) and V_new > 0 and w_new > 0):
+            return None
+        if np.max(np.abs(dx)) < 1e-12 * max(1.0, abs(V_new), abs(w_new)):
+            return float(V_new), float(w_new)
+        f_new, f_w_new = at(V_new, w_new)
+        if dx[0] != 0:
+            f_V = (f_new - f - 0.5 * (f_w + f_w_new) * dx[1]) / dx[0]
+        V, w, f, f_w = V_new, w_new, f_new, f_w_new
+    return None
 
 
 LEADING_SEEDS = 4  # leading roots followed from one caster length to the next by the fast chart

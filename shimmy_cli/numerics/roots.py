@@ -18,3 +18,45 @@ def brentq(f, lo, hi, **options):
     from scipy.optimize import brentq as scipy_brentq
 
     return scipy_brentq(f, lo, hi, **options)
+
+
+def bracketed_roots(f, lo, hi, xtol=1e-14, rtol=1e-14, max_iter=200) -> np.ndarray:
+    """A root in each bracket [lo_k, hi_k] (f(lo_k), f(hi_k) of opposite signs), all brackets
+    at once: f(x, k) evaluates the function of bracket k at x for arrays x, k. Regula falsi with
+    the Illinois modification (superlinear, and the bracket shrinks from both ends), a
+    bisection wherever the secant point falls outside the bracket; each bracket stops once its
+    width is at most xtol + rtol |x| (as in Brent's method) or f vanishes. nan where f does not
+    change sign or is not finite."""
+    a, b = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    k = np.arange(a.size)
+    fa, fb = np.asarray(f(a, k), dtype=float), np.asarray(f(b, k), dtype=float)
+    root = np.where(fa == 0, a, np.where(fb == 0, b, np.nan))
+    active = np.flatnonzero((fa * fb < 0) & np.isfinite(fa) & np.isfinite(fb))
+    kept = np.zeros(a.size, dtype=int)  # the end kept by the last step: -1 a, +1 b
+    x = 0.5 * (a + b)
+    for _ in range(max_iter):
+        if active.size == 0:
+            break
+        i = active
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xi = (a[i] * fb[i] - b[i] * fa[i]) / (fb[i] - fa[i])
+        outside = ~((xi > np.minimum(a[i], b[i])) & (xi < np.maximum(a[i], b[i])))
+        xi[outside] = 0.5 * (a[i] + b[i])[outside]
+        fx = np.asarray(f(xi, i), dtype=float)
+        x[i] = xi
+        bad = ~np.isfinite(fx)
+        with_b = (np.sign(fx) == np.sign(fb[i])) & ~bad
+        with_a = ~with_b & ~bad & (fx != 0)
+        jb, ja = i[with_b], i[with_a]
+        b[jb], fb[jb] = xi[with_b], fx[with_b]
+        fa[jb[kept[jb] == 1]] /= 2  # b moved twice in a row: halve the stale end's value
+        kept[jb] = 1
+        a[ja], fa[ja] = xi[with_a], fx[with_a]
+        fb[ja[kept[ja] == -1]] /= 2
+        kept[ja] = -1
+        zero = fx == 0
+        root[i[zero]] = xi[zero]
+        narrow = np.abs(b[i] - a[i]) <= xtol + rtol * np.abs(xi)
+        root[i[narrow & ~zero & ~bad]] = xi[narrow & ~zero & ~bad]
+        active = i[~(zero | narrow | bad)]
+    return root

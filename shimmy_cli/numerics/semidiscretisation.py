@@ -24,9 +24,17 @@ _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
 def hat_weights(kernel, delay: float, steps: int) -> np.ndarray:
     """c_j = ∫_0^τ w(θ) φ_j(θ) dθ, j = 0..r, with φ_j the hat function at θ = j h.
 
-    Four-point Gauss-Legendre per sub-interval: exact for kernels of degree ≤ 6.
+    kernel: a callable w(θ) (four-point Gauss-Legendre per sub-interval: exact for kernels
+    of degree ≤ 6), or the coefficients (w0, w1) of a linear kernel w0 + w1 θ (closed form).
     """
     h = delay / steps
+    if not callable(kernel):
+        w0, w1 = kernel
+        j = np.arange(steps + 1, dtype=float)
+        area, moment = np.full(steps + 1, h), j * h * h  # ∫ φ_j, ∫ θ φ_j of the interior hats
+        area[[0, -1]] = h / 2
+        moment[0], moment[-1] = h * h / 6, h * h * ((steps - 1) / 2 + 1 / 3)
+        return w0 * area + w1 * moment
     left = np.arange(steps) * h
     s = 0.5 * (_GAUSS_X + 1.0)  # nodes on [0, 1]
     theta = left[:, None] + h * s[None, :]
