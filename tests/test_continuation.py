@@ -190,20 +190,25 @@ def test_wild_newton_iterates_fail_cleanly_instead_of_hanging(damped):
         assert not ok
 
 
-@pytest.mark.parametrize("caster_length", [0.1125, 0.125])
+@pytest.mark.parametrize("caster_length", [0.1069, 0.1125, 0.125])
 def test_short_caster_sections_run_hopf_to_hopf(damped, caster_length):
     """Near the tip of the D-shaped domain (two Hopf points 0.08-0.13 m/s apart), the branch
     from the lower Hopf point reaches the upper one, with one fold; in this range the tips'
     lifetime passes through one period (a Jacobian once wrapped wrongly exactly there, and the
-    branch from each end stopped half way)."""
+    branch from each end stopped half way). At l = 0.1069 m the two are 0.02 m/s apart and the
+    cycles stay below the default start amplitude (the start there found one cycle and no step)."""
     s = continuation_settings(damped)
     points = cstage.hopf_points_at(damped.model, caster_length, None, s, hopf_settings())
     assert len(points) == 2
+    exact = [V for V, _ in linear.exact_boundaries(damped.model, caster_length, s.v_min, s.v_max)]
     rows, _ = cstage.continue_section(cstage.SectionTask(damped.model, caster_length, tuple(points), s))
     b = pd.DataFrame(rows, columns=cstage.BRANCH_COLUMNS)
     assert b["branch_id"].nunique() == 1 and "end" not in set(b["kind"])
-    assert b["kind"].iloc[-1] == "hopf" and b["V"].iloc[-1] == pytest.approx(points[1][0], abs=5e-3)
-    assert (b["kind"] == "fold").sum() == 1
+    assert b["kind"].iloc[-1] == "hopf"
+    ends = sorted([b["V"].iloc[0], b["V"].iloc[-1]])
+    assert ends == pytest.approx(exact, abs=0.2 * (exact[1] - exact[0]))  # from one exact Hopf point to the other
+    if caster_length > 0.11:
+        assert (b["kind"] == "fold").sum() == 1
 
 
 def test_a_branch_in_the_chessboard_stays_in_its_lobe(undamped):

@@ -102,9 +102,15 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
 
     The first cycle is sought on the cone at amplitude start_amplitude, then at 1/2, 1/4 and 2
     times it: where the branch bends away from its cone soon (narrow lobes), Newton can fall
-    onto the trivial solution (ψ ≡ 0 solves the collocation for any T), which is no start."""
+    onto the trivial solution (ψ ≡ 0 solves the collocation for any T), which is no start.
+    A start that the cone would put beyond max_dV (half way to the next Hopf point) is moved to
+    a quarter of max_dV (its amplitude lowered to 0.25 |cone_slope| max_dV): at a lobe's tip
+    the branch joins two Hopf points a few hundredths of a m/s apart and its cycles stay below
+    start_amplitude; a start far out on the cone found one cycle and no step, or only the part
+    of the branch beyond it. The arclength metric keeps the unlowered amplitude's scale."""
     N = problem.N
-    for r0 in s.start_amplitude * np.array([1.0, 0.5, 0.25, 2.0]):
+    for r_scale in s.start_amplitude * np.array([1.0, 0.5, 0.25, 2.0]):
+        r0 = r_scale if r_scale <= abs(cone_slope) * max_dV else 0.25 * abs(cone_slope) * max_dV
         V0 = V_cr + r0 / cone_slope
         u0, ok = problem.solve(V0, problem.guess(r0, omega), max_iter=15)
         if ok and problem.amplitude(u0) >= 0.5 * r0:
@@ -113,7 +119,7 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
         return None
     ahead = np.append(problem.guess(1.2 * r0, omega), V_cr + 1.2 * r0 / cone_slope)
     T0 = u0[-1]
-    scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05]])
+    scale = np.concatenate([np.full(N, r_scale * 2 * np.pi / T0), np.full(N, r_scale), [T0], [0.05]])
     opts = cont.ContinuationOptions(
         step=s.step,
         step_max=s.step_max,
