@@ -27,7 +27,7 @@ def assert_matches(computed, exact, tol):
         assert np.min(np.abs(computed - mu)) < tol * max(abs(mu), 0.05), (mu, computed[:8])
 
 
-@pytest.mark.parametrize("delay_over_period", [0.4, 2.5])
+@pytest.mark.parametrize("delay_over_period", [0.4, 2.5, 12.0])
 def test_delay_equation_multipliers_are_exp_of_the_lambert_w_roots(delay_over_period):
     """x' = -x(t - τ): roots λ = W_k(-τ)/τ; on an orbit of any period T, μ = exp(λ T)."""
     mesh = PeriodicMesh(20, 4)
@@ -60,6 +60,23 @@ def test_rectilinear_motion_as_an_orbit_has_the_multipliers_exp_lambda_T(
     roots = np.array(linear.characteristic_roots(p, speed, caster_length))
     exact = np.exp(np.concatenate([roots, roots.conj()]) * T)
     assert_matches(mu, leading(exact, 4), tol)
+
+
+def test_leading_multipliers_of_a_large_monodromy_by_arnoldi_equal_the_dense_ones(damped, monkeypatch):
+    """Rectilinear motion at 0.12 m/s as an orbit of a sixth of the delay: a monodromy of more
+    than DENSE_MAX rows, whose leading multipliers (ARPACK) are the dense eigenvalues'."""
+    p, V = damped.model, 0.12
+    problem = OrbitProblem(p, 0.25, PeriodicMesh(40, 3))
+    u = np.zeros(2 * problem.N + 1)
+    u[-1] = 2 * p.a / V / 6
+    M = monodromy(problem.mesh, u[-1], problem.variational_blocks(u, V))
+    assert M.shape[0] > fq.DENSE_MAX
+    arnoldi = multipliers(M, trivial=False).values
+    monkeypatch.setattr(fq, "DENSE_MAX", 10**9)
+    dense = multipliers(M, trivial=False).values
+    assert arnoldi.size == fq.ARNOLDI_COUNT < dense.size
+    assert np.allclose(np.abs(arnoldi), np.abs(dense[: arnoldi.size]), rtol=1e-10, atol=1e-14)
+    assert_matches(arnoldi, dense[: fq.ARNOLDI_COUNT - 1], 1e-10)
 
 
 @pytest.fixture(scope="module")

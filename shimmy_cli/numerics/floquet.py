@@ -57,14 +57,34 @@ class Multipliers:
         return bool(self.mu_max < 1.0)
 
 
+DENSE_MAX = 600  # larger monodromies: the leading multipliers by Arnoldi (ARPACK), not all by QR
+ARNOLDI_COUNT = 12  # multipliers of largest modulus computed there (the trivial one and the leading 6 among them)
+
+
+def _leading_eigenvalues(A: np.ndarray) -> np.ndarray:
+    """The eigenvalues of A: all (dense QR) for up to DENSE_MAX rows, else the ARNOLDI_COUNT of
+    largest modulus by implicitly restarted Arnoldi (to machine precision; the dense ones
+    where it does not converge). A multiplier of a delay equation's monodromy accumulates at
+    0, so the few that decide stability are the well separated largest."""
+    if A.shape[0] <= DENSE_MAX:
+        return np.linalg.eigvals(A)
+    from scipy.sparse.linalg import ArpackNoConvergence, eigs
+
+    try:
+        return eigs(A, k=ARNOLDI_COUNT, which="LM", return_eigenvectors=False, tol=0.0)
+    except ArpackNoConvergence:
+        return np.linalg.eigvals(A)
+
+
 def multipliers(M: np.ndarray, trivial=True) -> Multipliers:
-    """Non-zero eigenvalues of M; with trivial=True the one closest to 1 is set aside as the trivial
-    multiplier of an autonomous orbit (phase shift)."""
+    """Eigenvalues of M by decreasing modulus (all of them, or the leading ARNOLDI_COUNT of a
+    large M, `_leading_eigenvalues`); with trivial=True the one closest to 1 is set aside as
+    the trivial multiplier of an autonomous orbit (phase shift)."""
     # State components that nothing depends on (zero columns, e.g. the history of Ω when only
     # its present value enters) add zero multipliers only: leave them out of the eigenproblem.
     used = np.flatnonzero(np.any(M != 0, axis=0))
-    mu = np.linalg.eigvals(M[np.ix_(used, used)])
-    mu = mu[np.argsort(-np.abs(mu))]
+    mu = _leading_eigenvalues(M[np.ix_(used, used)])
+    mu = mu[np.lexsort((-mu.imag, -np.round(np.abs(mu), 12)))]  # a conjugate pair: Im > 0 first
     if not trivial:
         return Multipliers(mu, np.nan, float(np.abs(mu[0])))
     k = int(np.argmin(np.abs(mu - 1.0)))
