@@ -68,10 +68,23 @@ def _leading_eigenvalues(A: np.ndarray) -> np.ndarray:
     0, so the few that decide stability are the well separated largest."""
     if A.shape[0] <= DENSE_MAX:
         return np.linalg.eigvals(A)
-    from scipy.sparse.linalg import ArpackNoConvergence, eigs
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
 
+    # Where the delay exceeds the period, most rows of the monodromy copy one entry of the
+    # initial segment (a shift): the product gathers those and multiplies only the others.
+    unit = (np.count_nonzero(A, axis=1) == 1) & (A.max(axis=1) == 1.0)
+    source = np.argmax(A[unit], axis=1)
+    rest = A[~unit]
+
+    def product(v):
+        v = np.ravel(v)
+        out = np.empty(A.shape[0], dtype=np.result_type(A, v))
+        out[unit], out[~unit] = v[source], rest @ v
+        return out
+
+    operator = LinearOperator(A.shape, matvec=product, dtype=A.dtype)
     try:
-        return eigs(A, k=ARNOLDI_COUNT, which="LM", return_eigenvectors=False, tol=0.0)
+        return eigs(operator, k=ARNOLDI_COUNT, which="LM", return_eigenvectors=False, tol=0.0)
     except ArpackNoConvergence:
         return np.linalg.eigvals(A)
 
