@@ -79,6 +79,18 @@ def test_leading_multipliers_of_a_large_monodromy_by_arnoldi_equal_the_dense_one
     assert_matches(arnoldi, dense[: fq.ARNOLDI_COUNT - 1], 1e-10)
 
 
+def test_all_multipliers_where_the_arnoldi_shortlist_could_miss_the_trivial_one():
+    """Thirty eigenvalues of modulus 0.95-1.1 in a large matrix: the leading twelve do not
+    reach below SHORTLIST_MIN, so the one nearest 1 might be left out: all are computed."""
+    rng = np.random.default_rng(3)
+    n = fq.DENSE_MAX + 100
+    diagonal = np.concatenate([np.linspace(0.95, 1.1, 30), rng.uniform(0, 0.3, n - 30)])
+    Q = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    mu = multipliers(Q @ np.diag(diagonal) @ Q.T).values
+    assert mu.size == n
+    assert np.allclose(np.sort(np.abs(mu))[::-1][:30], np.sort(diagonal)[::-1][:30], atol=1e-10)
+
+
 @pytest.fixture(scope="module")
 def section_with_multipliers(damped):
     p = damped.model

@@ -59,16 +59,19 @@ class Multipliers:
 
 DENSE_MAX = 600  # larger monodromies: the leading multipliers by Arnoldi (ARPACK), not all by QR
 ARNOLDI_COUNT = 12  # multipliers of largest modulus computed there (the trivial one and the leading 6 among them)
+SHORTLIST_MIN = 0.9  # the smallest of those must be below this modulus (a trivial multiplier within 0.1 of 1 is then among them)
 
 
 def _leading_eigenvalues(A: np.ndarray) -> np.ndarray:
     """The eigenvalues of A: all (dense QR) for up to DENSE_MAX rows, else the ARNOLDI_COUNT of
-    largest modulus by implicitly restarted Arnoldi (to machine precision; the dense ones
-    where it does not converge). A multiplier of a delay equation's monodromy accumulates at
-    0, so the few that decide stability are the well separated largest."""
+    largest modulus by implicitly restarted Arnoldi (to machine precision). The multipliers of
+    a delay equation's monodromy accumulate at 0, so the few that decide stability are the
+    well separated largest. All of them (dense) where Arnoldi does not converge, or where
+    the smallest it found is above SHORTLIST_MIN in modulus (the trivial multiplier, near 1,
+    might be among those left out)."""
     if A.shape[0] <= DENSE_MAX:
         return np.linalg.eigvals(A)
-    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+    from scipy.sparse.linalg import ArpackError, LinearOperator, eigs
 
     # Where the delay exceeds the period, most rows of the monodromy copy one entry of the
     # initial segment (a shift): the product gathers those and multiplies only the others.
@@ -84,9 +87,10 @@ def _leading_eigenvalues(A: np.ndarray) -> np.ndarray:
 
     operator = LinearOperator(A.shape, matvec=product, dtype=A.dtype)
     try:
-        return eigs(operator, k=ARNOLDI_COUNT, which="LM", return_eigenvectors=False, tol=0.0)
-    except ArpackNoConvergence:
+        mu = eigs(operator, k=ARNOLDI_COUNT, which="LM", return_eigenvectors=False, tol=0.0)
+    except ArpackError:  # ArpackNoConvergence among them
         return np.linalg.eigvals(A)
+    return mu if np.min(np.abs(mu)) <= SHORTLIST_MIN else np.linalg.eigvals(A)
 
 
 def multipliers(M: np.ndarray, trivial=True) -> Multipliers:
