@@ -89,6 +89,13 @@ def test_closed_form_hat_weights_of_a_linear_kernel_equal_the_quadrature(steps):
     assert np.isclose(closed.sum(), w0 * delay + w1 * delay**2 / 2, rtol=1e-13)  # the hats sum to 1
 
 
+def test_maps_built_as_a_stack_equal_the_maps_built_one_by_one(damped):
+    p, V, r = damped.model, 0.9, 40
+    ls = np.linspace(0.0, 0.3, 7)
+    single = np.stack([linear.semi_discretised_map(p, V, l, r)[0] for l in ls])
+    assert np.array_equal(linear.semi_discretised_maps(p, V, ls, r), single)
+
+
 def test_line_l_equals_a_is_neutral_without_damping(undamped):
     p = undamped.model
     for V in (0.2, 0.9, 2.5):

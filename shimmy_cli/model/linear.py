@@ -27,6 +27,7 @@ from ..numerics.semidiscretisation import (
     ReducedCharacteristic,
     dominant_root,
     one_step_map,
+    one_step_maps,
     rightmost_exponent,
 )
 from .parameters import ModelParameters
@@ -290,6 +291,14 @@ def semi_discretised_map(p: ModelParameters, towing_speed, caster_length, steps:
     return one_step_map(*system, steps), system[-1] / steps
 
 
+def semi_discretised_maps(p: ModelParameters, towing_speed, caster_lengths, steps: int) -> np.ndarray:
+    """The one-step maps Φ at one V and several l (equal r steps per delay), stacked: each equal
+    to `semi_discretised_map`'s (one batched build)."""
+    systems = [_state_space(p, towing_speed, l) for l in caster_lengths]
+    A, b, c, _, delay = systems[0]
+    return one_step_maps(np.stack([sy[0] for sy in systems]), b, c, [sy[3] for sy in systems], delay, steps)
+
+
 def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_length, steps: int, max_iter=40):
     """(V, ω) where the semi-discretised map (r = steps per delay) has an eigenvalue e^{iωh}.
 
@@ -377,7 +386,7 @@ def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps
         out[i] = abs(z), lam.real, lam.imag
     for r in np.unique(steps[~tracked]):
         idx = np.flatnonzero((steps == r) & ~tracked)
-        maps = np.stack([semi_discretised_map(p, towing_speed, caster_lengths[i], int(r))[0] for i in idx])
+        maps = semi_discretised_maps(p, towing_speed, caster_lengths[idx], int(r))
         radius, lam = rightmost_exponent(maps, _step(p, towing_speed, r))
         out[idx, 0], out[idx, 1], out[idx, 2] = radius, lam.real, lam.imag
     return out

@@ -80,6 +80,31 @@ def one_step_map(A, b, c, kernel, delay: float, steps: int) -> np.ndarray:
     return Phi
 
 
+def one_step_maps(As, b, c, kernels, delay: float, steps: int) -> np.ndarray:
+    """`one_step_map` for a stack of systems that share b, c, the delay and the steps: As
+    (n, d, d), kernels (n, 2) the coefficients (w0, w1) of linear kernels; (n, d + r, d + r),
+    each map equal to its `one_step_map` (one batched matrix exponential)."""
+    As, b, c, kernels = (np.asarray(v, dtype=float) for v in (As, b, c, kernels))
+    n, d, r, h = As.shape[0], As.shape[1], steps, delay / steps
+    unit = hat_weights((1.0, 0.0), delay, steps), hat_weights((0.0, 1.0), delay, steps)
+    w = kernels[:, :1] * unit[0] + kernels[:, 1:] * unit[1]  # (n, r + 1)
+    M = np.zeros((n, d + 2, d + 2))
+    M[:, :d, :d] = (As + w[:, 0, None, None] * np.outer(b, c)) * h
+    M[:, :d, d] = b * h
+    M[:, d, d + 1] = 1.0
+    E = expm(M)
+    P, g_end = E[:, :d, :d], E[:, :d, d + 1]
+    g_start = E[:, :d, d] - g_end
+    end = np.zeros((n, r))
+    end[:, :-1] = w[:, 2:]
+    Phi = np.zeros((n, d + r, d + r))
+    Phi[:, :d, :d] = P + g_end[:, :, None] * (w[:, 1, None] * c)[:, None, :]
+    Phi[:, :d, d:] = g_start[:, :, None] * w[:, None, 1:] + g_end[:, :, None] * end[:, None, :]
+    Phi[:, d, :d] = c
+    Phi[:, d + 1 :, d : d + r - 1] = np.eye(r - 1)
+    return Phi
+
+
 def rightmost_exponent(Phi: np.ndarray, h):
     """(spectral radius, λ) of the dominant eigenvalue z of Φ, λ = ln z / h with Im λ ≥ 0.
 
