@@ -64,12 +64,12 @@ def speed_and_frequency(p: ModelParameters, phi, l):
     return 2.0 * p.a * omega / phi, omega
 
 
-def _residual(p, phi, l):
-    return float(linear.imaginary_axis_residual(p, phi, l)[1])
-
-
 def _residuals(p, phi, l):
     return np.asarray(linear.imaginary_axis_residual(p, phi, l)[1], dtype=float)
+
+
+def _residual(p, phi, l):
+    return float(_residuals(p, phi, l))
 
 
 def _gradient(p, phi, l):

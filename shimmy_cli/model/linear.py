@@ -208,8 +208,8 @@ def frequency_bound(p: ModelParameters, caster_length) -> float:
 def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2e-3):
     """All (V, ω) with D(iω; V) = 0, v_min ≤ V ≤ v_max, ω > 0, at one caster length.
 
-    Scans the phase φ = 2aω/V, brackets sign changes of the residual and refines them with
-    Brent's method. Sorted by V. Does not use any discretisation: an oracle for the chart.
+    Scans the phase φ = 2aω/V, brackets sign changes of the residual and refines them all at
+    once (`roots.bracketed_roots`, to 1e-14). Sorted by V. Does not use any discretisation: an oracle for the chart.
     """
     l, L = caster_length, 2.0 * p.a
     phi_max = frequency_bound(p, l) * L / v_min

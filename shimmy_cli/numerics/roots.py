@@ -33,7 +33,6 @@ def bracketed_roots(f, lo, hi, xtol=1e-14, rtol=1e-14, max_iter=200) -> np.ndarr
     root = np.where(fa == 0, a, np.where(fb == 0, b, np.nan))
     active = np.flatnonzero((fa * fb < 0) & np.isfinite(fa) & np.isfinite(fb))
     kept = np.zeros(a.size, dtype=int)  # the end kept by the last step: -1 a, +1 b
-    x = 0.5 * (a + b)
     for _ in range(max_iter):
         if active.size == 0:
             break
@@ -43,7 +42,6 @@ def bracketed_roots(f, lo, hi, xtol=1e-14, rtol=1e-14, max_iter=200) -> np.ndarr
         outside = ~((xi > np.minimum(a[i], b[i])) & (xi < np.maximum(a[i], b[i])))
         xi[outside] = 0.5 * (a[i] + b[i])[outside]
         fx = np.asarray(f(xi, i), dtype=float)
-        x[i] = xi
         bad = ~np.isfinite(fx)
         with_b = (np.sign(fx) == np.sign(fb[i])) & ~bad
         with_a = ~with_b & ~bad & (fx != 0)

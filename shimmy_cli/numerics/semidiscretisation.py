@@ -45,63 +45,49 @@ def hat_weights(kernel, delay: float, steps: int) -> np.ndarray:
     return c
 
 
-def step_matrices(A: np.ndarray, b: np.ndarray, h: float):
-    """(P, g0, g1): exact step y(h) = P y(0) + g0 α + g1 β for the input u(s) = α (1 - s/h) + β s/h."""
-    d = A.shape[0]
-    M = np.zeros((d + 2, d + 2))
-    M[:d, :d] = A * h
-    M[:d, d] = b * h
-    M[d, d + 1] = 1.0
-    E = expm(M)
-    gamma_const, gamma_ramp = E[:d, d], E[:d, d + 1]
-    return E[:d, :d], gamma_const - gamma_ramp, gamma_ramp
-
-
-def _blocks(A, b, c, kernel, delay, steps):
-    A, b, c = (np.asarray(v, dtype=float) for v in (A, b, c))
-    w = hat_weights(kernel, delay, steps)
-    P, g_start, g_end = step_matrices(A + w[0] * np.outer(b, c), b, delay / steps)
-    return c, w, P, g_start, g_end
-
-
-def one_step_map(A, b, c, kernel, delay: float, steps: int) -> np.ndarray:
-    """The (d + r) × (d + r) matrix Φ of the semi-discretised system, h = delay / steps."""
-    c, w, P, g_start, g_end = _blocks(A, b, c, kernel, delay, steps)
-    d, r = P.shape[0], steps
-    # Delayed input over step i: (1 - s/h) Σ_{j≥1} w_j u_{i-j} + (s/h) Σ_{j≥1} w_j u_{i+1-j}.
-    start = w[1:]  # coefficients of (u_{i-1}, ..., u_{i-r})
-    end = np.zeros(r)
-    end[:-1] = w[2:]  # u_{i+1-j} for j = 2..r is u_{i-1}..u_{i-r+1}
-    Phi = np.zeros((d + r, d + r))
-    Phi[:d, :d] = P + np.outer(g_end, w[1] * c)  # j = 1 term of the end value is u_i = c·y_i
-    Phi[:d, d:] = np.outer(g_start, start) + np.outer(g_end, end)
-    Phi[d, :d] = c  # new u_{i} slot
-    Phi[d + 1 :, d : d + r - 1] = np.eye(r - 1)  # shift the history
-    return Phi
-
-
-def one_step_maps(As, b, c, kernels, delay: float, steps: int) -> np.ndarray:
-    """`one_step_map` for a stack of systems that share b, c, the delay and the steps: As
-    (n, d, d), kernels (n, 2) the coefficients (w0, w1) of linear kernels; (n, d + r, d + r),
-    each map equal to its `one_step_map` (one batched matrix exponential)."""
-    As, b, c, kernels = (np.asarray(v, dtype=float) for v in (As, b, c, kernels))
-    n, d, r, h = As.shape[0], As.shape[1], steps, delay / steps
-    unit = hat_weights((1.0, 0.0), delay, steps), hat_weights((0.0, 1.0), delay, steps)
-    w = kernels[:, :1] * unit[0] + kernels[:, 1:] * unit[1]  # (n, r + 1)
+def _step_blocks(As: np.ndarray, b: np.ndarray, c: np.ndarray, w: np.ndarray, h: float):
+    """(P, g_start, g_end) stacked over systems: the exact step y(h) = P y(0) + g_start α +
+    g_end β of y' = (A + w_0 b cᵀ) y + b u for the input u(s) = α (1 - s/h) + β s/h. As
+    (n, d, d), w (n, r + 1) the hat weights; one batched matrix exponential."""
+    n, d = As.shape[:2]
     M = np.zeros((n, d + 2, d + 2))
     M[:, :d, :d] = (As + w[:, 0, None, None] * np.outer(b, c)) * h
     M[:, :d, d] = b * h
     M[:, d, d + 1] = 1.0
     E = expm(M)
-    P, g_end = E[:, :d, :d], E[:, :d, d + 1]
-    g_start = E[:, :d, d] - g_end
+    g_end = E[:, :d, d + 1]
+    return E[:, :d, :d], E[:, :d, d] - g_end, g_end
+
+
+def _blocks(A, b, c, kernel, delay, steps):
+    A, b, c = (np.asarray(v, dtype=float) for v in (A, b, c))
+    w = hat_weights(kernel, delay, steps)
+    P, g_start, g_end = _step_blocks(A[None], b, c, w[None], delay / steps)
+    return c, w, P[0], g_start[0], g_end[0]
+
+
+def one_step_map(A, b, c, kernel, delay: float, steps: int) -> np.ndarray:
+    """The (d + r) × (d + r) matrix Φ of the semi-discretised system, h = delay / steps."""
+    return one_step_maps(np.asarray(A, dtype=float)[None], b, c, [kernel], delay, steps)[0]
+
+
+def one_step_maps(As, b, c, kernels, delay: float, steps: int) -> np.ndarray:
+    """The maps Φ of a stack of systems that share b, c, the delay and the steps: As (n, d, d),
+    kernels n kernels (as `hat_weights` takes them); (n, d + r, d + r)."""
+    As, b, c = (np.asarray(v, dtype=float) for v in (As, b, c))
+    n, d, r = As.shape[0], As.shape[1], steps
+    w = np.stack([hat_weights(k, delay, steps) for k in kernels])  # (n, r + 1)
+    P, g_start, g_end = _step_blocks(As, b, c, w, delay / steps)
+    # Delayed input over step i: (1 - s/h) Σ_{j≥1} w_j u_{i-j} + (s/h) Σ_{j≥1} w_j u_{i+1-j}:
+    # over the history (u_{i-1}, ..., u_{i-r}) the start coefficients are w_1..w_r, the end
+    # ones w_2..w_r, 0 (u_{i+1-j} for j = 2..r is u_{i-1}..u_{i-r+1}).
     end = np.zeros((n, r))
     end[:, :-1] = w[:, 2:]
     Phi = np.zeros((n, d + r, d + r))
-    Phi[:, :d, :d] = P + g_end[:, :, None] * (w[:, 1, None] * c)[:, None, :]
+    Phi[:, :d, :d] = P + g_end[:, :, None] * (w[:, 1, None] * c)[:, None, :]  # j = 1 term of the end value is u_i = c·y_i
     Phi[:, :d, d:] = g_start[:, :, None] * w[:, None, 1:] + g_end[:, :, None] * end[:, None, :]
-    Phi[:, d, :d] = c
-    Phi[:, d + 1 :, d : d + r - 1] = np.eye(r - 1)
+    Phi[:, d, :d] = c  # new u_i slot
+    Phi[:, d + 1 :, d : d + r - 1] = np.eye(r - 1)  # shift the history
     return Phi
 
 
