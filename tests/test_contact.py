@@ -205,6 +205,27 @@ def test_contact_jacobian_equals_central_differences(undamped, caster_length, sp
     assert np.max(np.abs(wrapped - dM_dpsi)) < 1e-12 * np.max(np.abs(fd))
 
 
+@pytest.mark.parametrize("caster_length, speed, amplitude", [(0.3, 0.13, 0.004), (0.15, 0.58, 0.02)])
+def test_sparse_contact_jacobian_equals_the_dense_fd_one(undamped, caster_length, speed, amplitude):
+    """The orbit problem's contact block from the sparse forward-mode pass (each tip's
+    derivatives kept only at the yaw angles of its entry and slides) against `--jacobian
+    dense-fd` (the torque differenced column by column): ∂M/∂ψ to 1e-6 relative, ∂M/∂T and ∂M/∂V
+    to 1e-5 (one forward difference each: its truncation error is ~2e-6 in the lobe), in a
+    low-speed lobe (tips live ~8 periods, most of it stuck) and on the main branch. (The test
+    above checks all three against central differences to 1e-6.)"""
+    from shimmy_cli.model.orbit import OrbitProblem
+    from shimmy_cli.numerics.collocation import PeriodicMesh
+
+    p, mesh = undamped.model, PeriodicMesh(16, 3)
+    th = mesh.points
+    psi = amplitude * (np.sin(2 * np.pi * th) + 0.3 * np.sin(6 * np.pi * th + 1.0))
+    period = 2 * np.pi / 60.0 if caster_length == 0.3 else 2 * np.pi / 42.0
+    sparse = OrbitProblem(p, caster_length, mesh).contact_block(psi, period, speed)
+    dense = OrbitProblem(p, caster_length, mesh, jacobian_method="dense-fd").contact_block(psi, period, speed)
+    for a, d, tol in zip(sparse, dense, (1e-6, 1e-5, 1e-5), strict=True):
+        assert np.max(np.abs(a - d)) < tol * np.max(np.abs(d))
+
+
 @pytest.mark.parametrize("amplitude", [1e-4, 0.02])
 def test_half_period_mirror_gives_the_full_periodic_integrals(damped, amplitude):
     """A yaw history odd over half a period (with sliding at the larger amplitude): the torque

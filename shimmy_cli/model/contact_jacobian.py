@@ -60,10 +60,9 @@ def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period
     """(M [N m], ∂M/∂ψ [N m/rad], ∂M/∂ds [N]) for the periodic history ψ on N mesh points:
     the delays of `torque_delay_jacobian` wrapped around the period.
 
-    The tips' derivative vectors are kept folded onto the N mesh points from the start (N
-    numbers a tip, not one per age, however many periods it lives); a tip that has not slid yet
-    has none to carry. The cost is about N × ages × (1 + the sliding tips' share × N), not
-    N × ages²."""
+    A tip's derivative vector is kept sparse, at the mesh points of its entry and of its slides
+    (`contact_kernels.forward_derivatives`); a tip that has not slid yet has none to carry. The
+    cost is about N × ages × (1 + the slides a tip has made so far), not N × ages²."""
     return _forward_derivatives(p, towing_speed, caster_length, psi, period, wrap=True)
 
 

@@ -103,21 +103,24 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
 
     folded: out[i, m] = ∂M_i/∂ψ_m (n × n, delays wrapped); else out[i, d] = ∂M_i/∂ψ_{i-d}
     (n × ages, by delay). Each tip carries the derivatives of its anchor (x0, q0) with respect
-    to the yaw angles of its past, stored by offset from its entry (or by mesh index, folded);
-    they are zero until the tip first slides.
+    to the yaw angles of its past; they are zero until the tip first slides, and nonzero only at
+    the yaw angles of its entry and of its slides (each slide re-anchors the tip: the old
+    derivative rotated, plus the present and the old anchor's yaw). They are kept sparse, as
+    (column, value) entries times one running factor: after the first slide ∂q0 = slope ∂x0,
+    so the rotation of a slide scales ∂x0 by cos Δ + slope sin Δ. A step costs the number of
+    entries, not the tip's age: N × ages × (slides a tip has made), not N × ages².
     """
     ages, n = gx.shape
     width = n if folded else ages
     out = np.zeros((n, width))
     dM_ds = np.zeros(n)
-    dx0 = np.zeros(width)
-    dq0 = np.zeros(width)
+    cols = np.empty(2 * ages + 2, dtype=np.int64)  # ∂x0/∂ψ = scale × Σ vals[e] at cols[e]
+    vals = np.empty(2 * ages + 2)
     cos_psi, sin_psi = np.cos(psi), np.sin(psi)
     for k in range(n):
         x0, q0, c0, s0, s_count = a, 0.0, cos_psi[k], sin_psi[k], 0.0
-        anchor = k if folded else 0  # column of ψ0
-        dx0[:] = 0.0
-        dq0[:] = 0.0
+        anchor = k if folded else 0  # column of ψ0 (folded), else its offset from the entry
+        count, scale, slope0 = 0, 1.0, 0.0
         dx0_ds, dq0_ds = 0.0, 0.0
         slid = False
         for j in range(1, ages):
@@ -127,20 +130,19 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
             x, qt, cd, sd = _roll_cs(l, x0, q0, c0, s0, S, cp, sp)
             A = qt - S * sp  # -rel sin d + q0 cos d
             B = x - l + S * cp  # rel cos d + q0 sin d
-            w = width if folded else j + 1
-            now = i if folded else j  # column of ψ now
+            now = i if folded else j  # column of ψ now (folded), else offset
             direct_x, direct_q = S * sp + A, S * cp - B
             dx_ds = cd * dx0_ds + sd * dq0_ds - cp * (s_count + 1)
             dq_ds = -sd * dx0_ds + cd * dq0_ds + sp * (s_count + 1)
             cx, cq = gx[j, i], gq[j, i]
             if slid:  # the anchor's derivatives rotated by Δ, weighted by the gradients
-                alpha, beta = cx * cd - cq * sd, cx * sd + cq * cd
+                coef = (cx * cd - cq * sd + (cx * sd + cq * cd) * slope0) * scale
                 if folded:
-                    for o in range(w):
-                        out[i, o] += alpha * dx0[o] + beta * dq0[o]
+                    for e in range(count):
+                        out[i, cols[e]] += coef * vals[e]
                 else:
-                    for o in range(w):
-                        out[i, j - o] += alpha * dx0[o] + beta * dq0[o]
+                    for e in range(count):
+                        out[i, j - cols[e]] += coef * vals[e]
             out[i, now if folded else 0] += cx * direct_x + cq * direct_q
             out[i, anchor if folded else j - anchor] += -cx * A + cq * B
             dM_ds[i] += cx * dx_ds + cq * dq_ds
@@ -148,13 +150,22 @@ def forward_derivatives(a, N, l, psi, ds, gx, gq, folded):
             if qc != qt and x >= -a:  # slides: re-anchored on the limit, dq = slope dx
                 sign = 1.0 if qc > 0 else (-1.0 if qc < 0 else 0.0)
                 slope = sign * (-2.0 * N * x)
-                for o in range(w):
-                    dx0[o] = cd * dx0[o] + sd * dq0[o]
-                dx0[now] += direct_x
-                dx0[anchor] -= A
-                for o in range(w):
-                    dq0[o] = slope * dx0[o]
-                x0, q0, c0, s0, s_count, anchor = x, qc, cp, sp, 0.0, now
+                if slid:
+                    scale *= cd + sd * slope0
+                if not slid or scale == 0.0:
+                    count, scale = 0, 1.0
+                elif abs(scale) < 1e-150 or abs(scale) > 1e150:
+                    for e in range(count):
+                        vals[e] *= scale
+                    scale = 1.0
+                if count > 0 and cols[count - 1] == anchor:
+                    vals[count - 1] -= A / scale
+                else:
+                    cols[count], vals[count] = anchor, -A / scale
+                    count += 1
+                cols[count], vals[count] = now, direct_x / scale
+                count += 1
+                x0, q0, c0, s0, s_count, anchor, slope0 = x, qc, cp, sp, 0.0, now, slope
                 dx0_ds, dq0_ds = dx_ds, slope * dx_ds
                 slid = True
             else:
