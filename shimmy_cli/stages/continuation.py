@@ -129,7 +129,7 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
         p_max=s.v_max,
         max_dp=max_dV,
         scale=scale,
-        newton=NewtonOptions(tol=1e-9, max_iter=8),
+        newton=NewtonOptions(tol=1e-9, max_iter=8, stall=2),
     )
     # the branch starts at r0 and moves to larger amplitudes first
     return cont.continue_branch(HopfBranchProblem(problem, 0.5 * r0), u0, V0, ahead - np.append(u0, V0), opts)
