@@ -77,6 +77,13 @@ def test_leading_multipliers_of_a_large_monodromy_by_arnoldi_equal_the_dense_one
     assert arnoldi.size == fq.ARNOLDI_COUNT < dense.size
     assert np.allclose(np.abs(arnoldi), np.abs(dense[: arnoldi.size]), rtol=1e-10, atol=1e-14)
     assert_matches(arnoldi, dense[: fq.ARNOLDI_COUNT - 1], 1e-10)
+    # the structured map (copy rows gathered, not stored) has the same matrix and multipliers
+    structured = fq.monodromy_map(problem.mesh, u[-1], problem.variational_blocks(u, V))
+    assert structured.copied.size > structured.solved.size  # the delay is six periods
+    assert np.array_equal(structured.dense(), M)
+    assert np.array_equal(multipliers(structured, trivial=False).values, dense)  # DENSE_MAX still 10**9
+    monkeypatch.undo()
+    assert_matches(multipliers(structured, trivial=False).values, dense[: fq.ARNOLDI_COUNT - 1], 1e-10)
 
 
 def test_all_multipliers_where_the_arnoldi_shortlist_could_miss_the_trivial_one():

@@ -22,9 +22,52 @@ import numpy as np
 from .collocation import PeriodicMesh
 
 
-def monodromy(mesh: PeriodicMesh, period: float, blocks: np.ndarray) -> np.ndarray:
-    """M, ((R + 1) d) × ((R + 1) d), state ordered component-major (all nodes of component 0,
-    then component 1, ...), nodes oldest first. blocks: B, shape (N, R + 1, d, d)."""
+@dataclass(frozen=True)
+class Monodromy:
+    """The monodromy matrix by its structure (`monodromy_map`): the rows `solved` are `rows`
+    (dense), every row copied[k] holds a single 1 at column source[k] (where the delay exceeds
+    the period, most of the final segment is a copy of the initial one)."""
+
+    size: int
+    solved: np.ndarray
+    rows: np.ndarray
+    copied: np.ndarray
+    source: np.ndarray
+
+    def dense(self) -> np.ndarray:
+        M = np.zeros((self.size, self.size))
+        M[self.solved] = self.rows
+        M[self.copied, self.source] = 1.0
+        return M
+
+    def restricted(self, keep: np.ndarray):
+        """(a function that returns A = M[keep][:, keep] dense, the product v -> A v), keep:
+        sorted indices (where the other columns of M are zero, A has M's nonzero eigenvalues)."""
+        pos = np.full(self.size, -1)
+        pos[keep] = np.arange(keep.size)
+        s_rows = pos[self.solved] >= 0
+        c_rows = pos[self.copied] >= 0
+        to_s, rows = pos[self.solved[s_rows]], self.rows[s_rows][:, keep]
+        to_c, src = pos[self.copied[c_rows]], pos[self.source[c_rows]]
+
+        def product(v):
+            v = np.ravel(v)
+            out = np.empty(keep.size, dtype=np.result_type(rows, v))
+            out[to_s], out[to_c] = rows @ v, v[src]
+            return out
+
+        def dense():
+            A = np.zeros((keep.size, keep.size))
+            A[to_s] = rows
+            A[to_c, src] = 1.0
+            return A
+
+        return dense, product
+
+
+def monodromy_map(mesh: PeriodicMesh, period: float, blocks: np.ndarray) -> Monodromy:
+    """M as a `Monodromy`, ((R + 1) d) × ((R + 1) d), state ordered component-major (all nodes
+    of component 0, then component 1, ...), nodes oldest first. blocks: B, shape (N, R + 1, d, d)."""
     N = mesh.size
     _, K, d, _ = blocks.shape
     R = K - 1
@@ -40,10 +83,25 @@ def monodromy(mesh: PeriodicMesh, period: float, blocks: np.ndarray) -> np.ndarr
             J[rows, cols] -= blocks[i % N, :, a, b]
     cols = np.arange(d * E).reshape(d, E)
     known, unknown = cols[:, : R + 1].ravel(), cols[:, R + 1 :].ravel()
-    full = np.zeros((d * E, d * (R + 1)))
-    full[known] = np.eye(d * (R + 1))
-    full[unknown] = -np.linalg.solve(J[:, unknown], J[:, known])
-    return full[cols[:, N:].ravel()]  # nodes N-R..N
+    solution = -np.linalg.solve(J[:, unknown], J[:, known])  # nodes 1..N of each component
+    # final segment: nodes N-R..N of each component, at positions a (R + 1) + (e - (N - R))
+    e = np.arange(N - R, N + 1)
+    comp = np.repeat(np.arange(d), R + 1)
+    node = np.tile(e, d)
+    where = np.arange(d * (R + 1))
+    new = node >= 1
+    return Monodromy(
+        size=d * (R + 1),
+        solved=where[new],
+        rows=solution[comp[new] * N + node[new] - 1],
+        copied=where[~new],
+        source=comp[~new] * (R + 1) + node[~new] + R,
+    )
+
+
+def monodromy(mesh: PeriodicMesh, period: float, blocks: np.ndarray) -> np.ndarray:
+    """The dense monodromy matrix of `monodromy_map`."""
+    return monodromy_map(mesh, period, blocks).dense()
 
 
 @dataclass
@@ -57,50 +115,45 @@ class Multipliers:
         return bool(self.mu_max < 1.0)
 
 
-DENSE_MAX = 600  # larger monodromies: the leading multipliers by Arnoldi (ARPACK), not all by QR
+DENSE_MAX = 200  # larger monodromies: the leading multipliers by Arnoldi (ARPACK), not all by QR (faster from ~200 rows)
 ARNOLDI_COUNT = 12  # multipliers of largest modulus computed there (the trivial one and the leading 6 among them)
 SHORTLIST_MIN = 0.9  # the smallest of those must be below this modulus (a trivial multiplier within 0.1 of 1 is then among them)
 
 
-def _leading_eigenvalues(A: np.ndarray) -> np.ndarray:
-    """The eigenvalues of A: all (dense QR) for up to DENSE_MAX rows, else the ARNOLDI_COUNT of
-    largest modulus by implicitly restarted Arnoldi (to machine precision). The multipliers of
-    a delay equation's monodromy accumulate at 0, so the few that decide stability are the
-    well separated largest. All of them (dense) where Arnoldi does not converge, or where
-    the smallest it found is above SHORTLIST_MIN in modulus (the trivial multiplier, near 1,
-    might be among those left out)."""
-    if A.shape[0] <= DENSE_MAX:
-        return np.linalg.eigvals(A)
+def _leading_eigenvalues(dense, product, size) -> np.ndarray:
+    """The eigenvalues of A (dense() returns it, product(v) is A v; size rows): all (dense QR)
+    for up to DENSE_MAX rows, else the ARNOLDI_COUNT of largest modulus by implicitly restarted
+    Arnoldi on the product (to machine precision). The multipliers of a delay equation's
+    monodromy accumulate at 0, so the few that decide stability are the well separated
+    largest. All of them (dense) where Arnoldi does not converge, or where the smallest it found
+    is above SHORTLIST_MIN in modulus (the trivial multiplier, near 1, might be among those left
+    out)."""
+    if size <= DENSE_MAX:
+        return np.linalg.eigvals(dense())
     from scipy.sparse.linalg import ArpackError, LinearOperator, eigs
 
-    # Where the delay exceeds the period, most rows of the monodromy copy one entry of the
-    # initial segment (a shift): the product gathers those and multiplies only the others.
-    unit = (np.count_nonzero(A, axis=1) == 1) & (A.max(axis=1) == 1.0)
-    source = np.argmax(A[unit], axis=1)
-    rest = A[~unit]
-
-    def product(v):
-        v = np.ravel(v)
-        out = np.empty(A.shape[0], dtype=np.result_type(A, v))
-        out[unit], out[~unit] = v[source], rest @ v
-        return out
-
-    operator = LinearOperator(A.shape, matvec=product, dtype=A.dtype)
+    operator = LinearOperator((size, size), matvec=product, dtype=float)
     try:
         mu = eigs(operator, k=ARNOLDI_COUNT, which="LM", return_eigenvectors=False, tol=0.0)
     except ArpackError:  # ArpackNoConvergence among them
-        return np.linalg.eigvals(A)
-    return mu if np.min(np.abs(mu)) <= SHORTLIST_MIN else np.linalg.eigvals(A)
+        return np.linalg.eigvals(dense())
+    return mu if np.min(np.abs(mu)) <= SHORTLIST_MIN else np.linalg.eigvals(dense())
 
 
-def multipliers(M: np.ndarray, trivial=True) -> Multipliers:
-    """Eigenvalues of M by decreasing modulus (all of them, or the leading ARNOLDI_COUNT of a
-    large M, `_leading_eigenvalues`); with trivial=True the one closest to 1 is set aside as
-    the trivial multiplier of an autonomous orbit (phase shift)."""
+def multipliers(M, trivial=True) -> Multipliers:
+    """Eigenvalues of M (a matrix or a `Monodromy`) by decreasing modulus (all of them, or the
+    leading ARNOLDI_COUNT of a large M, `_leading_eigenvalues`); with trivial=True the one
+    closest to 1 is set aside as the trivial multiplier of an autonomous orbit (phase shift)."""
+    if not isinstance(M, Monodromy):
+        M = np.asarray(M, dtype=float)
+        rows = np.arange(M.shape[0])
+        M = Monodromy(M.shape[0], rows, M, rows[:0], rows[:0])
     # State components that nothing depends on (zero columns, e.g. the history of Ω when only
     # its present value enters) add zero multipliers only: leave them out of the eigenproblem.
-    used = np.flatnonzero(np.any(M != 0, axis=0))
-    mu = _leading_eigenvalues(M[np.ix_(used, used)])
+    nonzero = np.any(M.rows != 0, axis=0)
+    nonzero[M.source] = True
+    used = np.flatnonzero(nonzero)
+    mu = _leading_eigenvalues(*M.restricted(used), used.size)
     mu = mu[np.lexsort((-mu.imag, -np.round(np.abs(mu), 12)))]  # a conjugate pair: Im > 0 first
     if not trivial:
         return Multipliers(mu, np.nan, float(np.abs(mu[0])))
