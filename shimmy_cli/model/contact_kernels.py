@@ -27,13 +27,6 @@ def _rolled(l, x0, q0, s, cp, sp, cd, sd):
 
 
 @njit(cache=True, inline="always")
-def _roll(l, x0, q0, psi0, s, psi, cp, sp):
-    """`_rolled` with the anchor's yaw ψ0."""
-    d = psi - psi0
-    return _rolled(l, x0, q0, s, cp, sp, math.cos(d), math.sin(d))
-
-
-@njit(cache=True, inline="always")
 def _roll_cs(l, x0, q0, c0, s0, s, cp, sp):
     """`_rolled` with the anchor's yaw ψ0 given by c0, s0 = cos ψ0, sin ψ0: cos Δ, sin Δ by the
     difference formulas, no transcendental call."""
@@ -335,36 +328,47 @@ def advance_tips(a, N, l, x0, q0, psi0, s, psi, ds):
     """The simulator's step of the tips (`TipState.advance`): roll by ds at yaw ψ, re-anchor
     the sliding ones on the limit, drop those that have left the patch but the last of them and
     add a tip at the leading edge. Returns the new (x0, q0, ψ0, s) and (x, q clamped, sliding)."""
+    x0, q0, psi0, _, _, s, x, q, sl = _advance_cs(a, N, l, x0, q0, psi0, np.cos(psi0), np.sin(psi0), s, psi, ds)
+    return x0, q0, psi0, s, x, q, sl
+
+
+@njit(cache=True)
+def _advance_cs(a, N, l, x0, q0, psi0, c0, s0, s, psi, ds):
+    """`advance_tips` with the anchors' yaw also as c0, s0 = cos ψ0, sin ψ0 (carried along:
+    a re-anchored or new tip takes cos ψ, sin ψ, computed once): (x0, q0, ψ0, c0, s0, s, x, q,
+    sliding)."""
     n = x0.size
     x, q, slides = np.empty(n), np.empty(n), np.zeros(n, dtype=np.bool_)
     cp, sp = math.cos(psi), math.sin(psi)
     keep = 0
     for k in range(n):
-        x[k], qt, _, _ = _roll(l, x0[k], q0[k], psi0[k], s[k] + ds, psi, cp, sp)
+        x[k], qt, _, _ = _roll_cs(l, x0[k], q0[k], c0[k], s0[k], s[k] + ds, cp, sp)
         q[k] = _clamp(a, N, x[k], qt)
         slides[k] = q[k] != qt and x[k] >= -a
         if x[k] < -a:
             keep = k  # the last tip that has left
     m = n - keep + 1
     nx0, nq0, npsi0, ns = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    nc0, ns0 = np.empty(m), np.empty(m)
     ox, oq, osl = np.empty(m), np.empty(m), np.zeros(m, dtype=np.bool_)
     for r in range(m - 1):
         k = keep + r
         if slides[k]:
-            nx0[r], nq0[r], npsi0[r], ns[r] = x[k], q[k], psi, 0.0
+            nx0[r], nq0[r], npsi0[r], nc0[r], ns0[r], ns[r] = x[k], q[k], psi, cp, sp, 0.0
         else:
-            nx0[r], nq0[r], npsi0[r], ns[r] = x0[k], q0[k], psi0[k], s[k] + ds
+            nx0[r], nq0[r], npsi0[r], nc0[r], ns0[r], ns[r] = x0[k], q0[k], psi0[k], c0[k], s0[k], s[k] + ds
         ox[r], oq[r], osl[r] = x[k], q[k], slides[k]
-    nx0[-1], nq0[-1], npsi0[-1], ns[-1] = a, 0.0, psi, 0.0
+    nx0[-1], nq0[-1], npsi0[-1], nc0[-1], ns0[-1], ns[-1] = a, 0.0, psi, cp, sp, 0.0
     ox[-1], oq[-1] = a, 0.0
-    return nx0, nq0, npsi0, ns, ox, oq, osl
+    return nx0, nq0, npsi0, nc0, ns0, ns, ox, oq, osl
 
 
 @njit(cache=True)
 def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, record_every, rear_ramp):
     """`simulate.simulate`'s steps, compiled: n_steps classical Runge-Kutta steps of
     J Ω' + b_t Ω = k ∫ (x - l) q dx, ψ' = Ω with the tips' anchors frozen during a step (the
-    stages at travel 0, ds/2, ds/2, ds), then `advance_tips`. Records ψ, Ω and the sliding
+    stages at travel 0, ds/2, ds/2, ds), then `advance_tips` (its cos ψ0, sin ψ0 carried from
+    step to step, not recomputed for every tip). Records ψ, Ω and the sliding
     fraction in the patch every record_every steps (row 0: the start, sliding fraction 0).
     Returns (x0, q0, ψ0, s, ψ, Ω, ψ rec, Ω rec, sliding rec, x, q, sliding) at the end."""
     n_rec = n_steps // record_every + 1
@@ -372,8 +376,9 @@ def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, recor
     psi_rec[0], om_rec[0] = psi, Om
     x, q, sl = np.empty(0), np.empty(0), np.zeros(0, dtype=np.bool_)
     half = 0.5 * ds
+    c0, s0 = np.cos(psi0), np.sin(psi0)  # carried along by _advance_cs from here
     for n in range(1, n_steps + 1):
-        c0, s0 = np.cos(psi0), np.sin(psi0)  # the anchors are frozen over the step's stages
+        # the anchors are frozen over the step's stages
         a1 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, 0.0, psi, True, rear_ramp) - b_t * Om) / J
         p2, o2 = psi + 0.5 * dt * Om, Om + 0.5 * dt * a1
         a2 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, half, p2, True, rear_ramp) - b_t * o2) / J
@@ -383,7 +388,7 @@ def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, recor
         a4 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, ds, p4, True, rear_ramp) - b_t * o4) / J
         psi = psi + dt / 6.0 * (Om + 2 * o2 + 2 * o3 + o4)
         Om = Om + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
-        x0, q0, psi0, s, x, q, sl = advance_tips(a, N, l, x0, q0, psi0, s, psi, ds)
+        x0, q0, psi0, c0, s0, s, x, q, sl = _advance_cs(a, N, l, x0, q0, psi0, c0, s0, s, psi, ds)
         if n % record_every == 0:
             i = n // record_every
             psi_rec[i], om_rec[i] = psi, Om
