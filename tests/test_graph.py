@@ -142,6 +142,7 @@ def test_a_second_identical_run_computes_nothing(study, tmp_path, monkeypatch):
         (cstage, "continue_section"),
         (fstage, "_section"),
         (lstage, "label_section"),
+        (lstage, "_judge"),
     ):
         monkeypatch.setattr(module, name, must_not_run)
     monkeypatch.setattr("shimmy_cli.stages.hopf.hopf_point", must_not_run)

@@ -19,6 +19,7 @@ sections with stable solid and unstable dashed, and the chart with the four doma
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -159,34 +160,40 @@ class LabelTask:
     v_window: tuple
 
 
-def label_section(task: LabelTask):
-    """(label rows, chart rows, branch-end checks) for one caster length."""
-    p, l, branches, orbits, floquet, s, v_window = (
-        task.params,
-        task.l,
-        task.branches,
-        task.orbits,
-        task.floquet,
-        task.settings,
-        task.v_window,
-    )
-    branches = branches.sort_values(["branch_id", "point"], ignore_index=True)
-    V_grid = np.linspace(*v_window, s.n_v)
-    ends = branches.groupby("branch_id")["V"].agg(["first", "last"])
-    pairs = linear.unstable_pair_counts(p, l, np.concatenate([V_grid, ends["first"], ends["last"]]))
-    pairs_grid = pairs[: s.n_v]
-    pairs_start = dict(zip(ends.index, pairs[s.n_v : s.n_v + len(ends)], strict=True))
-    pairs_end = dict(zip(ends.index, pairs[s.n_v + len(ends) :], strict=True))
-    fl = branches[["branch_id", "point"]].merge(floquet, on=["branch_id", "point"], how="left")
-    rows, checks = [], []
-    orbit_groups = orbits.groupby(["branch_id", "point"], sort=False)
+@dataclass(frozen=True)
+class Judgement:
+    """One branch point for the simulation judge: the orbit (ψ, Ω on the mesh, period T [s])
+    at towing speed V [m/s], caster length l [m]."""
+
+    params: ModelParameters
+    l: float
+    branch_id: int
+    point: int
+    V: float
+    T: float
+    psi: np.ndarray
+    Omega: np.ndarray
+    settings: LabelSettings
+
+    @property
+    def key(self):
+        return (self.l, self.branch_id, self.point)
+
+
+def _judge(j: Judgement):
+    """The simulator's verdict (True, False or None: undecided) on one branch point."""
+    return simulated_stable(j.params, j.V, j.l, j.psi, j.Omega, j.T, j.settings)[0]
+
+
+def _branch_indicators(task: LabelTask, branches: pd.DataFrame, pairs_start: dict):
+    """Per branch of one section: (branch_id, its rows, topology labels, μ_max, Floquet labels,
+    the indices of its points the simulator judges)."""
+    s = task.settings
+    fl = branches[["branch_id", "point"]].merge(task.floquet, on=["branch_id", "point"], how="left")
+    out = []
     for bid, b in branches.groupby("branch_id"):
         crit = b["hopf_start"].iat[0]
         topo = topology_labels(b["kind"], crit, other_unstable_pairs(pairs_start[bid], crit))
-        end = b["hopf_end"].iat[0]
-        if end:
-            expected = end == "super" and other_unstable_pairs(pairs_end[bid], end) == 0
-            checks.append(dict(l=l, branch_id=bid, end_criticality=end, consistent=bool(topo[-1] == expected)))
         mu = fl.loc[b.index, "mu_max"].to_numpy()
         floq = np.where(np.isfinite(mu), mu < 1.0, np.nan)
         disagree = np.isfinite(mu) & (floq != topo)
@@ -197,32 +204,91 @@ def label_section(task: LabelTask):
         # both sides of every corner: stability may change there without a fold
         kink_sides = {j for k in np.flatnonzero(kinds == "kink") for j in (k - 1, k + 1) if 0 < j < len(b) - 1}
         judged = (set(np.flatnonzero(disagree)) | set(sample_points(topo, s.sample)) | kink_sides) - set(np.flatnonzero(at_fold))
-        for k, r in enumerate(b.itertuples()):
-            verdict_sim = None
-            if k in judged:
-                o = orbit_groups.get_group((bid, r.point))
-                verdict_sim, _ = simulated_stable(p, r.V, l, o["psi"].to_numpy(), o["Omega"].to_numpy(), r.T, s)
-            f = None if not np.isfinite(mu[k]) else bool(floq[k])
-            if f is not None and f == bool(topo[k]):
-                verdict, source = bool(topo[k]), "topology+floquet"
-                if verdict_sim is not None and verdict_sim != verdict:
-                    verdict, source = verdict_sim, "simulation"
-            elif verdict_sim is not None:
-                verdict, source = verdict_sim, "simulation"
-            else:
-                verdict, source = bool(topo[k]), "topology"
-            rows.append(
-                dict(
-                    l=l,
-                    branch_id=bid,
-                    point=r.point,
-                    stable_topology=bool(topo[k]),
-                    stable_floquet=f,
-                    stable_simulation=verdict_sim,
-                    stable=verdict,
-                    verdict_source=source,
+        out.append((bid, b, topo, mu, floq, judged))
+    return out
+
+
+def _sorted_branches(task: LabelTask) -> pd.DataFrame:
+    return task.branches.sort_values(["branch_id", "point"], ignore_index=True)
+
+
+def _pair_counts(task: LabelTask, branches: pd.DataFrame):
+    """Unstable pairs of the rectilinear motion on the chart's speeds V_grid and at each
+    branch's first and last speed: (V_grid, on V_grid, {branch_id: at its start}, {...: end})."""
+    V_grid = np.linspace(*task.v_window, task.settings.n_v)
+    ends = branches.groupby("branch_id")["V"].agg(["first", "last"])
+    pairs = linear.unstable_pair_counts(task.params, task.l, np.concatenate([V_grid, ends["first"], ends["last"]]))
+    n, m = V_grid.size, len(ends)
+    start = dict(zip(ends.index, pairs[n : n + m], strict=True))
+    return V_grid, pairs[:n], start, dict(zip(ends.index, pairs[n + m :], strict=True))
+
+
+def section_judgements(task: LabelTask) -> list[Judgement]:
+    """The branch points of one section that the simulator judges: every point where topology
+    and Floquet disagree, both sides of every kink and `sample` per stretch of equal topology
+    label, fold points excepted."""
+    branches = _sorted_branches(task)
+    if branches.empty:
+        return []
+    _, _, pairs_start, _ = _pair_counts(task, branches)
+    orbit_groups = task.orbits.groupby(["branch_id", "point"], sort=False)
+    out = []
+    for bid, b, _, _, _, judged in _branch_indicators(task, branches, pairs_start):
+        for k in sorted(judged):
+            r = b.iloc[k]
+            o = orbit_groups.get_group((bid, r["point"]))
+            out.append(
+                Judgement(
+                    task.params,
+                    task.l,
+                    int(bid),
+                    int(r["point"]),
+                    float(r["V"]),
+                    float(r["T"]),
+                    o["psi"].to_numpy(),
+                    o["Omega"].to_numpy(),
+                    task.settings,
                 )
             )
+    return out
+
+
+def label_section(task: LabelTask, verdicts: dict):
+    """(label rows, chart rows, branch-end checks) for one caster length; verdicts: the
+    simulator's on the points of `section_judgements`, by (l, branch_id, point)."""
+    l, s = task.l, task.settings
+    branches = _sorted_branches(task)
+    V_grid, pairs_grid, pairs_start, pairs_end = _pair_counts(task, branches)
+    rows, checks = [], []
+    if not branches.empty:
+        for bid, b, topo, mu, floq, judged in _branch_indicators(task, branches, pairs_start):
+            end = b["hopf_end"].iat[0]
+            if end:
+                expected = end == "super" and other_unstable_pairs(pairs_end[bid], end) == 0
+                checks.append(dict(l=l, branch_id=bid, end_criticality=end, consistent=bool(topo[-1] == expected)))
+            for k, r in enumerate(b.itertuples()):
+                verdict_sim = verdicts[(l, int(bid), int(r.point))] if k in judged else None
+                f = None if not np.isfinite(mu[k]) else bool(floq[k])
+                if f is not None and f == bool(topo[k]):
+                    verdict, source = bool(topo[k]), "topology+floquet"
+                    if verdict_sim is not None and verdict_sim != verdict:
+                        verdict, source = verdict_sim, "simulation"
+                elif verdict_sim is not None:
+                    verdict, source = verdict_sim, "simulation"
+                else:
+                    verdict, source = bool(topo[k]), "topology"
+                rows.append(
+                    dict(
+                        l=l,
+                        branch_id=bid,
+                        point=r.point,
+                        stable_topology=bool(topo[k]),
+                        stable_floquet=f,
+                        stable_simulation=verdict_sim,
+                        stable=verdict,
+                        verdict_source=source,
+                    )
+                )
     labels = pd.DataFrame(rows, columns=COLUMNS)
     cycles = stable_cycle_count(branches, labels["stable"].to_numpy(dtype=bool), V_grid) if len(labels) else np.zeros(s.n_v, int)
     chart = pd.DataFrame(
@@ -244,7 +310,12 @@ def compute_labels(p: ModelParameters, sections, branches, orbits, floquet, s: L
         return df[np.isclose(df["l"], l, rtol=0, atol=1e-12)]
 
     tasks = [LabelTask(p, float(l), at(branches, l), at(orbits, l), at(floquet, l), s, tuple(v_window)) for l in sections]
-    parts = executor.map(label_section, tasks, "labels", cost=lambda t: len(t.branches))  # most branch points first
+    # the simulated judgements of all sections as one pool (a section's cost is mostly its
+    # judgements, which vary with l): the longest first, ~ the tips' life in steps, 1 / (V T)
+    jobs = [j for t in tasks for j in section_judgements(t)]
+    found = executor.map(_judge, jobs, "simulated judgements", cost=lambda j: 1.0 / (j.V * j.T))
+    verdicts = {j.key: v for j, v in zip(jobs, found, strict=True)}
+    parts = executor.map(functools.partial(label_section, verdicts=verdicts), tasks, "labels", cost=lambda t: len(t.branches))
     labels = pd.concat([part[0] for part in parts], ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
     labels = labels.astype({"stable_topology": bool, "stable": bool})
     for col in ("stable_floquet", "stable_simulation"):
