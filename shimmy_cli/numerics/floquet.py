@@ -75,15 +75,24 @@ def monodromy_map(mesh: PeriodicMesh, period: float, blocks: np.ndarray) -> Mono
     Dm = mesh.open_differentiation_matrix()[1:] / period  # rows θ_1..θ_N, columns θ_0..θ_N
     J = np.zeros((d * N, d * E))
     i = np.arange(1, N + 1)
+    nonzero = np.any(blocks != 0, axis=0)  # (K, d, d): which delays each coupling has
     for a in range(d):
         J[a * N : (a + 1) * N, a * E + R : a * E + R + N + 1] += Dm
         for b in range(d):
-            rows = np.broadcast_to((a * N + i - 1)[:, None], (N, K))
-            cols = b * E + (i[:, None] - np.arange(K)[None, :]) + R
-            J[rows, cols] -= blocks[i % N, :, a, b]
+            delays = np.flatnonzero(nonzero[:, a, b])
+            if delays.size:
+                K_ab = delays[-1] + 1  # a coupling without delays (e.g. ψ' = Ω) writes one column
+                rows = np.broadcast_to((a * N + i - 1)[:, None], (N, K_ab))
+                cols = b * E + (i[:, None] - np.arange(K_ab)[None, :]) + R
+                J[rows, cols] -= blocks[i % N, :K_ab, a, b]
     cols = np.arange(d * E).reshape(d, E)
     known, unknown = cols[:, : R + 1].ravel(), cols[:, R + 1 :].ravel()
-    solution = -np.linalg.solve(J[:, unknown], J[:, known])  # nodes 1..N of each component
+    # nodes 1..N of each component; the initial nodes nothing couples to (the history of a
+    # component whose delayed values do not enter) have zero columns and need no solve
+    J_known = J[:, known]
+    coupled = np.flatnonzero(np.any(J_known != 0, axis=0))
+    solution = np.zeros((d * N, known.size))
+    solution[:, coupled] = -np.linalg.solve(J[:, unknown], J_known[:, coupled])
     # final segment: nodes N-R..N of each component, at positions a (R + 1) + (e - (N - R))
     e = np.arange(N - R, N + 1)
     comp = np.repeat(np.arange(d), R + 1)
