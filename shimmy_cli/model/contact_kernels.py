@@ -297,6 +297,89 @@ def instant_integrals(a, N, l, x, g, sliding, rear_ramp):
 
 
 @njit(cache=True)
+def torque_gradients(a, N, l, psi, ds, max_steps, rear_ramp):
+    """The periodic contact's moment ∫ (x - l) q dx at each mesh time (with sliding, as
+    `periodic_integrals` computes it) and its gradients with respect to each present tip's x
+    and trial deformation q: (moment (n), gx, gq (ages × n: row = age j, column = mesh time
+    i)), the tip of age j at t_i having entered at i - j (wrapped). The segment gradients as
+    `segment_integrals(gradients=True)`; through the rear value's blend by the chain rule (the
+    leading edge (a, 0) is fixed)."""
+    n = psi.size
+    xs, qts = _follow_first(a, N, l, psi, ds, True, max_steps, n)
+    ages = xs.shape[0]
+    moment = np.zeros(n)
+    gx, gq = np.zeros((ages, n)), np.zeros((ages, n))
+    m = ages + 1  # the tips oldest first, then the leading edge
+    x, g, v = np.empty(m), np.empty(m), np.empty(m)
+    dx, dg = np.empty(m), np.empty(m)
+    for i in range(n):
+        for r in range(ages):
+            j = ages - 1 - r
+            k = (i - j) % n
+            x[r], g[r] = xs[j, k], qts[j, k]
+        x[ages], g[ages] = a, 0.0
+        v[:] = g
+        f = 0
+        while f < m and x[f] < -a:  # the first tip inside
+            f += 1
+        blend = f >= 1 and f + 1 < m
+        if blend:  # the rear value, as `instant_integrals` blends it
+            xr, xf, xf1 = x[f - 1], x[f], x[f + 1]
+            tr, tf, tf1 = g[f - 1], g[f], g[f + 1]
+            beta = min(max((-a - xr) / (rear_ramp * max(xf - xr, 1e-15)), 0.0), 1.0)
+            lam = (xr - xf) / (xf1 - xf) if xf1 > xf else 0.0
+            e = tf + lam * (tf1 - tf)
+            v[f - 1] = tr + beta * (e - tr)
+        start = max(f - 1, 0)
+        dx[:] = 0.0
+        dg[:] = 0.0
+        total = 0.0
+        for s in range(start, m - 1):
+            xa, xb = x[s], x[s + 1]
+            ok, M, _, sl, c, lo, hi, p1, p2 = _segment(a, N, l, xa, v[s], xb, v[s + 1], True, s > 0 or start > 0)
+            if not ok:
+                continue
+            total += M
+            width = xb - xa
+            P1, P2 = _piece_moments(l, p1, p2)
+            d_ga = (xb * P1 - P2) / width
+            d_gb = (P2 - xa * P1) / width
+            d_xa, d_xb = -sl * d_ga, -sl * d_gb
+            if lo == xa:
+                d_xa -= (xa - l) * _q_at(a, N, sl, c, xa, True)
+            if hi == xb:
+                d_xb += (xb - l) * _q_at(a, N, sl, c, xb, True)
+            dx[s] += d_xa
+            dg[s] += d_ga
+            dx[s + 1] += d_xb
+            dg[s + 1] += d_gb
+        if blend:  # the chain rule through the blended rear value
+            rr = f - 1
+            G = dg[rr]
+            inner = 0.0 < beta < 1.0
+            span = xf - xr
+            db_dxr = (-a - xf) / span**2 / rear_ramp if inner else 0.0
+            db_dxf = (a + xr) / span**2 / rear_ramp if inner else 0.0
+            slope = tf1 - tf
+            D = xf1 - xf
+            dg[rr] = G * (1 - beta)
+            dg[f] += G * beta * (1 - lam)
+            dg[f + 1] += G * beta * lam
+            if xf1 > xf:
+                dx[rr] += G * (db_dxr * (e - tr) + beta * slope / D)
+                dx[f] += G * (db_dxf * (e - tr) + beta * slope * (xr - xf1) / D**2)
+                dx[f + 1] += G * (-beta * slope * (xr - xf) / D**2)
+            else:
+                dx[rr] += G * db_dxr * (e - tr)
+                dx[f] += G * db_dxf * (e - tr)
+        moment[i] = total
+        for r in range(ages):  # by age; the leading edge (row ages) is fixed
+            gx[ages - 1 - r, i] = dx[r]
+            gq[ages - 1 - r, i] = dg[r]
+    return moment, gx, gq
+
+
+@njit(cache=True)
 def tips_torque(a, N, l, x0, q0, psi0, s, psi, sliding, rear_ramp):
     """∫ (x - l) q dx of tips with anchors (x0, q0, ψ0) and travel s since, at yaw ψ (the
     simulator's `TipState.torque` without the factor k)."""
