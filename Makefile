@@ -12,7 +12,13 @@ $(BIN)/shimmy: pyproject.toml
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@
 
-setup: $(BIN)/shimmy
+# The contact kernels compiled once into numba's cache (else every worker process of the first
+# run compiles them, about 17 s each); again after an edit of the kernels.
+$(VENV)/.kernels: $(BIN)/shimmy shimmy_cli/model/contact_kernels.py
+	$(BIN)/python -m shimmy_cli.model.warmup
+	touch $@
+
+setup: $(BIN)/shimmy $(VENV)/.kernels
 
 # Lint and format check first (fast), then the suite.
 test: setup

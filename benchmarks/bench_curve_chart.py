@@ -21,6 +21,7 @@ from pathlib import Path
 from results_io import write_result
 
 from shimmy_cli import store
+from shimmy_cli.model.warmup import compile_kernels
 from shimmy_cli.stages import labels as lstage
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,25 +47,8 @@ def _timed(args, env) -> float:
     return time.perf_counter() - t0
 
 
-def _warm_kernels():
-    """Compile the contact kernels into numba's on-disk cache before timing (once per machine
-    and code version; a user pays it once, and both runs would share it anyway)."""
-    import numpy as np
-
-    from shimmy_cli.config import load_config
-    from shimmy_cli.model import contact, contact_jacobian
-    from shimmy_cli.model import simulate as sim
-
-    p = load_config(ROOT / "configs" / "paper-damped.toml").model
-    psi = 0.05 * np.cos(2 * np.pi * np.arange(40) / 40)
-    contact.periodic_integrals(p, 0.7, 0.15, psi, 0.14)
-    contact_jacobian.torque_jacobian(p, 0.7, 0.15, psi, 0.14)
-    contact_jacobian.torque_delay_jacobian(p, 0.7, 0.15, psi, 0.14)
-    sim.simulate(p, 0.7, 0.15, 0.05, psi0=0.05)
-
-
 def main():
-    _warm_kernels()
+    compile_kernels()  # into numba's cache before timing (as `make setup` does; both runs would share it)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         env = os.environ | {"SHIMMY_CACHE_DIR": str(tmp / "cache")}

@@ -240,3 +240,16 @@ def test_half_period_mirror_gives_the_full_periodic_integrals(damped, amplitude)
     assert all(np.max(np.abs(m - f)) <= 1e-13 * s for m, f, s in zip(mirrored, full, scale, strict=True))
     with pytest.raises(ValueError, match="odd"):
         contact.periodic_integrals(p, 0.6, 0.15, psi[:-1], period, odd=True)
+
+
+def test_the_warm_up_compiles_every_kernel_the_stages_call():
+    """`make setup` compiles the kernels once (`model.warmup`): each kernel called from Python
+    has a compiled signature afterwards (a kernel added and not warmed would compile in every
+    worker of the first run)."""
+    from shimmy_cli.model import contact_kernels as kernels
+    from shimmy_cli.model.warmup import compile_kernels
+
+    compile_kernels()
+    called = [name for name in vars(kernels) if not name.startswith("_") and hasattr(getattr(kernels, name), "signatures")]
+    assert {"periodic_integrals", "torque_gradients", "forward_derivatives", "rk4_run", "advance_tips"} <= set(called)
+    assert [name for name in called if not getattr(kernels, name).signatures] == []
