@@ -275,7 +275,14 @@ def instant_integrals(a, N, l, x, g, sliding, rear_ramp):
     n = x.size + 1
     xs, gs = np.empty(n), np.empty(n)
     xs[:-1], gs[:-1] = x, g
-    xs[-1], gs[-1] = a, 0.0
+    return _closed_integrals(a, N, l, xs, gs, n, sliding, rear_ramp)
+
+
+@njit(cache=True)
+def _closed_integrals(a, N, l, xs, gs, n, sliding, rear_ramp):
+    """`instant_integrals` of the n - 1 tips in xs[:n-1], gs[:n-1] (buffers of at least n
+    entries; xs[n-1], gs[n-1] are set to the leading edge and gs is changed at the rear)."""
+    xs[n - 1], gs[n - 1] = a, 0.0
     f = 0
     while f < n and xs[f] < -a:  # the first tip inside
         f += 1
@@ -389,12 +396,18 @@ def tips_torque(a, N, l, x0, q0, psi0, s, psi, sliding, rear_ramp):
 @njit(cache=True)
 def _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, extra, psi, sliding, rear_ramp):
     """`tips_torque` with the anchors' yaw as c0, s0 = cos ψ0, sin ψ0 and travel s + extra."""
+    xs, gs = np.empty(x0.size + 1), np.empty(x0.size + 1)
+    return _tips_torque_buf(a, N, l, x0, q0, c0, s0, s, extra, psi, sliding, rear_ramp, xs, gs)
+
+
+@njit(cache=True)
+def _tips_torque_buf(a, N, l, x0, q0, c0, s0, s, extra, psi, sliding, rear_ramp, xs, gs):
+    """`_tips_torque_cs` with work buffers xs, gs of at least x0.size + 1 entries."""
     n = x0.size
-    x, g = np.empty(n), np.empty(n)
     cp, sp = math.cos(psi), math.sin(psi)
     for k in range(n):
-        x[k], g[k], _, _ = _roll_cs(l, x0[k], q0[k], c0[k], s0[k], s[k] + extra, cp, sp)
-    return instant_integrals(a, N, l, x, g, sliding, rear_ramp)[0]
+        xs[k], gs[k], _, _ = _roll_cs(l, x0[k], q0[k], c0[k], s0[k], s[k] + extra, cp, sp)
+    return _closed_integrals(a, N, l, xs, gs, n + 1, sliding, rear_ramp)[0]
 
 
 @njit(cache=True, inline="always")
@@ -460,15 +473,18 @@ def rk4_run(a, N, k, b_t, J, l, dt, ds, x0, q0, psi0, s, psi, Om, n_steps, recor
     x, q, sl = np.empty(0), np.empty(0), np.zeros(0, dtype=np.bool_)
     half = 0.5 * ds
     c0, s0 = np.cos(psi0), np.sin(psi0)  # carried along by _advance_cs from here
+    xs, gs = np.empty(2 * x0.size + 8), np.empty(2 * x0.size + 8)  # the stages' work buffers
     for n in range(1, n_steps + 1):
+        if xs.size < x0.size + 1:
+            xs, gs = np.empty(2 * x0.size + 8), np.empty(2 * x0.size + 8)
         # the anchors are frozen over the step's stages
-        a1 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, 0.0, psi, True, rear_ramp) - b_t * Om) / J
+        a1 = (k * _tips_torque_buf(a, N, l, x0, q0, c0, s0, s, 0.0, psi, True, rear_ramp, xs, gs) - b_t * Om) / J
         p2, o2 = psi + 0.5 * dt * Om, Om + 0.5 * dt * a1
-        a2 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, half, p2, True, rear_ramp) - b_t * o2) / J
+        a2 = (k * _tips_torque_buf(a, N, l, x0, q0, c0, s0, s, half, p2, True, rear_ramp, xs, gs) - b_t * o2) / J
         p3, o3 = psi + 0.5 * dt * o2, Om + 0.5 * dt * a2
-        a3 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, half, p3, True, rear_ramp) - b_t * o3) / J
+        a3 = (k * _tips_torque_buf(a, N, l, x0, q0, c0, s0, s, half, p3, True, rear_ramp, xs, gs) - b_t * o3) / J
         p4, o4 = psi + dt * o3, Om + dt * a3
-        a4 = (k * _tips_torque_cs(a, N, l, x0, q0, c0, s0, s, ds, p4, True, rear_ramp) - b_t * o4) / J
+        a4 = (k * _tips_torque_buf(a, N, l, x0, q0, c0, s0, s, ds, p4, True, rear_ramp, xs, gs) - b_t * o4) / J
         psi = psi + dt / 6.0 * (Om + 2 * o2 + 2 * o3 + o4)
         Om = Om + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
         x0, q0, psi0, c0, s0, s, x, q, sl = _advance_cs(a, N, l, x0, q0, psi0, c0, s0, s, psi, ds)
