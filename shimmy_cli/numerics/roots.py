@@ -8,8 +8,13 @@ import numpy as np
 def sign_change_brackets(x, g, zero_tol=0.0):
     """Intervals (x_i, x_{i+1}) of the grid x over which the samples g change sign; |g| <
     zero_tol counts as zero (no sign)."""
+    return [(x[i], x[i + 1]) for i in sign_changes(g, zero_tol)]
+
+
+def sign_changes(g, zero_tol=0.0) -> list[int]:
+    """The indices i at which the samples g change sign between i and i + 1 (|g| < zero_tol: no sign)."""
     s = np.where(np.abs(g) < zero_tol, 0.0, np.sign(g))
-    return [(x[i], x[i + 1]) for i in range(len(x) - 1) if s[i] * s[i + 1] < 0]
+    return [i for i in range(len(g) - 1) if s[i] * s[i + 1] < 0]
 
 
 def brentq(f, lo, hi, **options):

@@ -19,7 +19,7 @@ from ..executor import Executor
 from ..model import linear
 from ..model.parameters import ModelParameters
 from ..numerics.linking import link_nearest
-from ..numerics.roots import sign_change_brackets
+from ..numerics.roots import sign_changes
 from .graph import Stage
 
 NEUTRAL_TOL = 1e-9  # |growth rate| [1/s] below which a point counts as neutral, not unstable
@@ -84,9 +84,11 @@ def _refine_row(task: RowTask):
 
     # a root pair between two grid speeds (no sign change on the grid) is left to
     # _missed_crossings, which brackets it from the exact crossings
-    for lo, hi in sign_change_brackets(V, g, zero_tol=NEUTRAL_TOL):
-        r = r_at(lo)
-        lam_lo, lam_hi = exponent(lo, r), exponent(hi, r)
+    for i in sign_changes(g, zero_tol=NEUTRAL_TOL):
+        lo, hi, r = V[i], V[i + 1], int(steps[i])
+        # the grid's exponents where they were found at this resolution (always at lo)
+        lam_lo = complex(g[i], task.omega[i]) if task.omega is not None else exponent(lo, r)
+        lam_hi = complex(g[i + 1], task.omega[i + 1]) if task.omega is not None and steps[i + 1] == r else exponent(hi, r)
         if lam_lo.real * lam_hi.real >= 0:
             continue  # the sign change was an artefact of a change of resolution
         rows.append(_solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r * task.settings.refine_factor, fast, False))
