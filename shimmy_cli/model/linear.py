@@ -411,15 +411,17 @@ def crossing_is_dominant(p: ModelParameters, towing_speed, omega, caster_length,
     return z is not None and abs(_exponent(z, _step(p, towing_speed, steps)).imag - omega) <= 0.05 * omega
 
 
-def solve_crossing(p: ModelParameters, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast=False):
+def solve_crossing(p: ModelParameters, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast=False, guess=None):
     """(V, ω, steps) of the stability crossing in [lo, hi] at caster length l, where the
     semi-discretised exponents at the ends are lam_lo, lam_hi (r steps per delay): Newton on
-    the map at r_ref steps per delay from the interpolated guess; if that fails or leaves the
-    bracket, Brent's method on the growth rate at r steps, then Newton at r_ref from there
-    (kept if it stays close). fast: growth rates by the verified Newton from the crossing mode."""
+    the map at r_ref steps per delay from guess (V, ω), e.g. the exact crossing, else from the
+    interpolated one; if that fails or leaves the bracket, Brent's method on the growth rate
+    at r steps, then Newton at r_ref from there (kept if it stays close). fast: growth rates by
+    the verified Newton from the crossing mode."""
     frac = lam_lo.real / (lam_lo.real - lam_hi.real)
     omega = (lam_hi if lam_lo.real < 0 else lam_lo).imag  # the crossing mode is rightmost on the unstable side
-    found = semi_discretised_boundary(p, lo + frac * (hi - lo), omega, l, r_ref)
+    start = guess if guess is not None else (lo + frac * (hi - lo), omega)
+    found = semi_discretised_boundary(p, *start, l, r_ref)
     if found is not None and lo <= found[0] <= hi:
         return (*found, r_ref)
     seed = (lam_hi if lam_lo.real < 0 else lam_lo) if fast else None

@@ -82,6 +82,8 @@ def _refine_row(task: RowTask):
             guess = complex(g[k], task.omega[k])
         return linear.growth_rate(p, v, l, r, guess=guess)
 
+    # the exact crossings of D(iω) = 0 at this l: Newton's start where one lies in a bracket
+    exact = linear.exact_boundaries(p, l, V[0], V[-1])
     # a root pair between two grid speeds (no sign change on the grid) is left to
     # _missed_crossings, which brackets it from the exact crossings
     for i in sign_changes(g, zero_tol=NEUTRAL_TOL):
@@ -91,14 +93,16 @@ def _refine_row(task: RowTask):
         lam_hi = complex(g[i + 1], task.omega[i + 1]) if task.omega is not None and steps[i + 1] == r else exponent(hi, r)
         if lam_lo.real * lam_hi.real >= 0:
             continue  # the sign change was an artefact of a change of resolution
-        rows.append(_solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r * task.settings.refine_factor, fast, False))
-    return rows + _missed_crossings(task, rows, exponent, r_at, fast)
+        inside = [(v, w) for v, w in exact if lo <= v <= hi]
+        guess = inside[0] if len(inside) == 1 else None
+        rows.append(_solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r * task.settings.refine_factor, fast, False, guess=guess))
+    return rows + _missed_crossings(task, rows, exponent, r_at, fast, exact)
 
 
-def _solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast, inserted, fallback=(np.nan, np.nan)):
-    """A boundaries row: the crossing in [lo, hi] solved on the map (`linear.solve_crossing`),
-    polished on the exact D (fallback where that fails)."""
-    v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast)
+def _solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast, inserted, fallback=(np.nan, np.nan), guess=None):
+    """A boundaries row: the crossing in [lo, hi] solved on the map (`linear.solve_crossing`,
+    Newton from guess where given), polished on the exact D (fallback where that fails)."""
+    v_sd, omega_sd, r_used = linear.solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast, guess)
     polished = linear.polish_boundary(p, v_sd, omega_sd, l)
     v_ex, w_ex = polished if polished else fallback
     crossing = 1 if lam_lo.real < 0 else -1
@@ -107,15 +111,14 @@ def _solved_row(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast, inserted, fallback
     )
 
 
-def _missed_crossings(task: RowTask, rows, exponent, r_at, fast):
+def _missed_crossings(task: RowTask, rows, exponent, r_at, fast, exact):
     """Stability changes between grid speeds that the grid's sign changes did not show (a lobe
     narrower than the grid step, with no grid point inside): every exact crossing of D(iω) = 0
-    at this l (the Hopf curves' crossings, `linear.exact_boundaries`) that no row found is
+    at this l (exact: the Hopf curves' crossings, `linear.exact_boundaries`) that no row found is
     bracketed between the neighbouring exact crossings (at most EXACT_BRACKET relative away);
     where the semi-discretised growth rate at the refined resolution changes sign across it,
     the crossing is solved there and marked `inserted`."""
     p, l, V = task.params, task.l, task.V
-    exact = linear.exact_boundaries(p, l, V[0], V[-1])
     found = [r["V_exact"] for r in rows]
     out = []
     for k, (v_e, w_e) in enumerate(exact):
