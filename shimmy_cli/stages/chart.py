@@ -61,8 +61,8 @@ def _refine_row(task: RowTask):
 
     Each sign change of the grid's growth rate is bracketed, then the crossing is solved on
     the semi-discretised map at refine_factor times the grid resolution (Newton on its
-    characteristic value, O(r) per evaluation). The result is polished on the exact D for
-    comparison.
+    characteristic value, O(r) per evaluation, from the exact crossing where one lies in the
+    bracket). The result is polished on the exact D for comparison.
     """
     p, l, V, g, steps = task.params, task.l, task.V, task.g, task.steps
     rows = []
