@@ -10,4 +10,9 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+# loky's resource tracker (a process of its own, inheriting this environment) may warn that a
+# resource it cleans up after a Ctrl-C is gone already (the parent removed it first): a stray
+# line after "interrupted". Silenced in its interpreter, unless the user set warnings filters.
+os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
+
 __version__ = "0.4.0"
