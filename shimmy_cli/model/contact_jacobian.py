@@ -1,13 +1,13 @@
 """Analytic derivative of the contact torque on a periodic history (for Newton and Floquet).
 
-For the torques M_i = M(t_i) of `periodic_integrals` (the collocation residual's) this gives ∂M_i/∂ψ_j (N × N) and ∂M_i/∂ds
-(ds = V T / N, the travel per mesh step), in one pass of forward-mode differentiation along the
-tips' lives: each tip carries the derivatives of its anchor (x0, q0) with respect to the yaw
-angles of its past (offsets 0..age from its entry), of ψ0 (one-hot at the anchor's offset) and
-of its travel s. The exact segment integrals of the clamped line through the trial
-deformations are differentiated in closed form (`contact_kernels.torque_gradients`). The
-sliding mask is held fixed: the zero problem is piecewise smooth (and continuous) and this is
-its derivative on the current piece.
+For the torques M_i = M(t_i) of `periodic_integrals` (the collocation residual's) this gives
+∂M_i/∂ψ_j (N × N) and ∂M_i/∂ds (ds = V T / N, the travel per mesh step), in one pass of
+forward-mode differentiation along the tips' lives: each tip carries the derivatives of its
+anchor (x0, q0) with respect to the yaw angles of its past (nonzero at its entry and its
+slides only), of ψ0 (one-hot at the anchor's offset) and of its travel s. The exact segment
+integrals of the clamped line through the trial deformations are differentiated in closed
+form (`contact_kernels.torque_gradients`). The sliding mask is held fixed: the zero problem is
+piecewise smooth (and continuous) and this is its derivative on the current piece.
 """
 
 from __future__ import annotations
