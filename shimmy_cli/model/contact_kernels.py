@@ -278,19 +278,31 @@ def instant_integrals(a, N, l, x, g, sliding, rear_ramp):
     return _closed_integrals(a, N, l, xs, gs, n, sliding, rear_ramp)
 
 
+@njit(cache=True, inline="always")
+def _rear_blend(a, x, m, rear_ramp):
+    """(f, blend, β, λ) for the m points x (tips oldest first, then the leading edge): f the
+    first inside the patch (x ≥ -a); where a tip has left it (f ≥ 1, f + 1 < m), the rear value
+    at f - 1 is blended as `contact.rear_values` does, with weight β and λ = (x_r - x_f) /
+    (x_{f+1} - x_f) (0 where x_{f+1} ≤ x_f); blend False, β = λ = 0 otherwise."""
+    f = 0
+    while f < m and x[f] < -a:
+        f += 1
+    if not (f >= 1 and f + 1 < m):
+        return f, False, 0.0, 0.0
+    xr, xf, xf1 = x[f - 1], x[f], x[f + 1]
+    beta = min(max((-a - xr) / (rear_ramp * max(xf - xr, 1e-15)), 0.0), 1.0)
+    lam = (xr - xf) / (xf1 - xf) if xf1 > xf else 0.0
+    return f, True, beta, lam
+
+
 @njit(cache=True)
 def _closed_integrals(a, N, l, xs, gs, n, sliding, rear_ramp):
     """`instant_integrals` of the n - 1 tips in xs[:n-1], gs[:n-1] (buffers of at least n
     entries; xs[n-1], gs[n-1] are set to the leading edge and gs is changed at the rear)."""
     xs[n - 1], gs[n - 1] = a, 0.0
-    f = 0
-    while f < n and xs[f] < -a:  # the first tip inside
-        f += 1
-    if f >= 1 and f + 1 < n:
-        xr, xf, xf1 = xs[f - 1], xs[f], xs[f + 1]
+    f, blend, beta, lam = _rear_blend(a, xs, n, rear_ramp)
+    if blend:
         tr, tf, tf1 = gs[f - 1], gs[f], gs[f + 1]
-        beta = min(max((-a - xr) / (rear_ramp * max(xf - xr, 1e-15)), 0.0), 1.0)
-        lam = (xr - xf) / (xf1 - xf) if xf1 > xf else 0.0
         gs[f - 1] = tr + beta * (tf + lam * (tf1 - tf) - tr)
     start = max(f - 1, 0)
     moment = force = 0.0
@@ -326,15 +338,10 @@ def torque_gradients(a, N, l, psi, ds, max_steps, rear_ramp):
             x[r], g[r] = xs[j, k], qts[j, k]
         x[ages], g[ages] = a, 0.0
         v[:] = g
-        f = 0
-        while f < m and x[f] < -a:  # the first tip inside
-            f += 1
-        blend = f >= 1 and f + 1 < m
+        f, blend, beta, lam = _rear_blend(a, x, m, rear_ramp)
         if blend:  # the rear value, as `instant_integrals` blends it
             xr, xf, xf1 = x[f - 1], x[f], x[f + 1]
             tr, tf, tf1 = g[f - 1], g[f], g[f + 1]
-            beta = min(max((-a - xr) / (rear_ramp * max(xf - xr, 1e-15)), 0.0), 1.0)
-            lam = (xr - xf) / (xf1 - xf) if xf1 > xf else 0.0
             e = tf + lam * (tf1 - tf)
             v[f - 1] = tr + beta * (e - tr)
         start = max(f - 1, 0)

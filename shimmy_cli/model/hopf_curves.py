@@ -23,7 +23,7 @@ import numpy as np
 
 from ..numerics.continuation import ContinuationOptions, Status, continue_branch
 from ..numerics.newton import NewtonOptions, newton
-from ..numerics.roots import bracketed_roots
+from ..numerics.roots import bracketed_roots, sign_changes
 from . import linear
 from .parameters import ModelParameters
 
@@ -364,7 +364,7 @@ def degenerate_hopf_points(p: ModelParameters, curve: HopfCurve, curve_id: int, 
     delta(V, l, ω) giving δ at a polished point."""
     d = np.asarray(curve.data["delta"], float)
     out = []
-    for i in np.flatnonzero(np.sign(d[:-1]) * np.sign(d[1:]) < 0):
+    for i in sign_changes(d):
         s0, s1, f0, f1 = 0.0, 1.0, d[i], d[i + 1]
         best = None
         for _ in range(iterations):

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..numerics.newton import solve_complex
-from ..numerics.roots import bracketed_roots, brentq
+from ..numerics.roots import bracketed_roots, brentq, sign_changes
 from ..numerics.semidiscretisation import (
     ReducedCharacteristic,
     dominant_root,
@@ -217,7 +217,7 @@ def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2
         return []
     phi = np.arange(phi_step, phi_max + phi_step, phi_step)
     _, res = imaginary_axis_residual(p, phi, l)
-    i = np.flatnonzero(np.sign(res[:-1]) * np.sign(res[1:]) < 0)
+    i = sign_changes(res)
     roots = bracketed_roots(lambda f, _: imaginary_axis_residual(p, f, l)[1], phi[i], phi[i + 1], xtol=1e-14, rtol=1e-14)
     out = []
     for root in roots[np.isfinite(roots)]:
@@ -295,7 +295,7 @@ def semi_discretised_maps(p: ModelParameters, towing_speed, caster_lengths, step
     """The one-step maps Φ at one V and several l (equal r steps per delay), stacked: each equal
     to `semi_discretised_map`'s (one batched build)."""
     systems = [_state_space(p, towing_speed, l) for l in caster_lengths]
-    A, b, c, _, delay = systems[0]
+    _, b, c, _, delay = systems[0]
     return one_step_maps(np.stack([sy[0] for sy in systems]), b, c, [sy[3] for sy in systems], delay, steps)
 
 

@@ -5,16 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 
-def sign_change_brackets(x, g, zero_tol=0.0):
-    """Intervals (x_i, x_{i+1}) of the grid x over which the samples g change sign; |g| <
-    zero_tol counts as zero (no sign)."""
-    return [(x[i], x[i + 1]) for i in sign_changes(g, zero_tol)]
-
-
-def sign_changes(g, zero_tol=0.0) -> list[int]:
+def sign_changes(g, zero_tol=0.0) -> np.ndarray:
     """The indices i at which the samples g change sign between i and i + 1 (|g| < zero_tol: no sign)."""
+    g = np.asarray(g, dtype=float)
     s = np.where(np.abs(g) < zero_tol, 0.0, np.sign(g))
-    return [i for i in range(len(g) - 1) if s[i] * s[i + 1] < 0]
+    return np.flatnonzero(s[:-1] * s[1:] < 0)
 
 
 def brentq(f, lo, hi, **options):

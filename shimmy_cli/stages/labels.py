@@ -20,7 +20,7 @@ sections with stable solid and unstable dashed, and the chart with the four doma
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -158,6 +158,7 @@ class LabelTask:
     floquet: pd.DataFrame
     settings: LabelSettings
     v_window: tuple
+    pairs: tuple | None = None  # `_pair_counts` of the section, where already computed
 
 
 @dataclass(frozen=True)
@@ -214,7 +215,10 @@ def _sorted_branches(task: LabelTask) -> pd.DataFrame:
 
 def _pair_counts(task: LabelTask, branches: pd.DataFrame):
     """Unstable pairs of the rectilinear motion on the chart's speeds V_grid and at each
-    branch's first and last speed: (V_grid, on V_grid, {branch_id: at its start}, {...: end})."""
+    branch's first and last speed: (V_grid, on V_grid, {branch_id: at its start}, {...: end})
+    (task.pairs where the task carries them)."""
+    if task.pairs is not None:
+        return task.pairs
     V_grid = np.linspace(*task.v_window, task.settings.n_v)
     ends = branches.groupby("branch_id")["V"].agg(["first", "last"])
     pairs = linear.unstable_pair_counts(task.params, task.l, np.concatenate([V_grid, ends["first"], ends["last"]]))
@@ -310,6 +314,8 @@ def compute_labels(p: ModelParameters, sections, branches, orbits, floquet, s: L
         return df[np.isclose(df["l"], l, rtol=0, atol=1e-12)]
 
     tasks = [LabelTask(p, float(l), at(branches, l), at(orbits, l), at(floquet, l), s, tuple(v_window)) for l in sections]
+    # the pair counts (exact crossings) once per section, for the judgements and the labels
+    tasks = [replace(t, pairs=_pair_counts(t, _sorted_branches(t))) for t in tasks]
     # the simulated judgements of all sections as one pool (a section's cost is mostly its
     # judgements, which vary with l): the longest first, ~ the tips' life in steps, 1 / (V T)
     jobs = [j for t in tasks for j in section_judgements(t)]
