@@ -12,9 +12,9 @@ $(BIN)/shimmy: pyproject.toml
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@
 
-# The contact kernels compiled once into numba's cache (else every worker process of the first
+# The numba kernels compiled once into numba's cache (else every worker process of the first
 # run compiles them, about 17 s each); again after an edit of the kernels.
-$(VENV)/.kernels: $(BIN)/shimmy shimmy_cli/model/contact_kernels.py
+$(VENV)/.kernels: $(BIN)/shimmy shimmy_cli/model/contact_kernels.py shimmy_cli/numerics/characteristic_kernels.py
 	$(BIN)/python -m shimmy_cli.model.warmup
 	touch $@
 

@@ -109,8 +109,11 @@ def test_fast_and_dense_eigenvalues_give_the_same_chart(cfg, request):
 
 def test_the_fast_root_is_refused_when_it_is_not_dominant(damped):
     """Newton started next to a subdominant eigenvalue converges to it; the argument principle
-    then finds a root outside its circle and refuses it (the caller takes the dense path)."""
+    then counts the eigenvalues outside its circle (as many as the dense eigenvalues show) and
+    refuses it: the result is the dominant eigenvalue (Newton from where |c| dips outside the
+    circle) or None (the caller takes the dense path), never the subdominant one."""
     from shimmy_cli.model import linear
+    from shimmy_cli.numerics import characteristic_kernels as kernels
     from shimmy_cli.numerics.semidiscretisation import ReducedCharacteristic, dominant_root, one_step_map
 
     p, V, l = damped.model, 0.7, 0.15
@@ -122,5 +125,9 @@ def test_the_fast_root_is_refused_when_it_is_not_dominant(damped):
     second = next(w for w in z[order] if abs(abs(w) - abs(dominant)) > 1e-6 and abs(w.imag) > 0)
     chi = ReducedCharacteristic(*system, r)
     assert dominant_root(chi, dominant * (1 + 1e-4))[0] == pytest.approx(dominant, rel=1e-12)
-    z, roots = dominant_root(chi, second * (1 + 1e-6))
-    assert z is None and roots == [pytest.approx(second, rel=1e-9)]
+    radius = abs(second) * (1 + 1e-7)
+    outside, _ = kernels._roots_outside(*chi.blocks, radius, np.array([second, second.conjugate()]), 20_000)
+    assert outside == int(np.sum(np.abs(z) > radius)) > 0
+    found, roots = dominant_root(chi, second * (1 + 1e-6))
+    assert roots[0] == pytest.approx(second, rel=1e-9)
+    assert found is None or abs(found) == pytest.approx(abs(dominant), rel=1e-12)

@@ -106,3 +106,34 @@ def test_line_l_equals_a_is_neutral_without_damping(undamped):
         # off the line the motion is not neutral: the check above can fail
         Phi, h = linear.semi_discretised_map(p, V, p.a + 0.01, 40)
         assert abs(sd.rightmost_exponent(Phi, h)[1].real) > 1e-3
+
+
+def test_step_blocks_against_scipy_expm(damped):
+    """The compiled step blocks (Taylor scaling and squaring) against scipy's Padé expm of the
+    augmented matrix [[A' h, b h, 0], [0, 0, 1], [0, 0, 0]], over steps from tiny to large."""
+    from scipy.linalg import expm
+
+    from shimmy_cli.numerics import characteristic_kernels as kernels
+
+    A, b, c, (w0, _), _ = linear._state_space(damped.model, 0.3, 0.2)
+    b, c = np.array(b), np.array(c)
+    for h in (1e-6, 1e-3, 0.05, 1.0):
+        P, gs, ge = kernels.step_blocks(A[None], b, c, np.array([w0 * 1e-3]), np.array([h]))
+        M = np.zeros((4, 4))
+        M[:2, :2], M[:2, 2], M[2, 3] = (A + w0 * 1e-3 * np.outer(b, c)) * h, b * h, 1.0
+        E = expm(M)
+        scale = np.max(np.abs(E))
+        assert np.max(np.abs(P[0] - E[:2, :2])) <= 1e-13 * scale
+        assert np.max(np.abs(ge[0] - E[:2, 3])) <= 1e-13 * scale
+        assert np.max(np.abs(gs[0] - (E[:2, 2] - E[:2, 3]))) <= 1e-13 * scale
+
+
+def test_compiled_fft_equals_numpy():
+    from shimmy_cli.numerics.characteristic_kernels import _fft
+
+    rng = np.random.default_rng(3)
+    for n in (64, 1024):
+        x = rng.normal(size=n) + 1j * rng.normal(size=n)
+        y = x.copy()
+        _fft(y)
+        np.testing.assert_allclose(y, np.fft.fft(x), rtol=0, atol=1e-12 * np.max(np.abs(y)))

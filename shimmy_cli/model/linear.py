@@ -28,6 +28,7 @@ from ..numerics.semidiscretisation import (
     dominant_root,
     one_step_map,
     one_step_maps,
+    reduced_characteristics,
     rightmost_exponent,
 )
 from .parameters import ModelParameters
@@ -44,8 +45,13 @@ def _g(z):
         return _g_series(z) if abs(z) < _SERIES_BELOW else _g_closed(z, cmath.exp(-z))
     z = np.asarray(z, dtype=complex)
     small = np.abs(z) < _SERIES_BELOW
+    if not small.any():
+        return _g_closed(z, np.exp(-z))
     zs = np.where(small, 1.0, z)  # avoid 0/0 on the series branch
-    return tuple(np.where(small, a, b) for a, b in zip(_g_series(z), _g_closed(zs, np.exp(-zs)), strict=True))
+    out = [np.asarray(v) for v in _g_closed(zs, np.exp(-zs))]
+    for v, series in zip(out, _g_series(z[small]), strict=True):
+        v[small] = series
+    return tuple(out)
 
 
 def _g_series(z):
@@ -339,7 +345,6 @@ def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_le
 
 
 LEADING_SEEDS = 4  # leading roots followed from one caster length to the next by the fast chart
-FAST_FROM_STEPS = 64  # below, a dense eigensolve of the small map is cheaper than Newton + check
 
 
 def _step(p: ModelParameters, towing_speed, steps) -> float:
@@ -365,27 +370,31 @@ def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps
 
     dense: the eigenvalues of every map (maps with equal step counts stacked so that LAPACK sees
     them in one call). fast: the dominant eigenvalue by Newton on the O(r) characteristic
-    function from the previous caster length's, verified by the argument principle
-    (`semidiscretisation.dominant_root`); the dense eigenvalues where that fails (the first l).
+    function from the previous caster length's leading roots, verified by the argument
+    principle (`semidiscretisation.dominant_root`); the dense eigenvalues where that fails (the
+    first l).
     """
     caster_lengths, steps = np.asarray(caster_lengths, float), np.asarray(steps, int)
     out = np.empty((caster_lengths.size, 3))
-    tracked = steps >= FAST_FROM_STEPS if method == "fast" else np.zeros(steps.size, bool)
-    seeds = None  # leading exponents λ [1/s] at the previous tracked caster length
-    for i in np.flatnonzero(tracked):
-        r, h = int(steps[i]), _step(p, towing_speed, steps[i])
-        z = None
-        if seeds is not None:
-            z, roots = _fast_dominant(p, towing_speed, caster_lengths[i], r, seeds)
-        if z is None:
-            zs = np.linalg.eigvals(semi_discretised_map(p, towing_speed, caster_lengths[i], r)[0])
-            lead = zs[np.argsort(-np.abs(zs))]
-            z, roots = lead[0], [w for w in lead[: LEADING_SEEDS * 2] if w.imag >= 0][:LEADING_SEEDS]
-        seeds = [np.log(w) / h for w in roots]
-        lam = _exponent(z, h)
-        out[i] = abs(z), lam.real, lam.imag
-    for r in np.unique(steps[~tracked]):
-        idx = np.flatnonzero((steps == r) & ~tracked)
+    if method == "fast":
+        systems = [_state_space(p, towing_speed, l) for l in caster_lengths]
+        _, b, c, _, delay = systems[0]
+        chis = reduced_characteristics(np.stack([sy[0] for sy in systems]), b, c, [sy[3] for sy in systems], delay, steps)
+        seeds = None  # leading exponents λ [1/s] at the previous caster length
+        for i, chi in enumerate(chis):
+            z = None
+            if seeds is not None:
+                z, roots = dominant_root(chi, np.exp(seeds * chi.h))
+            if z is None:
+                zs = np.linalg.eigvals(semi_discretised_map(p, towing_speed, caster_lengths[i], int(steps[i]))[0])
+                lead = zs[np.argsort(-np.abs(zs))]
+                z, roots = lead[0], [w for w in lead[: LEADING_SEEDS * 2] if w.imag >= 0][:LEADING_SEEDS]
+            seeds = np.log(np.array(roots)) / chi.h
+            lam = _exponent(z, chi.h)
+            out[i] = abs(z), lam.real, lam.imag
+        return out
+    for r in np.unique(steps):
+        idx = np.flatnonzero(steps == r)
         maps = semi_discretised_maps(p, towing_speed, caster_lengths[idx], int(r))
         radius, lam = rightmost_exponent(maps, _step(p, towing_speed, r))
         out[idx, 0], out[idx, 1], out[idx, 2] = radius, lam.real, lam.imag
@@ -395,7 +404,7 @@ def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps
 def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, steps: int, guess=None):
     """Rightmost semi-discretised exponent λ (Im λ ≥ 0) at one (V, l) with r steps per delay.
     With a guess of λ [1/s]: the fast verified Newton from it (the dense eigenvalues if that fails)."""
-    if guess is not None and steps >= FAST_FROM_STEPS:
+    if guess is not None:
         z, _ = _fast_dominant(p, towing_speed, caster_length, steps, guess)
         if z is not None:
             return _exponent(z, _step(p, towing_speed, steps))

@@ -1,7 +1,8 @@
-"""Compile the contact model's numba kernels into their on-disk cache (`__pycache__`).
+"""Compile the numba kernels (the contact model's, `contact_kernels`, and the chart's reduced
+characteristic, `numerics.characteristic_kernels`) into their on-disk cache (`__pycache__`).
 
 numba compiles a kernel on its first call in each process and caches the machine code next to
-the source; on a fresh machine (or after an edit of `contact_kernels.py`) every worker process
+the source; on a fresh machine (or after an edit of a kernel module) every worker process
 of the first run would compile the same kernels at once, about 10 s each. `make setup` runs
 this once: `python -m shimmy_cli.model.warmup`. Every kernel is called on a tiny problem with
 the argument types the stages use.
@@ -13,7 +14,7 @@ import time
 
 import numpy as np
 
-from . import contact, contact_jacobian
+from . import contact, contact_jacobian, linear
 from . import simulate as sim
 from .parameters import ModelParameters
 
@@ -38,6 +39,8 @@ def compile_kernels(p: ModelParameters = TABLE_1) -> float:
     tips.advance(p, l, 0.01, 1e-3)
     tips.torque(p, l, 0.01)
     contact.patch_integrals(p, l, tips.x0, np.zeros(tips.x0.size))  # one instant
+    linear.spectral_data(p, V, [0.1, 0.15], [20, 20], method="fast")  # step blocks, dominant root
+    linear.semi_discretised_boundary(p, 0.5, 20.0, l, 20)  # the characteristic value
     return time.perf_counter() - t0
 
 

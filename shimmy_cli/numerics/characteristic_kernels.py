@@ -1,0 +1,267 @@
+"""Compiled (numba) arithmetic of the semi-discretised map's reduced characteristic function
+(generic, no physics; see `semidiscretisation.ReducedCharacteristic` for the maths).
+
+c(z) = det(z I - P - (g_start + z g_end) S(z) cᵀ), S(z) = Σ_{j=1}^r w_j z^{-j}, for d = 2:
+its value and derivative (S by Horner in 1/z), Newton on it, and the argument-principle count
+of its zeros outside a circle. Why compiled: the chart calls these once or a few times per
+grid point with r ≈ 20-200, where numpy's per-call overhead was ten times the arithmetic.
+The blocks P (2 × 2), gs, ge, c (2) and the hat weights w (r + 1, w[0] unused) come in as
+float arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_FAILED = complex(np.nan, np.nan)
+_TAYLOR_DEGREE = 12  # with ‖X‖∞ ≤ 1/4 the truncation error is below 0.25^13 / 13! ≈ 2e-18
+
+
+@njit(cache=True)
+def _expm_small(M):
+    """e^M of a small dense matrix by scaling and squaring a Taylor polynomial (X = M / 2^s with
+    ‖X‖∞ ≤ 1/4). For the (d + 2) × (d + 2) step matrices, one per grid point: scipy's expm
+    costs ~40 µs of Python per matrix, this a fraction of a µs."""
+    n = M.shape[0]
+    norm = 0.0
+    for i in range(n):
+        norm = max(norm, np.abs(M[i]).sum())
+    s = max(0, int(math.ceil(math.log2(norm / 0.25)))) if norm > 0.25 else 0
+    X = M / 2.0**s
+    E = np.eye(n)
+    for k in range(_TAYLOR_DEGREE, 0, -1):  # Horner: I + X/1 (I + X/2 (I + ...))
+        E = np.eye(n) + (X @ E) / k
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+@njit(cache=True)
+def step_blocks(As, b, c, w0, h):
+    """(P, g_start, g_end) of each system i: the exact step y(h_i) = P y(0) + g_start α +
+    g_end β of y' = (A_i + w0_i b cᵀ) y + b u for u(s) = α (1 - s/h_i) + β s/h_i, from the
+    exponential of the augmented matrix [[A' h, b h, 0], [0, 0, 1], [0, 0, 0]]."""
+    n, d = As.shape[0], As.shape[1]
+    P = np.empty((n, d, d))
+    g_start = np.empty((n, d))
+    g_end = np.empty((n, d))
+    M = np.zeros((d + 2, d + 2))
+    for i in range(n):
+        for j in range(d):
+            for k in range(d):
+                M[j, k] = (As[i, j, k] + w0[i] * b[j] * c[k]) * h[i]
+            M[j, d] = b[j] * h[i]
+        M[d, d + 1] = 1.0
+        E = _expm_small(M)
+        P[i] = E[:d, :d]
+        g_end[i] = E[:d, d + 1]
+        g_start[i] = E[:d, d] - E[:d, d + 1]
+    return P, g_start, g_end
+
+
+@njit(cache=True, inline="always")
+def _sums(q, w):
+    """(S, Σ_j j w_j q^j) at q = 1/z by Horner."""
+    r = w.size - 1
+    s = 0j
+    t = 0j
+    for j in range(r, 0, -1):
+        s = (s + w[j]) * q
+        t = (t + j * w[j]) * q
+    return s, t
+
+
+@njit(cache=True, inline="always")
+def _det(z, S, P, gs, ge, c):
+    """det(z I - P - G cᵀ), G = (gs + z ge) S."""
+    G0 = (gs[0] + z * ge[0]) * S
+    G1 = (gs[1] + z * ge[1]) * S
+    return (z - P[0, 0] - G0 * c[0]) * (z - P[1, 1] - G1 * c[1]) - (P[0, 1] + G0 * c[1]) * (P[1, 0] + G1 * c[0])
+
+
+@njit(cache=True)
+def char_value(z, P, gs, ge, c, w):
+    """(c(z), c'(z))."""
+    q = 1.0 / z
+    S, T = _sums(q, w)
+    dS = -T * q
+    G0, G1 = (gs[0] + z * ge[0]) * S, (gs[1] + z * ge[1]) * S
+    dG0, dG1 = ge[0] * S + (gs[0] + z * ge[0]) * dS, ge[1] * S + (gs[1] + z * ge[1]) * dS
+    a, d = z - P[0, 0] - G0 * c[0], z - P[1, 1] - G1 * c[1]
+    b, e = P[0, 1] + G0 * c[1], P[1, 0] + G1 * c[0]
+    ddet = (1 - dG0 * c[0]) * d + a * (1 - dG1 * c[1]) - dG0 * c[1] * e - b * dG1 * c[0]
+    return a * d - b * e, ddet
+
+
+@njit(cache=True, inline="always")
+def _finite(z):
+    return math.isfinite(z.real) and math.isfinite(z.imag)
+
+
+@njit(cache=True)
+def _newton_root(P, gs, ge, c, w, guess, tol, max_iter):
+    """A root of c by Newton from guess (real where |Im z| ≤ 1e-12 |z|); nan if it fails."""
+    z = guess
+    for _ in range(max_iter):
+        f, df = char_value(z, P, gs, ge, c, w)
+        if df == 0 or not _finite(df):
+            return _FAILED
+        step = f / df
+        z = z - step
+        if not _finite(z) or z == 0:
+            return _FAILED
+        if abs(step) <= tol * abs(z):
+            return complex(z.real, 0.0) if abs(z.imag) <= 1e-12 * abs(z) else z
+    return _FAILED
+
+
+@njit(cache=True)
+def _roots_outside(P, gs, ge, c, w, radius, known, max_samples):
+    """(number of zeros of det(zI - Φ) outside |z| = radius with the `known` ones (1 or 2)
+    divided out, guesses for them: points just outside where |c| dips). c is sampled on the
+    circle and the samples refined where its argument turns by π/3 or more between
+    neighbours. The number is -1 if that needs more than max_samples, or if c vanishes or is
+    not finite on the circle (or the count is negative)."""
+    r, d = w.size - 1, 2
+    m = 1 << max(6, int(math.ceil(math.log2(2 * (r + d)))))
+    theta = 2 * np.pi * np.arange(m) / m
+    S = np.zeros(m, dtype=np.complex128)
+    for j in range(1, r + 1):
+        S[j] = w[j] * radius ** (-j)
+    _fft(S)  # S(z_k) = Σ_j w_j ρ^-j e^{-2πi jk/m} at z_k = ρ e^{2πi k/m}: O(m log m), not O(m r)
+    g = np.empty(m, dtype=np.complex128)
+    for k in range(m):
+        z = radius * complex(math.cos(theta[k]), math.sin(theta[k]))
+        g[k] = _det(z, S[k], P, gs, ge, c) / _deflation(z, known)
+    none = np.empty(0, dtype=np.complex128)
+    while True:
+        n = theta.size
+        for k in range(n):
+            if not _finite(g[k]) or g[k] == 0:
+                return -1, none
+        turns = np.empty(n)
+        nbad = 0
+        for k in range(n):
+            t = g[(k + 1) % n] / g[k]
+            turns[k] = math.atan2(t.imag, t.real)
+            if abs(turns[k]) >= np.pi / 3:
+                nbad += 1
+        if nbad == 0:
+            winding = int(round(turns.sum() / (2 * np.pi)))
+            outside = d - (winding + known.size)  # the r poles at 0 of c cancel
+            if outside <= 0:
+                return (0 if outside == 0 else -1), none
+            a = np.abs(g)
+            dips = np.empty(n, dtype=np.int64)
+            nd = 0
+            for k in range(n):
+                if a[k] <= a[k - 1] and a[k] <= a[(k + 1) % n]:
+                    dips[nd] = k
+                    nd += 1
+            dips = dips[:nd][np.argsort(a[dips[:nd]])][: 2 * outside + 2]
+            out = np.empty(dips.size, dtype=np.complex128)
+            for i in range(dips.size):
+                t = theta[dips[i]]
+                out[i] = radius * (1 + 1e-3) * complex(math.cos(t), math.sin(t))
+            return outside, out
+        if n + nbad > max_samples:
+            return -1, none
+        theta2 = np.empty(n + nbad)
+        g2 = np.empty(n + nbad, dtype=np.complex128)
+        i = 0
+        for k in range(n):
+            theta2[i], g2[i] = theta[k], g[k]
+            i += 1
+            if abs(turns[k]) >= np.pi / 3:
+                nxt = theta[k + 1] if k + 1 < n else 2 * np.pi
+                mid = 0.5 * (theta[k] + nxt)
+                theta2[i] = mid
+                g2[i] = _deflated(radius * complex(math.cos(mid), math.sin(mid)), P, gs, ge, c, w, known)
+                i += 1
+        theta, g = theta2, g2
+
+
+@njit(cache=True, inline="always")
+def _deflation(z, known):
+    return z - known[0] if known.size == 1 else (z - known[0]) * (z - known[1])
+
+
+@njit(cache=True, inline="always")
+def _deflated(z, P, gs, ge, c, w, known):
+    S, _ = _sums(1.0 / z, w)
+    return _det(z, S, P, gs, ge, c) / _deflation(z, known)
+
+
+@njit(cache=True)
+def _fft(x):
+    """In-place forward DFT x_k ← Σ_j x_j e^{-2πi jk/n}, n a power of 2 (iterative radix-2)."""
+    n = x.size
+    j = 0
+    for i in range(1, n):  # bit-reversal permutation
+        bit = n >> 1
+        while j & bit:
+            j ^= bit
+            bit >>= 1
+        j |= bit
+        if i < j:
+            x[i], x[j] = x[j], x[i]
+    size = 2
+    while size <= n:
+        step = -2 * np.pi / size
+        half = size // 2
+        for k in range(half):
+            twiddle = complex(math.cos(step * k), math.sin(step * k))
+            for i in range(k, n, size):
+                t = twiddle * x[i + half]
+                x[i + half] = x[i] - t
+                x[i] = x[i] + t
+        size <<= 1
+
+
+@njit(cache=True, inline="always")
+def _is_new(w, roots, n, conjugates):
+    """w differs (1e-9 relative) from the first n roots (and from their conjugates)."""
+    for i in range(n):
+        if abs(w - roots[i]) <= 1e-9 * abs(w):
+            return False
+        if conjugates and abs(w - roots[i].conjugate()) <= 1e-9 * abs(w):
+            return False
+    return True
+
+
+@njit(cache=True)
+def dominant_root(P, gs, ge, c, w, guesses, max_samples):
+    """(dominant zero z of det(zI - Φ) or nan, the roots found): Newton from each guess, the
+    largest root verified by `_roots_outside` (none outside the circle through it once it and
+    its conjugate are divided out); where some lie outside, Newton from the dips there and
+    check again, three times at most."""
+    roots = np.empty(guesses.size + 3 * (2 * 2 + 2), dtype=np.complex128)
+    n = 0
+    for guess in guesses:
+        z = _newton_root(P, gs, ge, c, w, guess, 1e-14, 30)
+        if _finite(z) and _is_new(z, roots, n, True):
+            roots[n] = z
+            n += 1
+    for _ in range(3):
+        if n == 0:
+            return _FAILED, roots[:n]
+        best = 0
+        for i in range(1, n):
+            if abs(roots[i]) > abs(roots[best]):
+                best = i
+        z = roots[best]
+        known = np.array([z]) if z.imag == 0 else np.array([z, z.conjugate()])
+        outside, dips = _roots_outside(P, gs, ge, c, w, abs(z) * (1 + 1e-7), known, max_samples)
+        if outside == 0:
+            return z, roots[:n]
+        if outside < 0:
+            return _FAILED, roots[:n]
+        for guess in dips:
+            v = _newton_root(P, gs, ge, c, w, guess, 1e-14, 30)
+            if _finite(v) and abs(v) > abs(z) and _is_new(v, roots, n, False):
+                roots[n] = v
+                n += 1
+    return _FAILED, roots[:n]
