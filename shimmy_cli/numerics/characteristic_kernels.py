@@ -39,27 +39,52 @@ def _expm_small(M):
     return E
 
 
+@njit(cache=True, inline="always")
+def _step_block(A, b, c, w0, h, P, g_start, g_end):
+    """P, g_start, g_end (written into) of the exact step y(h) = P y(0) + g_start α + g_end β
+    of y' = (A + w0 b cᵀ) y + b u for u(s) = α (1 - s/h) + β s/h, from the exponential of the
+    augmented matrix [[A' h, b h, 0], [0, 0, 1], [0, 0, 0]]."""
+    d = A.shape[0]
+    M = np.zeros((d + 2, d + 2))
+    for j in range(d):
+        for k in range(d):
+            M[j, k] = (A[j, k] + w0 * b[j] * c[k]) * h
+        M[j, d] = b[j] * h
+    M[d, d + 1] = 1.0
+    E = _expm_small(M)
+    P[:, :] = E[:d, :d]
+    g_end[:] = E[:d, d + 1]
+    g_start[:] = E[:d, d] - E[:d, d + 1]
+
+
 @njit(cache=True)
 def step_blocks(As, b, c, w0, h):
-    """(P, g_start, g_end) of each system i: the exact step y(h_i) = P y(0) + g_start α +
-    g_end β of y' = (A_i + w0_i b cᵀ) y + b u for u(s) = α (1 - s/h_i) + β s/h_i, from the
-    exponential of the augmented matrix [[A' h, b h, 0], [0, 0, 1], [0, 0, 0]]."""
+    """(P, g_start, g_end) of each system i of a stack (`_step_block` with A_i, w0_i, h_i)."""
     n, d = As.shape[0], As.shape[1]
     P = np.empty((n, d, d))
     g_start = np.empty((n, d))
     g_end = np.empty((n, d))
-    M = np.zeros((d + 2, d + 2))
     for i in range(n):
-        for j in range(d):
-            for k in range(d):
-                M[j, k] = (As[i, j, k] + w0[i] * b[j] * c[k]) * h[i]
-            M[j, d] = b[j] * h[i]
-        M[d, d + 1] = 1.0
-        E = _expm_small(M)
-        P[i] = E[:d, :d]
-        g_end[i] = E[:d, d + 1]
-        g_start[i] = E[:d, d] - E[:d, d + 1]
+        _step_block(As[i], b, c, w0[i], h[i], P[i], g_start[i], g_end[i])
     return P, g_start, g_end
+
+
+@njit(cache=True)
+def linear_blocks(A, b, c, w0, w1, delay, r):
+    """(hat weights w_0..w_r, P, g_start, g_end) of one system with the linear kernel
+    w0 + w1 θ (the closed-form weights of `semidiscretisation.hat_weights`), h = delay / r."""
+    h = delay / r
+    w = np.empty(r + 1)
+    for j in range(1, r):
+        w[j] = w0 * h + w1 * j * h * h  # ∫ φ_j, ∫ θ φ_j of an interior hat: h, j h²
+    w[0] = w0 * h / 2 + w1 * h * h / 6
+    w[r] = w0 * h / 2 + w1 * h * h * ((r - 1) / 2 + 1 / 3)
+    d = A.shape[0]
+    P = np.empty((d, d))
+    g_start = np.empty(d)
+    g_end = np.empty(d)
+    _step_block(A, b, c, w[0], h, P, g_start, g_end)
+    return w, P, g_start, g_end
 
 
 @njit(cache=True, inline="always")

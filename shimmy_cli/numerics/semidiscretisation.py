@@ -58,6 +58,9 @@ def _step_blocks(As: np.ndarray, b: np.ndarray, c: np.ndarray, w0: np.ndarray, h
 
 def _blocks(A, b, c, kernel, delay, steps):
     A, b, c = (np.asarray(v, dtype=float) for v in (A, b, c))
+    if not callable(kernel):  # a linear kernel: weights and blocks in one compiled call
+        w, P, g_start, g_end = kernels.linear_blocks(A, b, c, float(kernel[0]), float(kernel[1]), float(delay), int(steps))
+        return c, w, P, g_start, g_end
     w = hat_weights(kernel, delay, steps)
     P, g_start, g_end = _step_blocks(A[None], b, c, w[:1], delay / steps)
     return c, w, P[0], g_start[0], g_end[0]
