@@ -45,4 +45,4 @@ def compile_kernels(p: ModelParameters = TABLE_1) -> float:
 
 
 if __name__ == "__main__":  # pragma: no cover - `make setup`
-    print(f"contact kernels compiled (or found in the cache) in {compile_kernels():.1f} s")
+    print(f"numba kernels compiled (or found in the cache) in {compile_kernels():.1f} s")
