@@ -197,6 +197,11 @@ def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, per
     if odd and (psi.size % 2 or not np.array_equal(psi[psi.size // 2 :], -psi[: psi.size // 2])):
         raise ValueError("odd=True needs an even number of points with psi[k + n/2] = -psi[k]")
     ds = towing_speed * period / psi.size
+    if sliding and not odd:  # the collocation residual's: its tips kept for the Jacobian at the same orbit
+        moment, force = kernels.tip_integrals(
+            p.a, p.sliding_coefficient, float(caster_length), *followed_tips(p, caster_length, psi, ds), True, REAR_RAMP
+        )
+        return p.k * moment, p.k * force
     moment, force = kernels.periodic_integrals(
         p.a,
         p.sliding_coefficient,
@@ -209,6 +214,21 @@ def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, per
         bool(odd),
     )
     return p.k * moment, p.k * force
+
+
+_LAST_TIPS: list = [None, None]  # (key, (xs, qts)) of the last `followed_tips`
+
+
+def followed_tips(p: ModelParameters, caster_length, psi, ds):
+    """(x, trial q) of the tips of a periodic yaw history with sliding (`follow_tips`, row =
+    age, column = entry time), psi contiguous, ds the travel per mesh step [m]. The last
+    result is kept: Newton evaluates the residual and then the Jacobian at the same orbit,
+    and both follow the same tips (a third of the Jacobian's cost in the lobes)."""
+    key = (p.a, p.sliding_coefficient, float(caster_length), float(ds), psi.tobytes())
+    if _LAST_TIPS[0] != key:
+        tips = kernels.follow_tips(p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), True, _max_steps(p, ds))
+        _LAST_TIPS[:] = [key, tips]
+    return _LAST_TIPS[1]
 
 
 def _max_steps(p: ModelParameters, ds) -> int:

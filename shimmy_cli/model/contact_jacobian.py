@@ -6,7 +6,7 @@ forward-mode differentiation along the tips' lives: each tip carries the derivat
 anchor (x0, q0) with respect to the yaw angles of its past (nonzero at its entry and its
 slides only), of ψ0 (one-hot at the anchor's offset) and of its travel s. The exact segment
 integrals of the clamped line through the trial deformations are differentiated in closed
-form (`contact_kernels.torque_gradients`). The sliding mask is held fixed: the zero problem is
+form (`contact_kernels.tip_gradients`). The sliding mask is held fixed: the zero problem is
 piecewise smooth (and continuous) and this is its derivative on the current piece.
 """
 
@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contact import REAR_RAMP, _max_steps
-from .contact_kernels import forward_derivatives, torque_gradients
+from .contact import REAR_RAMP, followed_tips
+from .contact_kernels import forward_derivatives, tip_gradients
 from .parameters import ModelParameters
 
 
@@ -43,7 +43,7 @@ def _forward_derivatives(p: ModelParameters, towing_speed, caster_length, psi, p
     psi = np.ascontiguousarray(psi, dtype=float)
     ds = float(towing_speed * period / psi.size)
     # the torque (as `contact.periodic_integrals` gives it) and its gradients by tip, by age
-    moment, gx, gq = torque_gradients(p.a, p.sliding_coefficient, l, psi, ds, _max_steps(p, ds), REAR_RAMP)
+    moment, gx, gq = tip_gradients(p.a, p.sliding_coefficient, l, *followed_tips(p, l, psi, ds), REAR_RAMP)
     out, dM_ds = forward_derivatives(p.a, p.sliding_coefficient, l, psi, ds, p.k * gx, p.k * gq, wrap)
     # age 0 (the tip entering at t_i sits at x = a, q = 0 whatever ψ): no contribution
     return p.k * moment, out, dM_ds

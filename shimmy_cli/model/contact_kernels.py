@@ -316,16 +316,14 @@ def _closed_integrals(a, N, l, xs, gs, n, sliding, rear_ramp):
 
 
 @njit(cache=True)
-def torque_gradients(a, N, l, psi, ds, max_steps, rear_ramp):
+def tip_gradients(a, N, l, xs, qts, rear_ramp):
     """The periodic contact's moment ∫ (x - l) q dx at each mesh time (with sliding, as
     `periodic_integrals` computes it) and its gradients with respect to each present tip's x
-    and trial deformation q: (moment (n), gx, gq (ages × n: row = age j, column = mesh time
-    i)), the tip of age j at t_i having entered at i - j (wrapped). The segment gradients as
-    `segment_integrals(gradients=True)`; through the rear value's blend by the chain rule (the
-    leading edge (a, 0) is fixed)."""
-    n = psi.size
-    xs, qts = _follow_first(a, N, l, psi, ds, True, max_steps, n)
-    ages = xs.shape[0]
+    and trial deformation q, from the tips xs, qts of `follow_tips` (with sliding): (moment (n),
+    gx, gq (ages × n: row = age j, column = mesh time i)), the tip of age j at t_i having
+    entered at i - j (wrapped). The segment gradients as `segment_integrals(gradients=True)`;
+    through the rear value's blend by the chain rule (the leading edge (a, 0) is fixed)."""
+    ages, n = xs.shape
     moment = np.zeros(n)
     gx, gq = np.zeros((ages, n)), np.zeros((ages, n))
     m = ages + 1  # the tips oldest first, then the leading edge
@@ -520,6 +518,20 @@ def periodic_integrals(a, N, l, psi, ds, sliding, max_steps, rear_ramp, odd):
     n = psi.size
     m = n // 2 if odd else n
     xs, qts = _follow_first(a, N, l, psi, ds, sliding, max_steps, m)
+    return _gathered_integrals(a, N, l, xs, qts, n, sliding, rear_ramp)
+
+
+@njit(cache=True)
+def tip_integrals(a, N, l, xs, qts, sliding, rear_ramp):
+    """`periodic_integrals` (not odd) from the tips already followed (`follow_tips`)."""
+    return _gathered_integrals(a, N, l, xs, qts, xs.shape[1], sliding, rear_ramp)
+
+
+@njit(cache=True)
+def _gathered_integrals(a, N, l, xs, qts, n, sliding, rear_ramp):
+    """The integrals at each of the n mesh times of the tips xs, qts of the first m = xs.shape[1]
+    entry times (m = n/2: the rest are the mirror image, `periodic_integrals`' odd)."""
+    m = xs.shape[1]
     ages = xs.shape[0]
     moment, force = np.empty(n), np.empty(n)
     x, g = np.empty(ages), np.empty(ages)
