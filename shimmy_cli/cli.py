@@ -690,25 +690,18 @@ def run_pipeline(
             if not hasattr(exc, "format_message"):
                 raise
             raise ShimmyInputError(f"{pipeline} step {k} (shimmy {shlex.join(step.args)}): {exc.format_message()}") from None
-    from .stages.graph import deferred_figures
-
-    # the figures of a step are drawn while the next steps compute; all waited for at the end
-    with deferred_figures() as figures:
-        for k, step in enumerate(steps, start=1):
-            typer.echo(f"[{name} {k}/{len(steps)}] shimmy {shlex.join(step.args)}")
-            if dry_run:
-                continue
-            try:
-                code = command.main(step.args + (["--quiet"] if quiet else []), prog_name="shimmy", standalone_mode=False)
-            except Exception as exc:
-                if not hasattr(exc, "format_message"):
-                    raise
-                raise ShimmyInputError(f"{pipeline} step {k}: {exc.format_message()}") from None
-            if code:
-                raise typer.Exit(code=code)
-    if figures and not quiet:
-        typer.echo(f"[{name}] figures:")
-        _report_written(figures)
+    for k, step in enumerate(steps, start=1):
+        typer.echo(f"[{name} {k}/{len(steps)}] shimmy {shlex.join(step.args)}")
+        if dry_run:
+            continue
+        try:
+            code = command.main(step.args + (["--quiet"] if quiet else []), prog_name="shimmy", standalone_mode=False)
+        except Exception as exc:
+            if not hasattr(exc, "format_message"):
+                raise
+            raise ShimmyInputError(f"{pipeline} step {k}: {exc.format_message()}") from None
+        if code:
+            raise typer.Exit(code=code)
 
 
 def main():  # pragma: no cover - console-script entry point

@@ -52,23 +52,3 @@ def test_bad_pipelines_exit_2(tmp_path, monkeypatch, text, message):
     spec.write_text(text)
     result = CliRunner().invoke(app, ["run", str(spec)])
     assert result.exit_code == 2 and message in result.output, result.output
-
-
-def test_figures_of_a_step_are_drawn_while_the_next_computes_and_the_latest_wins(tmp_path, monkeypatch):
-    """`shimmy run` hands each step's figures to one background thread and waits for them at
-    the end; a stage recomputed by a later step in the same folder ends with the later figure
-    (drawn after its tables), and every figure is listed."""
-    monkeypatch.chdir(ROOT)
-    out = tmp_path / "out"
-    spec = tmp_path / "p.toml"
-    step = '[[step]]\ncommand = "chart"\nconfigs = ["paper-damped"]\noptions = {{ n-v = {n}, n-l = 4, out = "{out}" }}\n'
-    spec.write_text('name = "two"\n' + step.format(n=8, out=out) + step.format(n=10, out=out))
-    result = CliRunner().invoke(app, ["run", str(spec)])
-    assert result.exit_code == 0, result.output
-    assert result.output.index("[two 2/2]") < result.output.index("[two] figures:")
-    assert f"wrote {out / 'chart.png'}" in result.output.split("[two] figures:")[1]
-    from shimmy_cli import store
-
-    chart, meta = store.read_table(out / "chart.parquet")
-    assert len(chart) == 10 * 4 and meta["settings"]["n_v"] == 10
-    assert (out / "chart.png").stat().st_mtime_ns >= (out / "chart.parquet").stat().st_mtime_ns

@@ -168,67 +168,6 @@ def _why_stale(stage: Stage, old: dict, new: dict) -> str:
     return "its provenance differs"
 
 
-class FigureSession:
-    """One background thread that draws the figures of several resolutions in turn (a
-    pipeline's steps): a resolution inside `deferred_figures()` hands its figures over and does
-    not wait for them, so that the next step computes while the last one's figures are drawn.
-    Drawn first in, first out: a stage redrawn later in the same folder overwrites its older
-    figures, never the reverse."""
-
-    def __init__(self):
-        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
-        self.pending: dict = {}  # (folder, stage) -> the future of its latest figures
-
-    def submit(self, key, draw, *args):
-        self.pending[key] = future = self.pool.submit(draw, *args)
-        return future
-
-    def wait_for(self, key):
-        """Wait for the figures of (folder, stage) being drawn (before its files are replaced);
-        an error is left for `close`."""
-        future = self.pending.get(key)
-        if future is not None:
-            future.exception()
-
-    def is_pending(self, key) -> bool:
-        return key in self.pending
-
-    def close(self) -> list[Path]:
-        """Wait for every figure; their files, in order. The first drawing error is raised."""
-        paths, error = [], None
-        for future in self.pending.values():
-            try:
-                paths += future.result()
-            except Exception as exc:  # noqa: BLE001 - raised below, once every figure is done
-                error = error or exc
-        self.pool.shutdown()
-        self.pending = {}
-        if error is not None:
-            raise error
-        return paths
-
-
-_FIGURE_SESSION: FigureSession | None = None
-
-
-@contextmanager
-def deferred_figures():
-    """Resolutions inside the block draw their figures on one shared background thread and
-    return without waiting for them; on leaving it, every figure is waited for. Yields a list
-    that then holds the figure files written."""
-    global _FIGURE_SESSION
-    session, written = FigureSession(), []
-    _FIGURE_SESSION = session
-    try:
-        yield written
-    except BaseException:  # a failed step or Ctrl-C: the figure being drawn is finished, the
-        _FIGURE_SESSION = None  # queued ones dropped (the next run redraws the missing ones)
-        session.pool.shutdown(cancel_futures=True)
-        raise
-    _FIGURE_SESSION = None
-    written += session.close()
-
-
 class Resolver:
     """One resolution: every stage resolved at most once (per set of detached overrides)."""
 
@@ -240,11 +179,9 @@ class Resolver:
         self.plan: dict[str, str] = {}
         # Figures are drawn on one background thread while the next stage computes (in the
         # executor's worker processes); finish() waits for them and lists their files.
-        # Inside `deferred_figures()` they go to its shared thread instead, not waited for here.
         self._figures = None
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
-        self._session = _FIGURE_SESSION
 
     def resolve(self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None):
         """overrides: this stage's settings overrides (the target's from the command line);
@@ -337,8 +274,6 @@ class Resolver:
     def _write(self, stage: Stage, out: StageOutput) -> list[Path]:
         # Old figures go first: a run killed after the tables leaves no figure of the old
         # tables beside them, and the next run redraws the missing ones from the current tables.
-        if self._session is not None:
-            self._session.wait_for(self._figure_key(stage))  # an earlier step's, still being drawn
         for fig_name in stage.figures:
             for f in self.out.glob(f"{fig_name}.*"):
                 if f.suffix in (".png", ".pdf"):
@@ -354,9 +289,6 @@ class Resolver:
         per resolution."""
         if stage.draw and stage.name not in self._drawn:
             self._drawn.add(stage.name)
-            if self._session is not None:
-                self._session.submit(self._figure_key(stage), self._draw_now, stage, out)
-                return
             if self._figures is None:
                 self._figures = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
             self._drawing.append((out, self._figures.submit(self._draw_now, stage, out)))
@@ -382,12 +314,7 @@ class Resolver:
         if error is not None and raise_errors:
             raise error
 
-    def _figure_key(self, stage: Stage):
-        return (self.out.resolve(), stage.name)
-
     def _redraw_missing_figures(self, stage: Stage, out: StageOutput):
-        if self._session is not None and self._session.is_pending(self._figure_key(stage)):
-            return  # an earlier step of the session is drawing them
         if any(not (self.out / f"{n}.png").is_file() for n in stage.figures):
             self._draw(stage, out)
 
