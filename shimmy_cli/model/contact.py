@@ -223,7 +223,7 @@ def followed_tips(p: ModelParameters, caster_length, psi, ds):
     """(x, trial q) of the tips of a periodic yaw history with sliding (`follow_tips`, row =
     age, column = entry time), psi contiguous, ds the travel per mesh step [m]. The last
     result is kept: Newton evaluates the residual and then the Jacobian at the same orbit,
-    and both follow the same tips (a third of the Jacobian's cost in the lobes)."""
+    and both follow the same tips (a tenth of the two kernels' cost)."""
     key = (p.a, p.sliding_coefficient, float(caster_length), float(ds), psi.tobytes())
     if _LAST_TIPS[0] != key:
         tips = kernels.follow_tips(p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), True, _max_steps(p, ds))
