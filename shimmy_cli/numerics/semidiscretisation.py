@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import characteristic_kernels as kernels
+from . import characteristic_kernels as compiled
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
 
@@ -53,13 +53,13 @@ def _step_blocks(As: np.ndarray, b: np.ndarray, c: np.ndarray, w0: np.ndarray, h
     (`characteristic_kernels.step_blocks`, compiled)."""
     n = As.shape[0]
     h = np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=float), (n,)))
-    return kernels.step_blocks(np.ascontiguousarray(As, dtype=float), b, c, np.ascontiguousarray(w0, dtype=float), h)
+    return compiled.step_blocks(np.ascontiguousarray(As, dtype=float), b, c, np.ascontiguousarray(w0, dtype=float), h)
 
 
 def _blocks(A, b, c, kernel, delay, steps):
     A, b, c = (np.asarray(v, dtype=float) for v in (A, b, c))
     if not callable(kernel):  # a linear kernel: weights and blocks in one compiled call
-        w, P, g_start, g_end = kernels.linear_blocks(A, b, c, float(kernel[0]), float(kernel[1]), float(delay), int(steps))
+        w, P, g_start, g_end = compiled.linear_blocks(A, b, c, float(kernel[0]), float(kernel[1]), float(delay), int(steps))
         return c, w, P, g_start, g_end
     w = hat_weights(kernel, delay, steps)
     P, g_start, g_end = _step_blocks(A[None], b, c, w[:1], delay / steps)
@@ -68,7 +68,7 @@ def _blocks(A, b, c, kernel, delay, steps):
 
 def reduced_characteristics(As, b, c, kernels, delay: float, steps) -> list:
     """The `ReducedCharacteristic` of each of a stack of systems that share b, c and the delay,
-    with steps[i] steps per delay for system i (one batched matrix exponential)."""
+    with steps[i] steps per delay for system i (their step blocks in one compiled call)."""
     As, b, c = (np.asarray(v, dtype=float) for v in (As, b, c))
     steps = np.asarray(steps, dtype=int)
     ws = [hat_weights(k, delay, int(r)) for k, r in zip(kernels, steps, strict=True)]
@@ -152,7 +152,7 @@ class ReducedCharacteristic:
         return self.P, self.g_start, self.g_end, self.c, self.w
 
     def value(self, z: complex, derivative=False):
-        f, df = kernels.char_value(complex(z), *self.blocks)
+        f, df = compiled.char_value(complex(z), *self.blocks)
         return (f, df) if derivative else f
 
 
@@ -165,5 +165,5 @@ def dominant_root(chi: ReducedCharacteristic, guesses, max_samples=20_000):
     circle, refined where its argument turns by π/3 or more between samples). z is None where
     no root converges or the check fails (the caller then takes the dense eigenvalues)."""
     guesses = np.atleast_1d(np.asarray(guesses, dtype=complex))
-    z, roots = kernels.dominant_root(*chi.blocks, guesses, max_samples)
+    z, roots = compiled.dominant_root(*chi.blocks, guesses, max_samples)
     return (None if np.isnan(z) else z), [complex(w) for w in roots]
