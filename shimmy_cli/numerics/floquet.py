@@ -127,6 +127,7 @@ class Multipliers:
 DENSE_MAX = 200  # larger monodromies: the leading multipliers by Arnoldi (ARPACK), not all by QR (faster from ~200 rows)
 ARNOLDI_COUNT = 12  # multipliers of largest modulus computed there (the trivial one and the leading 6 among them)
 SHORTLIST_MIN = 0.9  # the smallest of those must be below this modulus (a trivial multiplier within 0.1 of 1 is then among them)
+ARNOLDI_BASIS = 40  # Krylov basis size (ARPACK's ncv; its default, 2 k + 1 = 25, restarts more: 83 products a call against 66)
 
 
 def _leading_eigenvalues(dense, product, size) -> np.ndarray:
@@ -143,7 +144,7 @@ def _leading_eigenvalues(dense, product, size) -> np.ndarray:
 
     operator = LinearOperator((size, size), matvec=product, dtype=float)
     try:
-        mu = eigs(operator, k=ARNOLDI_COUNT, which="LM", return_eigenvectors=False, tol=0.0)
+        mu = eigs(operator, k=ARNOLDI_COUNT, ncv=min(ARNOLDI_BASIS, size), which="LM", return_eigenvectors=False, tol=0.0)
     except ArpackError:  # ArpackNoConvergence among them
         return np.linalg.eigvals(dense())
     return mu if np.min(np.abs(mu)) <= SHORTLIST_MIN else np.linalg.eigvals(dense())
