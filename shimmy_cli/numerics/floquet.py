@@ -124,7 +124,7 @@ class Multipliers:
         return bool(self.mu_max < 1.0)
 
 
-DENSE_MAX = 100  # larger monodromies: the leading multipliers by Arnoldi (ARPACK), not all by QR (2.5 against 4.5 ms at 90-190 rows)
+DENSE_MAX = 100  # larger monodromies: the leading multipliers by Arnoldi (ARPACK), not all by QR (2.5 vs 4.5 ms at 90-190 rows)
 ARNOLDI_COUNT = 12  # multipliers of largest modulus computed there (the trivial one and the leading 6 among them)
 SHORTLIST_MIN = 0.9  # the smallest of those must be below this modulus (a trivial multiplier within 0.1 of 1 is then among them)
 ARNOLDI_BASIS = 40  # Krylov basis size (ARPACK's ncv; its default, 2 k + 1 = 25, restarts more: 83 products a call against 66)
