@@ -258,6 +258,13 @@ def test_the_warm_up_compiles_every_kernel_the_stages_call():
         if not name.startswith("_") and hasattr(getattr(module, name), "signatures")
     ]
     names = {name for _, name in called}
-    assert {"periodic_integrals", "tip_integrals", "tip_gradients", "forward_derivatives", "rk4_run", "advance_tips"} <= names
+    assert {
+        "periodic_integrals",
+        "followed_integrals",
+        "tip_gradients",
+        "forward_derivatives",
+        "rk4_run",
+        "advance_tips",
+    } <= names
     assert {"step_blocks", "char_value", "dominant_root"} <= names
     assert [name for module, name in called if not getattr(module, name).signatures] == []

@@ -198,9 +198,7 @@ def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, per
         raise ValueError("odd=True needs an even number of points with psi[k + n/2] = -psi[k]")
     ds = towing_speed * period / psi.size
     if sliding and not odd:  # the collocation residual's: its tips kept for the Jacobian at the same orbit
-        moment, force = kernels.tip_integrals(
-            p.a, p.sliding_coefficient, float(caster_length), *followed_tips(p, caster_length, psi, ds), True, REAR_RAMP
-        )
+        moment, force = _followed(p, caster_length, psi, ds)[:2]
         return p.k * moment, p.k * force
     moment, force = kernels.periodic_integrals(
         p.a,
@@ -216,19 +214,27 @@ def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, per
     return p.k * moment, p.k * force
 
 
-_LAST_TIPS: list = [None, None]  # (key, (xs, qts)) of the last `followed_tips`
+_LAST: list = [None, None]  # (key, (moment, force, xs, qts)) of the last `_followed`
+
+
+def _followed(p: ModelParameters, caster_length, psi, ds):
+    """(moment, force, xs, qts) of a periodic yaw history with sliding (`kernels.followed_integrals`),
+    psi contiguous, ds the travel per mesh step [m]. The last result is kept: Newton evaluates
+    the residual and then the Jacobian at the same orbit, and both follow the same tips (a
+    tenth of the two kernels' cost)."""
+    key = (p.a, p.sliding_coefficient, float(caster_length), float(ds), psi.tobytes())
+    if _LAST[0] != key:
+        out = kernels.followed_integrals(
+            p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), _max_steps(p, ds), REAR_RAMP
+        )
+        _LAST[:] = [key, out]
+    return _LAST[1]
 
 
 def followed_tips(p: ModelParameters, caster_length, psi, ds):
-    """(x, trial q) of the tips of a periodic yaw history with sliding (`follow_tips`, row =
-    age, column = entry time), psi contiguous, ds the travel per mesh step [m]. The last
-    result is kept: Newton evaluates the residual and then the Jacobian at the same orbit,
-    and both follow the same tips (a tenth of the two kernels' cost)."""
-    key = (p.a, p.sliding_coefficient, float(caster_length), float(ds), psi.tobytes())
-    if _LAST_TIPS[0] != key:
-        tips = kernels.follow_tips(p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), True, _max_steps(p, ds))
-        _LAST_TIPS[:] = [key, tips]
-    return _LAST_TIPS[1]
+    """(x, trial q) of the tips of a periodic yaw history with sliding (row = age, column =
+    entry time, as `follow_tips`), from the last residual's pass where it was at this history."""
+    return _followed(p, caster_length, psi, ds)[2:]
 
 
 def _max_steps(p: ModelParameters, ds) -> int:

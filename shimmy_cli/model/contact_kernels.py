@@ -522,9 +522,14 @@ def periodic_integrals(a, N, l, psi, ds, sliding, max_steps, rear_ramp, odd):
 
 
 @njit(cache=True)
-def tip_integrals(a, N, l, xs, qts, sliding, rear_ramp):
-    """`periodic_integrals` (not odd) from the tips already followed (`follow_tips`)."""
-    return _gathered_integrals(a, N, l, xs, qts, xs.shape[1], sliding, rear_ramp)
+def followed_integrals(a, N, l, psi, ds, max_steps, rear_ramp):
+    """`periodic_integrals` with sliding (not odd) and the tips it followed: (moment, force,
+    xs, qts), xs, qts as `follow_tips` gives them (for `tip_gradients` at the same history).
+    One kernel, not follow_tips and a second pass: each compiled kernel a command calls costs
+    ~0.2 s to load from numba's cache."""
+    xs, qts = _follow_first(a, N, l, psi, ds, True, max_steps, psi.size)
+    moment, force = _gathered_integrals(a, N, l, xs, qts, psi.size, True, rear_ramp)
+    return moment, force, xs, qts
 
 
 @njit(cache=True)
