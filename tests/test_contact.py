@@ -268,3 +268,28 @@ def test_the_warm_up_compiles_every_kernel_the_stages_call():
     } <= names
     assert {"step_blocks", "char_value", "dominant_root"} <= names
     assert [name for module, name in called if not getattr(module, name).signatures] == []
+
+
+def test_read_only_histories_use_the_warmed_kernels(damped):
+    """Parquet columns are read-only arrays, for which numba would compile a second version of
+    each kernel (in every worker of a fresh machine): the wrappers hand the kernels writable
+    copies, so no new version is compiled after the warm-up."""
+    from shimmy_cli.model import contact_jacobian
+    from shimmy_cli.model import contact_kernels as kernels
+    from shimmy_cli.model import simulate as sim
+    from shimmy_cli.model.warmup import compile_kernels
+
+    compile_kernels()
+    compiled = {name: len(f.signatures) for name, f in vars(kernels).items() if hasattr(f, "signatures")}
+    p, V, l, T = damped.model, 0.7, 0.15, 0.14
+    half = 0.05 * np.cos(2 * np.pi * np.arange(20) / 40)
+    psi = np.concatenate([half, -half])
+    psi.flags.writeable = False
+    contact.periodic_integrals(p, V, l, psi, T)
+    contact.periodic_integrals(p, V, l, psi, T, sliding=False)
+    contact.periodic_integrals(p, V, l, psi, T, odd=True)
+    contact.periodic_contact(p, V, l, psi, T).integrals(p, l)
+    contact_jacobian.torque_jacobian(p, V, l, psi, T)
+    contact_jacobian.torque_delay_jacobian(p, V, l, psi, T)
+    sim.state_on_orbit(p, V, l, psi, psi, T)
+    assert {name: len(f.signatures) for name, f in vars(kernels).items() if hasattr(f, "signatures")} == compiled

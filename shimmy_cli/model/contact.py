@@ -48,6 +48,14 @@ def clamp(p: ModelParameters, x, q):
     return qc, qc != q
 
 
+def as_kernel_array(a, dtype=float) -> np.ndarray:
+    """a as a C-contiguous, writable array (copied only where it is not): numba compiles a
+    separate version of a kernel for read-only or strided arrays (Parquet columns are
+    read-only), which `make setup`'s warm-up does not compile, so every worker would."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    return a if a.flags.writeable else a.copy()
+
+
 def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_rear=None, gradients=False):
     """Exact ∫ (x - l) q dx and ∫ q dx over segments [xa, xb] ∩ [-a, a] (arrays, one shape)
     where q is the line g through (xa, ga), (xb, gb) clamped to the sliding limits ±L(x)
@@ -62,9 +70,9 @@ def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_
     xa, ga, xb, gb = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (xa, ga, xb, gb)))
     shape = xa.shape
     clip = np.ones(shape, dtype=bool) if clip_rear is None else np.broadcast_to(clip_rear, shape)
-    flat = [np.ascontiguousarray(v).ravel() for v in (xa, ga, xb, gb)]
+    flat = [as_kernel_array(np.ravel(v)) for v in (xa, ga, xb, gb)]
     moment, force, *grads = kernels.segment_integrals(
-        p.a, p.sliding_coefficient, float(l), *flat, bool(sliding), np.ascontiguousarray(clip).ravel(), bool(gradients)
+        p.a, p.sliding_coefficient, float(l), *flat, bool(sliding), as_kernel_array(np.ravel(clip), bool), bool(gradients)
     )
     if not gradients:
         return moment.reshape(shape), force.reshape(shape)
@@ -126,7 +134,7 @@ def patch_integrals(p: ModelParameters, caster_length, x, q_trial, sliding=True)
 
 def _patch_integrals_1d(p: ModelParameters, l, x, q_trial, sliding):
     """`patch_integrals` at one instant (the simulator's hot path), compiled."""
-    x, g = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(q_trial, dtype=float)
+    x, g = as_kernel_array(x), as_kernel_array(q_trial)
     moment, force = kernels.instant_integrals(p.a, p.sliding_coefficient, float(l), x, g, bool(sliding), REAR_RAMP)
     return p.k * moment, p.k * force
 
@@ -193,7 +201,7 @@ def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, per
     integrals of `periodic_contact` (`PeriodicContact.integrals`) in one compiled pass.
     odd=True: ψ is odd over half a period (an even number of points, ψ[k + n/2] = -ψ[k]
     exactly), and half the work is done (the second half is the mirror image)."""
-    psi = np.ascontiguousarray(psi, dtype=float)
+    psi = as_kernel_array(psi)
     if odd and (psi.size % 2 or not np.array_equal(psi[psi.size // 2 :], -psi[: psi.size // 2])):
         raise ValueError("odd=True needs an even number of points with psi[k + n/2] = -psi[k]")
     ds = towing_speed * period / psi.size
@@ -250,7 +258,7 @@ def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, perio
     and is followed step by step (rolling, then the clamp with re-anchoring) until it has left;
     delays wrap around the period, also when 2a/V > T. sliding=False: no clamp (linear contact).
     """
-    psi = np.asarray(psi, dtype=float)
+    psi = as_kernel_array(psi)
     n = psi.size
     ds = towing_speed * period / n
     xs, qts = kernels.follow_tips(

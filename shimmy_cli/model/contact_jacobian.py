@@ -12,9 +12,7 @@ piecewise smooth (and continuous) and this is its derivative on the current piec
 
 from __future__ import annotations
 
-import numpy as np
-
-from .contact import REAR_RAMP, followed_tips
+from .contact import REAR_RAMP, as_kernel_array, followed_tips
 from .contact_kernels import forward_derivatives, tip_gradients
 from .parameters import ModelParameters
 
@@ -40,7 +38,7 @@ def _forward_derivatives(p: ModelParameters, towing_speed, caster_length, psi, p
     (columns 0..ages-1) or, with wrap, by mesh index of the yaw angle (column (entry + offset)
     mod N); returns (torque, G by delay or the wrapped N × N Jacobian, ∂M/∂ds)."""
     l = float(caster_length)
-    psi = np.ascontiguousarray(psi, dtype=float)
+    psi = as_kernel_array(psi)
     ds = float(towing_speed * period / psi.size)
     # the torque (as `contact.periodic_integrals` gives it) and its gradients by tip, by age
     moment, gx, gq = tip_gradients(p.a, p.sliding_coefficient, l, *followed_tips(p, l, psi, ds), REAR_RAMP)
