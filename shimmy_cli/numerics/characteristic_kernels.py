@@ -70,15 +70,24 @@ def step_blocks(As, b, c, w0, h):
 
 
 @njit(cache=True)
-def linear_blocks(A, b, c, w0, w1, delay, r):
-    """(hat weights w_0..w_r, P, g_start, g_end) of one system with the linear kernel
-    w0 + w1 θ (the closed-form weights of `semidiscretisation.hat_weights`), h = delay / r."""
+def linear_hat_weights(w0, w1, delay, r):
+    """c_j = ∫ (w0 + w1 θ) φ_j(θ) dθ, j = 0..r, over the hat functions φ_j at θ = j h, h =
+    delay / r, in closed form (`semidiscretisation.hat_weights` of a linear kernel)."""
     h = delay / r
     w = np.empty(r + 1)
     for j in range(1, r):
-        w[j] = w0 * h + w1 * j * h * h  # ∫ φ_j, ∫ θ φ_j of an interior hat: h, j h²
-    w[0] = w0 * h / 2 + w1 * h * h / 6
-    w[r] = w0 * h / 2 + w1 * h * h * ((r - 1) / 2 + 1 / 3)
+        w[j] = w0 * h + w1 * (j * h * h)  # ∫ φ_j, ∫ θ φ_j of an interior hat: h, j h²
+    w[0] = w0 * (h / 2) + w1 * (h * h / 6)
+    w[r] = w0 * (h / 2) + w1 * (h * h * ((r - 1) / 2 + 1 / 3))
+    return w
+
+
+@njit(cache=True)
+def linear_blocks(A, b, c, w0, w1, delay, r):
+    """(hat weights w_0..w_r, P, g_start, g_end) of one system with the linear kernel
+    w0 + w1 θ (`linear_hat_weights`), h = delay / r."""
+    h = delay / r
+    w = linear_hat_weights(w0, w1, delay, r)
     d = A.shape[0]
     P = np.empty((d, d))
     g_start = np.empty(d)

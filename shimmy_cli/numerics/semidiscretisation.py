@@ -30,12 +30,7 @@ def hat_weights(kernel, delay: float, steps: int) -> np.ndarray:
     """
     h = delay / steps
     if not callable(kernel):
-        w0, w1 = kernel
-        j = np.arange(steps + 1, dtype=float)
-        area, moment = np.full(steps + 1, h), j * h * h  # ∫ φ_j, ∫ θ φ_j of the interior hats
-        area[[0, -1]] = h / 2
-        moment[0], moment[-1] = h * h / 6, h * h * ((steps - 1) / 2 + 1 / 3)
-        return w0 * area + w1 * moment
+        return compiled.linear_hat_weights(float(kernel[0]), float(kernel[1]), float(delay), int(steps))
     left = np.arange(steps) * h
     s = 0.5 * (_GAUSS_X + 1.0)  # nodes on [0, 1]
     theta = left[:, None] + h * s[None, :]
