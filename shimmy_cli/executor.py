@@ -64,6 +64,19 @@ class Executor:
                 iterator = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
             return self._collect(iterator, len(items), description)
 
+    @property
+    def pooled(self) -> bool:
+        """Whether the work goes to this machine's worker processes (loky, jobs > 1)."""
+        return self.backend == "loky" and self.jobs > 1
+
+    def submit(self, func, items):
+        """Start [func(item) for item in items] on the worker processes without waiting
+        (`pooled` only); returns a function that waits for the results and returns them."""
+        with parallel_config(backend="loky", initializer=_ignore_sigint):
+            with _sigint_ignored():
+                pending = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
+        return lambda: list(pending)
+
     def _collect(self, iterator, total: int, description: str) -> list:
         if not self.progress:
             return list(iterator)

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 from shimmy_cli import store
 from shimmy_cli.cli import app
 from shimmy_cli.config import load_config
-from shimmy_cli.executor import SERIAL
+from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.stages import chart as chart_stage
 from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
@@ -174,3 +174,22 @@ def test_missing_figures_are_drawn_once_each_when_several_targets_share_them(stu
     assert label.status == compare.status == "current"
     assert saved and len(saved) == len(set(saved)), saved
     assert {p.stem for p in out.glob("*.png")} == set(saved)
+
+
+def test_worker_processes_draw_the_same_figures_as_the_thread(study, tmp_path, monkeypatch):
+    """With worker processes (jobs = 2) the figures are drawn there, from the tables the
+    stages wrote: byte for byte the PNGs the serial run drew on its thread, each reported."""
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(study["cache"]))
+    out = _copy(study, tmp_path)
+    for f in list(out.glob("*.png")) + list(out.glob("*.pdf")):
+        f.unlink()
+    config = load_config(study["tmp"] / "small.toml")
+    pooled = Executor(jobs=2, progress=False)
+    assert pooled.pooled and not SERIAL.pooled
+    result = graph.ensure("compare", config, out, pooled, overrides=dict(measurements=str(study["measured"])))
+    drawn = sorted(study["out"].glob("*.png"))
+    assert len(drawn) >= 6
+    for f in drawn:
+        assert (out / f.name).read_bytes() == f.read_bytes(), f.name
+    reported = [p for o in [result, *result.inputs.values()] for p in o.paths]
+    assert all(p.is_file() for p in reported) and (out / "comparison.png") in reported

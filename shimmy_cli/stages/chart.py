@@ -192,10 +192,10 @@ def _compute(model, settings, inputs, executor):
     return {"chart": chart, "boundaries": boundaries}
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import chart_figure
 
-    return {"chart": chart_figure(out["chart"], out["boundaries"], config.model, title=f"Linear stability chart: {config.name}")}
+    return chart_figure(out["chart"], out["boundaries"], config.model, title=f"Linear stability chart: {config.name}")
 
 
 STAGE = Stage(

@@ -152,12 +152,11 @@ def _compute(model, settings, inputs, executor):
     return {"comparison": compare(measured, model_table), "comparison_model": model_table}
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import comparison_figure
 
     branches, labels, chart = _parts(inputs)
-    fig = comparison_figure(out["comparison"], out["comparison_model"], chart, branches, labels, config.model, config.name)
-    return {"comparison": fig}
+    return comparison_figure(out["comparison"], out["comparison_model"], chart, branches, labels, config.model, config.name)
 
 
 def _describe(settings, inputs):

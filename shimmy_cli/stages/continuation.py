@@ -245,13 +245,12 @@ def _compute(model, settings, inputs, executor):
     return {"branches": branches, "orbits": orbits, "folds": folds}
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import bifurcation_figure, surface_figure
 
-    return {
-        "surface": surface_figure(out["branches"], config.name),
-        "sections": bifurcation_figure(out["branches"], inputs["hopf"]["hopf"], config.name),
-    }
+    if name == "surface":
+        return surface_figure(out["branches"], config.name)
+    return bifurcation_figure(out["branches"], inputs["hopf"]["hopf"], config.name)
 
 
 STAGE = Stage(

@@ -187,12 +187,12 @@ def _compute(model, settings, inputs, executor):
     )
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import curves_figure
 
     chart = inputs["chart"]
     title = f"Hopf curves: {config.name}"
-    return {"hopf_curves": curves_figure(out["hopf_curves"], out["codim2"], None, chart["chart"], config.model, title)}
+    return curves_figure(out["hopf_curves"], out["codim2"], None, chart["chart"], config.model, title)
 
 
 STAGE = Stage(

@@ -150,11 +150,11 @@ def _compute(model, settings, inputs, executor):
     )
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import domains_figure
 
     curves = inputs["curves"]
-    fig = domains_figure(
+    return domains_figure(
         out["domains"],
         curves["hopf_curves"],
         curves["codim2"],
@@ -165,7 +165,6 @@ def _draw(config, out, inputs):
         config.model,
         f"Nonlinear stability chart from the curves: {config.name}",
     )
-    return {"nonlinear_chart": fig}
 
 
 STAGE = Stage(

@@ -262,13 +262,13 @@ def _compute(model, settings, inputs, executor):
     return {"fold_curves": table}
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import curves_figure
 
     curves = inputs["curves"]
     chart = inputs["chart"]["chart"]
     title = f"Hopf and fold curves: {config.name}"
-    return {"curves": curves_figure(curves["hopf_curves"], curves["codim2"], out["fold_curves"], chart, config.model, title)}
+    return curves_figure(curves["hopf_curves"], curves["codim2"], out["fold_curves"], chart, config.model, title)
 
 
 STAGE = Stage(

@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -45,7 +45,7 @@ class Stage:
 
     settings(config, **overrides) -> settings object (with as_dict());
     compute(model, settings, inputs, executor) -> {file name: DataFrame} for every file of `writes`;
-    draw(config, tables, inputs) -> {figure name: matplotlib Figure}, one per name of `figures`;
+    draw(config, tables, inputs, name) -> the matplotlib Figure `name` (one of `figures`);
     describe(settings, inputs) -> extra settings recorded in the metadata (not hashed);
     extra_inputs(settings, inputs) -> {key: {"stage": name, "overrides": {stage: overrides}}}:
     further upstream results the stage needs, computed beside the folder's (not read from or
@@ -177,8 +177,10 @@ class Resolver:
         self.dry = dry  # only find out what would be computed, and why (self.plan)
         self.done: dict = {}
         self.plan: dict[str, str] = {}
-        # Figures are drawn on one background thread while the next stage computes (in the
-        # executor's worker processes); finish() waits for them and lists their files.
+        # Figures are drawn while the next stage computes: by the worker processes where the
+        # executor has them (not on this process's interpreter lock, which the next stage's
+        # own work needs), else on one background thread; finish() waits for them and lists
+        # their files.
         self._figures = None
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
@@ -240,8 +242,8 @@ class Resolver:
             self.report(f"{name}: computed in {time.perf_counter() - t0:.1f} s")
         out = StageOutput(name, meta, "cached" if hit else "computed", inputs=inputs, _tables=dict(tables))
         if not is_detached:
+            out.files = dict(zip(stage.writes, files, strict=True))  # before _write: drawn from these
             out.paths = self._write(stage, out)
-            out.files = dict(zip(stage.writes, files, strict=True))
         return self.done.setdefault(memo, out)
 
     def _touches(self, name: str, detached: dict) -> bool:
@@ -289,22 +291,23 @@ class Resolver:
         per resolution."""
         if stage.draw and stage.name not in self._drawn:
             self._drawn.add(stage.name)
+            portable = _portable(out)
+            tasks = [FigureTask(stage.name, name, self.config, self.out, portable) for name in stage.figures]
+            if self.executor.pooled:  # a task a figure: a stage's figures drawn side by side
+                pending = self.executor.submit(draw_figure, tasks)
+                self._drawing.append((out, lambda: [p for paths in pending() for p in paths]))
+                return
             if self._figures is None:
                 self._figures = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
-            self._drawing.append((out, self._figures.submit(self._draw_now, stage, out)))
-
-    def _draw_now(self, stage: Stage, out: StageOutput) -> list[Path]:
-        paths = []
-        for fig_name, fig in stage.draw(self.config, out, out.inputs).items():
-            paths += store.save_figure(fig, self.out / fig_name)
-        return paths
+            futures = [self._figures.submit(draw_figure, task) for task in tasks]
+            self._drawing.append((out, lambda: [p for f in futures for p in f.result()]))
 
     def finish(self, raise_errors=True):
         """Wait for the figures being drawn; the first error in drawing is raised."""
         error = None
-        for out, future in self._drawing:
+        for out, wait in self._drawing:
             try:
-                out.paths += future.result()
+                out.paths += wait()
             except Exception as exc:  # noqa: BLE001 - raised below, once every figure is done
                 error = error or exc
         self._drawing = []
@@ -317,6 +320,30 @@ class Resolver:
     def _redraw_missing_figures(self, stage: Stage, out: StageOutput):
         if any(not (self.out / f"{n}.png").is_file() for n in stage.figures):
             self._draw(stage, out)
+
+
+@dataclass(frozen=True)
+class FigureTask:
+    """One figure of a stage to draw into `folder` from the stage's output (`_portable`)."""
+
+    stage: str
+    figure: str
+    config: Config
+    folder: Path
+    out: StageOutput
+
+
+def _portable(out: StageOutput) -> StageOutput:
+    """out and its inputs without the tables that their files hold (read again where drawn):
+    what a worker process is sent to draw from."""
+    kept = {} if out.files else out._tables
+    return replace(out, inputs={k: _portable(v) for k, v in out.inputs.items()}, paths=[], _tables=kept)
+
+
+def draw_figure(task: FigureTask) -> list[Path]:
+    """Draw and save one figure (in a worker process or on a thread); the paths written."""
+    fig = _stage(task.stage).draw(task.config, task.out, task.out.inputs, task.figure)
+    return store.save_figure(fig, task.folder / task.figure)
 
 
 def _tuples(overrides: dict) -> dict:

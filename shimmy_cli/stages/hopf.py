@@ -73,11 +73,11 @@ def _compute(model, settings, inputs, executor):
     return {"hopf": compute_hopf(model, inputs["chart"]["boundaries"], settings, executor)}
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import hopf_figure
 
     chart = inputs["chart"]["chart"]
-    return {"hopf": hopf_figure(chart, out["hopf"], config.model, title=f"Hopf criticality: {config.name}")}
+    return hopf_figure(chart, out["hopf"], config.model, title=f"Hopf criticality: {config.name}")
 
 
 STAGE = Stage(

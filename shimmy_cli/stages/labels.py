@@ -384,16 +384,14 @@ def _compute(model, settings, inputs, executor):
     return {"labels": labels, "section_chart": chart, "branch_checks": checks}
 
 
-def _draw(config, out, inputs):
+def _draw(config, out, inputs, name):
     from ..plotting import labelled_sections_figure, section_chart_figure
 
     branches, folds = inputs["continue"]["branches"], inputs["continue"]["folds"]
-    return {
-        "sections_labelled": labelled_sections_figure(
-            branches, out["labels"], config.name, bifurcations=inputs["floquet"]["cycle_bifurcations"]
-        ),
-        "section_chart": section_chart_figure(out["section_chart"], folds, config.model, config.name),
-    }
+    if name == "sections_labelled":
+        bifurcations = inputs["floquet"]["cycle_bifurcations"]
+        return labelled_sections_figure(branches, out["labels"], config.name, bifurcations=bifurcations)
+    return section_chart_figure(out["section_chart"], folds, config.model, config.name)
 
 
 def _describe(settings, inputs):
