@@ -69,13 +69,21 @@ class Executor:
         """Whether the work goes to this machine's worker processes (loky, jobs > 1)."""
         return self.backend == "loky" and self.jobs > 1
 
-    def submit(self, func, items):
+    def submit(self, func, items, description: str = ""):
         """Start [func(item) for item in items] on the worker processes without waiting
-        (`pooled` only); returns a function that waits for the results and returns them."""
+        (computed at once where the executor has none: not `pooled`); returns a function that
+        waits for the results and returns them in order (with a description: a progress bar
+        while it waits)."""
+        items = list(items)
+        if not self.pooled:
+            results = self.map(func, items, description) if description else [func(it) for it in items]
+            return lambda: results
         with parallel_config(backend="loky", initializer=_ignore_sigint):
             with _sigint_ignored():
                 pending = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
-        return lambda: list(pending)
+        if not description:
+            return lambda: list(pending)
+        return lambda: self._collect(pending, len(items), description)
 
     def _collect(self, iterator, total: int, description: str) -> list:
         if not self.progress:

@@ -69,10 +69,15 @@ def _quantities(task: QuantityTask):
     return [hopf.hopf_quantities(task.params, V, l, w, s.amplitude, s.tips_per_patch) for V, l, w in task.points]
 
 
-def _curve_table(p, curves, hs: HopfSettings, executor: Executor) -> pd.DataFrame:
+def _start_quantities(p, curves, hs: HopfSettings, executor: Executor):
+    """Start (μ', δ, cone slope) at every point of the curves on the workers; returns the
+    function that waits for them (one list per chunk of 25 points)."""
     points = [(float(V), float(l), float(w)) for c in curves for V, l, w in zip(c.V, c.l, c.omega, strict=True)]
     chunks = [tuple(points[i : i + 25]) for i in range(0, len(points), 25)]
-    parts = executor.map(_quantities, [QuantityTask(p, c, hs) for c in chunks], "hopf curves: δ")
+    return executor.submit(_quantities, [QuantityTask(p, c, hs) for c in chunks], "hopf curves: δ")
+
+
+def _curve_table(curves, parts, hs: HopfSettings) -> pd.DataFrame:
     q = np.array([row for part in parts for row in part]).reshape(-1, 3)
     rows, k = [], 0
     for c_id, c in enumerate(curves):
@@ -100,11 +105,13 @@ def _curve_table(p, curves, hs: HopfSettings, executor: Executor) -> pd.DataFram
     return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=CURVE_COLUMNS)
 
 
-def _codim2(p, curves, hs: HopfSettings) -> pd.DataFrame:
+def _codim2(p, curves, hs: HopfSettings, rows: list) -> pd.DataFrame:
+    """rows (the hopf_hopf and neutral_line points) and the degenerate Hopf points (δ along
+    the curves known)."""
+
     def delta(V, l, w):
         return hopf.hopf_quantities(p, V, l, w, hs.amplitude, hs.tips_per_patch)[1]
 
-    rows = hc.hopf_hopf_points(p, curves) + hc.neutral_line_points(p, curves)
     for c_id, c in enumerate(curves):
         rows += hc.degenerate_hopf_points(p, c, c_id, delta)
     return pd.DataFrame(rows, columns=CODIM2_COLUMNS)
@@ -117,19 +124,21 @@ def chart_check(p, curves, boundaries: pd.DataFrame, chart: dict, window: hc.Win
     per chart point that no curve passes through (on_curve False)."""
     v_lo, v_hi = max(window.v_min, chart["v_min"]), min(window.v_max, chart["v_max"])
     levels = np.linspace(chart["l_min"], chart["l_max"], int(chart["n_l"]))
+    b_l, b_V, b_exact = (boundaries[k].to_numpy(float) for k in ("l", "V", "V_exact"))
+    b_error, b_omega = boundaries["rel_error"].to_numpy(float), boundaries["omega_exact"].to_numpy(float)
     rows = []
     for l in levels[(levels >= window.l_min) & (levels <= window.l_max)]:
-        at = boundaries[np.isclose(boundaries["l"], l, rtol=0, atol=1e-12)]
+        at = np.flatnonzero(np.abs(b_l - l) <= 1e-12)  # the chart's boundary points at this level
         used = set()
         for V, w, c_id in hc.crossings_at(p, curves, float(l)):
             if not v_lo <= V <= v_hi:
                 continue
-            match = at[np.abs(at["V_exact"] - V) <= SAME_CROSSING * V]
+            match = at[np.abs(b_exact[at] - V) <= SAME_CROSSING * V]
             row = dict(l=float(l), V_curve=V, omega=w, curve_id=c_id, on_curve=True)
-            if len(match):
-                m = match.iloc[0]
-                used.add(match.index[0])
-                row |= dict(V_chart=m["V"], V_chart_exact=m["V_exact"], chart_rel_error=m["rel_error"], in_chart=True)
+            if match.size:
+                m = int(match[0])
+                used.add(m)
+                row |= dict(V_chart=b_V[m], V_chart_exact=b_exact[m], chart_rel_error=b_error[m], in_chart=True)
                 row["changes_stability"] = True
             else:
                 steps = int(linear.semi_discretisation_steps(p, V, l, chart["steps_per_period"], chart["min_steps_per_delay"]))
@@ -138,17 +147,17 @@ def chart_check(p, curves, boundaries: pd.DataFrame, chart: dict, window: hc.Win
                     V_chart=np.nan, V_chart_exact=np.nan, chart_rel_error=np.nan, in_chart=False, changes_stability=all(sides)
                 )
             rows.append(row)
-        for idx, m in at.iterrows():
-            if idx not in used and v_lo <= m["V_exact"] <= v_hi:
+        for m in at:
+            if m not in used and v_lo <= b_exact[m] <= v_hi:
                 rows.append(
                     dict(
                         l=float(l),
                         V_curve=np.nan,
-                        omega=m["omega_exact"],
+                        omega=b_omega[m],
                         curve_id=-1,
-                        V_chart=m["V"],
-                        V_chart_exact=m["V_exact"],
-                        chart_rel_error=m["rel_error"],
+                        V_chart=b_V[m],
+                        V_chart_exact=b_exact[m],
+                        chart_rel_error=b_error[m],
                         in_chart=True,
                         on_curve=False,
                         changes_stability=True,
@@ -172,12 +181,11 @@ def compute_curves(p: ModelParameters, s: CurveSettings, chart: dict, boundaries
         )
     traced = hc.trace_hopf_curves(p, window, step_max=s.step_max, n_l_levels=s.l_levels, n_phi_levels=s.phi_levels)
     curves = [hc.resample(c, s.max_gap, p) for c in traced]
-    table = _curve_table(p, curves, hs, executor)
-    return {
-        "hopf_curves": table[CURVE_COLUMNS],
-        "codim2": _codim2(p, curves, hs),
-        "chart_check": chart_check(p, curves, boundaries, chart, window),
-    }
+    quantities = _start_quantities(p, curves, hs, executor)  # δ on the workers while this process checks
+    check = chart_check(p, curves, boundaries, chart, window)
+    crossings = hc.hopf_hopf_points(p, curves) + hc.neutral_line_points(p, curves)
+    table = _curve_table(curves, quantities(), hs)
+    return {"hopf_curves": table[CURVE_COLUMNS], "codim2": _codim2(p, curves, hs, crossings), "chart_check": check}
 
 
 def _compute(model, settings, inputs, executor):
