@@ -73,9 +73,12 @@ class FoldTask:
     u0: np.ndarray
 
 
-def trace_from(task: FoldTask):
-    """(points [(u, V, l, kind, newton iterations, residual, smooth)], None) of the fold curve
-    through one section fold, or (None, note) where it cannot be continued."""
+def trace_way(task: FoldTask, way: float):
+    """One half of the fold curve through a section fold, the way `way` (+1 or -1) in l from
+    it: ("kink", points from the section fold onwards, the smooth stretch beyond a switch
+    included), ("smooth", points after the section fold) where it is no fold at a kink, or
+    (None, note) where it cannot be continued. Points (u, V, l, kind, newton iterations,
+    residual, smooth). Both halves make the same choice (each solves the same start)."""
     p, s, fs, l0, V0, u0 = task.params, task.settings, task.fold_settings, task.l0, task.V0, task.u0
     orbit_set = fc.Orbits(p, PeriodicMesh(s.intervals, s.degree))
     N = orbit_set.mesh.size
@@ -95,19 +98,40 @@ def trace_from(task: FoldTask):
         newton=NewtonOptions(tol=1e-9, max_iter=8),
     )
     window = (s.v_min, s.v_max, options.p_min, options.p_max)
-    pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options)
-    if pts is None:  # not a fold at a kink: a smooth one, followed both ways in l
-        ways = [fc.trace_smooth_fold(orbit_set, u0, V0, l0, (0.0, d), fs.stop_amplitude, window) for d in (-1.0, 1.0)]
-        ways = [w if w[-1][3] != "end" or len(w) > 1 else [] for w in ways]
-        if not any(ways):
-            return None, f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}, and no smooth fold beside it; not continued"
-        return ways[0][::-1] + [(u0, V0, l0, "fold", 0, np.nan, True)] + ways[1], None
+    pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options, directions=(way,))
+    if pts is None:  # not a fold at a kink: a smooth one, followed this way in l
+        pts = fc.trace_smooth_fold(orbit_set, u0, V0, l0, (0.0, way), fs.stop_amplitude, window)
+        if pts[-1][3] == "end" and len(pts) == 1:
+            pts = []
+        return ("smooth", pts) if pts else (None, f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}")
     pts = [(*pt, False) for pt in pts]  # the kink stretch: non-smooth folds
     if pts[-1][3] == "switch":
         pts = pts + _smooth_stretch(orbit_set, pts[-1], pts[-2], fs, window)
-    if pts[0][3] == "switch":
-        pts = _smooth_stretch(orbit_set, pts[0], pts[1], fs, window)[::-1] + pts
-    return pts, None
+    return "kink", pts
+
+
+def joined(task: FoldTask, up, down):
+    """(points, None) of the whole fold curve from its halves `trace_way` (task, +1) and
+    (task, -1), ordered from the +1 end to the -1 end (smooth folds: the -1 end first); or
+    (None, note) where neither half was continued."""
+    (kind_up, up), (kind_down, down) = up, down
+    if "kink" in (kind_up, kind_down):
+        return up[::-1] + down[1:], None
+    if kind_up is None and kind_down is None:
+        return None, f"{down}, and no smooth fold beside it; not continued"
+    start = (task.u0, task.V0, task.l0, "fold", 0, np.nan, True)
+    return (down if kind_down else [])[::-1] + [start] + (up if kind_up else []), None
+
+
+def trace_from(tasks: list[FoldTask], executor: Executor) -> list:
+    """[(points, None) of the fold curve through each section fold, both ways (`joined`), or
+    (None, note) where it cannot be continued]: the halves side by side on the workers."""
+    halves = executor.map(_trace_half, [(task, way) for task in tasks for way in (1.0, -1.0)], "fold curves")
+    return [joined(task, *halves[2 * k : 2 * k + 2]) for k, task in enumerate(tasks)]
+
+
+def _trace_half(item):
+    return trace_way(*item)
 
 
 def subcritical_section(hopf_curves: pd.DataFrame, dh, window) -> float | None:
@@ -177,16 +201,16 @@ def compute_fold_curves(
     The folds of the section with the most folds apart (`_batch_section`) are continued in
     parallel (a curve traced twice, e.g. from two folds of a branch that zigzags, is kept once:
     the better tracing, `_rank`); every other fold only if no curve traced so far passes
-    through it. Then, given
-    the Hopf curves and codim2, from every degenerate Hopf point in the window that no curve
-    reaches: a section DH_OFFSET into its subcritical side is continued (hs: the Hopf settings
-    of its start) and its folds start curves."""
+    through it. Then, given the Hopf curves and codim2, from every degenerate Hopf point in
+    the window that no curve reaches: a section DH_OFFSET into its subcritical side is
+    continued (hs: the Hopf settings of its start) and its folds start curves. Each curve's
+    two halves (either way in l from its fold) are traced side by side."""
     executor = executor or Executor()
     N = s.intervals * s.degree
     starts = list(_section_folds(branches, orbits))
     first = _batch_section(starts)
     batch = [FoldTask(p, s, fs, l0, V0, u0) for l0, V0, u0 in starts if l0 == first]
-    results = executor.map(trace_from, batch, "fold curves")
+    results = trace_from(batch, executor)
     curves, traced, notes = [], [], []
 
     def keep(task, pts, note):
@@ -209,7 +233,7 @@ def compute_fold_curves(
     for l0, V0, u0 in starts:
         if l0 != first and not _on_traced(l0, V0, traced):
             task = FoldTask(p, s, fs, l0, V0, u0)
-            keep(task, *trace_from(task))
+            keep(task, *trace_from([task], executor)[0])
     if codim2 is not None and hopf_curves is not None and hs is not None:
         l_lo, l_hi = min([s.l_min, *(s.caster_lengths or ())]), max([s.l_max, *(s.caster_lengths or ())])
         for dh in codim2[codim2["kind"] == "degenerate_hopf"].itertuples():
@@ -227,7 +251,7 @@ def compute_fold_curves(
             for l0, V0, u0 in _section_folds(more_branches, more_orbits):
                 if not _on_traced(l0, V0, traced):
                     task = FoldTask(p, s, fs, l0, V0, u0)
-                    keep(task, *trace_from(task))
+                    keep(task, *trace_from([task], executor)[0])
                     found = True
             if not found:
                 notes.append(f"degenerate Hopf point at V = {dh.V:.6g} m/s, l = {dh.l:.6g} m: no new fold at l = {l_start:.6g} m")
