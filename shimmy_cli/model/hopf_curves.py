@@ -358,13 +358,16 @@ def _point_between(p, curve: HopfCurve, i: int, s: float):
     return tuple(float(v) for v in r.x) if r.converged else None
 
 
-def degenerate_hopf_points(p: ModelParameters, curve: HopfCurve, curve_id: int, delta, iterations=30, tol=1e-9) -> list[dict]:
+def degenerate_hopf_points(
+    p: ModelParameters, curve: HopfCurve, curve_id: int, delta, iterations=30, tol=1e-9, changes=None
+) -> list[dict]:
     """Where δ (the array `curve.data['delta']`, one value per point) changes sign along the
     curve: located by the Illinois regula falsi on δ along the chord between the two points,
-    delta(V, l, ω) giving δ at a polished point."""
+    delta(V, l, ω) giving δ at a polished point. changes: the chords (indices i: between
+    points i and i + 1) to search, by default every one where δ changes sign."""
     d = np.asarray(curve.data["delta"], float)
     out = []
-    for i in sign_changes(d):
+    for i in sign_changes(d) if changes is None else changes:
         s0, s1, f0, f1 = 0.0, 1.0, d[i], d[i + 1]
         best = None
         for _ in range(iterations):

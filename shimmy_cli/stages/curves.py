@@ -25,6 +25,7 @@ from ..executor import Executor
 from ..model import hopf, linear
 from ..model import hopf_curves as hc
 from ..model.parameters import ModelParameters
+from ..numerics.roots import sign_changes
 from .graph import Stage
 
 CURVE_COLUMNS = ["curve_id", "point", "V", "l", "omega", "phi", "crossing", "dmu_dV", "delta", "criticality", "cone_slope"]
@@ -105,15 +106,32 @@ def _curve_table(curves, parts, hs: HopfSettings) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True) if rows else pd.DataFrame(columns=CURVE_COLUMNS)
 
 
-def _codim2(p, curves, hs: HopfSettings, rows: list) -> pd.DataFrame:
-    """rows (the hopf_hopf and neutral_line points) and the degenerate Hopf points (δ along
-    the curves known)."""
+@dataclass(frozen=True)
+class DegenerateTask:
+    """The chord `change` of curve `curve_id` (δ known along it), on which δ changes sign."""
+
+    params: ModelParameters
+    curve: hc.HopfCurve
+    curve_id: int
+    change: int
+    settings: HopfSettings
+
+
+def _degenerate(task: DegenerateTask) -> list[dict]:
+    p, hs = task.params, task.settings
 
     def delta(V, l, w):
         return hopf.hopf_quantities(p, V, l, w, hs.amplitude, hs.tips_per_patch)[1]
 
-    for c_id, c in enumerate(curves):
-        rows += hc.degenerate_hopf_points(p, c, c_id, delta)
+    return hc.degenerate_hopf_points(p, task.curve, task.curve_id, delta, changes=[task.change])
+
+
+def _codim2(p, curves, hs: HopfSettings, rows: list, executor: Executor) -> pd.DataFrame:
+    """rows (the hopf_hopf and neutral_line points) and the degenerate Hopf points (δ along
+    the curves known), one worker task for each chord where δ changes sign."""
+    tasks = [DegenerateTask(p, c, c_id, int(i), hs) for c_id, c in enumerate(curves) for i in sign_changes(c.data["delta"])]
+    for found in executor.map(_degenerate, tasks, "degenerate Hopf points"):
+        rows += found
     return pd.DataFrame(rows, columns=CODIM2_COLUMNS)
 
 
@@ -185,7 +203,7 @@ def compute_curves(p: ModelParameters, s: CurveSettings, chart: dict, boundaries
     check = chart_check(p, curves, boundaries, chart, window)
     crossings = hc.hopf_hopf_points(p, curves) + hc.neutral_line_points(p, curves)
     table = _curve_table(curves, quantities(), hs)
-    return {"hopf_curves": table[CURVE_COLUMNS], "codim2": _codim2(p, curves, hs, crossings), "chart_check": check}
+    return {"hopf_curves": table[CURVE_COLUMNS], "codim2": _codim2(p, curves, hs, crossings, executor), "chart_check": check}
 
 
 def _compute(model, settings, inputs, executor):
