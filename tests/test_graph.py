@@ -193,3 +193,17 @@ def test_worker_processes_draw_the_same_figures_as_the_thread(study, tmp_path, m
         assert (out / f.name).read_bytes() == f.read_bytes(), f.name
     reported = [p for o in [result, *result.inputs.values()] for p in o.paths]
     assert all(p.is_file() for p in reported) and (out / "comparison.png") in reported
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_figure_that_fails_to_save_is_reported_from_a_worker_too(study, tmp_path, monkeypatch, jobs):
+    """A figure that cannot be written (its PDF's name taken by a folder) raises the saving
+    error from ensure, whether it was drawn on the thread (jobs = 1) or by a worker process."""
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(study["cache"]))
+    out = _copy(study, tmp_path)
+    (out / "chart.png").unlink()
+    (out / "chart.pdf").unlink()
+    (out / "chart.pdf").mkdir()
+    config = load_config(study["tmp"] / "small.toml")
+    with pytest.raises(OSError):
+        graph.ensure("chart", config, out, Executor(jobs=jobs, progress=False))
