@@ -191,10 +191,11 @@ def imaginary_axis_residual(p: ModelParameters, phi, caster_length):
     fixes ω² and R = Im D / (k (a - l) L²), the factor a - l divided out (at l = a every V is
     neutral: D = J λ² + k I2). ω is nan where ω² < 0.
     """
-    if np.ndim(phi) == 0 and np.ndim(caster_length) == 0:
-        return _imaginary_axis_point(p, float(phi), float(caster_length))
-    l, L = caster_length, 2.0 * p.a
-    g1, g2, _, _ = _g(1j * np.asarray(phi))
+    # one (φ, l) in Python scalars: the curve tracers and root finders call it point by point,
+    # and numpy's 0-d arithmetic cost ten times the work
+    scalar = np.ndim(phi) == 0 and np.ndim(caster_length) == 0
+    l, L = (float(caster_length) if scalar else caster_length), 2.0 * p.a
+    g1, g2, _, _ = _g(1j * float(phi) if scalar else 1j * np.asarray(phi))
     delayed = (p.a - l) * L * g1 - L**2 * g2
     bracket = p.k * (p.a - l) * delayed
     J = p.inertia(l)
@@ -203,24 +204,11 @@ def imaginary_axis_residual(p: ModelParameters, phi, caster_length):
         omega = bracket.imag / p.b_t
         return omega, (-J * omega**2 + stiffness - bracket.real) / stiffness
     omega2 = (stiffness - bracket.real) / J
-    omega = np.where(omega2 >= 0, np.sqrt(np.abs(omega2)), np.nan)
+    if scalar:
+        omega = math.sqrt(omega2) if omega2 >= 0 else math.nan
+    else:
+        omega = np.where(omega2 >= 0, np.sqrt(np.abs(omega2)), np.nan)
     return omega, delayed.imag / L**2
-
-
-def _imaginary_axis_point(p: ModelParameters, phi: float, l: float) -> tuple[float, float]:
-    """`imaginary_axis_residual` at one (φ, l), in Python scalars (the curve tracers and root
-    finders call it point by point: numpy's 0-d arithmetic cost ten times the work)."""
-    L = 2.0 * p.a
-    g1, g2, _, _ = _g(1j * phi)
-    delayed = (p.a - l) * L * g1 - L**2 * g2
-    bracket = p.k * (p.a - l) * delayed
-    J = p.inertia(l)
-    stiffness = p.k * (2.0 * p.a * l**2 + 2.0 * p.a**3 / 3.0)
-    if p.b_t > 0:
-        omega = bracket.imag / p.b_t
-        return omega, (-J * omega**2 + stiffness - bracket.real) / stiffness
-    omega2 = (stiffness - bracket.real) / J
-    return (math.sqrt(omega2) if omega2 >= 0 else math.nan), delayed.imag / L**2
 
 
 def frequency_bound(p: ModelParameters, caster_length) -> float:

@@ -291,8 +291,9 @@ class Resolver:
         per resolution."""
         if stage.draw and stage.name not in self._drawn:
             self._drawn.add(stage.name)
-            portable = _portable(out)
-            tasks = [FigureTask(stage.name, name, self.config, self.out, portable) for name in stage.figures]
+            # a worker is sent the output without the tables its files hold; the thread shares them
+            source = _portable(out) if self.executor.pooled else out
+            tasks = [FigureTask(stage.name, name, self.config, self.out, source) for name in stage.figures]
             if self.executor.pooled:  # a task a figure: a stage's figures drawn side by side
                 pending = self.executor.submit(draw_figure, tasks)
                 self._drawing.append((out, lambda: [p for paths in pending() for p in paths]))
@@ -324,7 +325,8 @@ class Resolver:
 
 @dataclass(frozen=True)
 class FigureTask:
-    """One figure of a stage to draw into `folder` from the stage's output (`_portable`)."""
+    """One figure of a stage to draw into `folder` from the stage's output (`_portable` for a
+    worker process)."""
 
     stage: str
     figure: str
