@@ -705,7 +705,22 @@ def run_pipeline(
 
 
 def main():  # pragma: no cover - console-script entry point
-    app()
+    """Runs the command, and then ends the process without the interpreter's teardown (on 2
+    cores half a second or more of freeing the numerical libraries' modules and of waiting
+    for the worker processes to wind down): by then every file is written and closed, and
+    the workers end with their parent (`executor._ignore_sigint`). An error that is not the
+    command's own (a traceback) takes the ordinary way out."""
+    try:
+        app()
+        code = 0
+    except SystemExit as done:
+        code = done.code
+    if code is not None and not isinstance(code, int):
+        print(code, file=sys.stderr)
+        code = 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code or 0)
 
 
 if __name__ == "__main__":  # pragma: no cover
