@@ -207,3 +207,59 @@ def test_a_figure_that_fails_to_save_is_reported_from_a_worker_too(study, tmp_pa
     config = load_config(study["tmp"] / "small.toml")
     with pytest.raises(OSError):
         graph.ensure("chart", config, out, Executor(jobs=jobs, progress=False))
+
+
+class _NoSettings:
+    def as_dict(self):
+        return {}
+
+
+def _toy_stages(events):
+    """Three toy stages: 'toy_slow' (started: its work is begun, then finished when settled),
+    'toy_side' (plain) and 'toy_sink', which reads both."""
+    import pandas as pd
+
+    def settings(config, **overrides):
+        return _NoSettings()
+
+    def start(model, s, inputs, executor):
+        events.append("slow begun")
+
+        def finish():
+            events.append("slow finished")
+            return {"toy_slow": pd.DataFrame({"x": [1.0, 2.0]})}
+
+        return finish
+
+    def side(model, s, inputs, executor):
+        events.append("side computed")
+        return {"toy_side": pd.DataFrame({"y": [3.0]})}
+
+    def sink(model, s, inputs, executor):
+        events.append("sink computed")
+        total = inputs["toy_slow"]["toy_slow"]["x"].sum() + inputs["toy_side"]["toy_side"]["y"].sum()
+        return {"toy_sink": pd.DataFrame({"z": [total]})}
+
+    return [
+        graph.Stage("toy_slow", (), ("toy_slow",), settings, lambda *a: start(*a)(), start=start),
+        graph.Stage("toy_side", (), ("toy_side",), settings, side),
+        graph.Stage("toy_sink", ("toy_slow", "toy_side"), ("toy_sink",), settings, sink),
+    ]
+
+
+def test_a_started_stage_goes_on_while_the_next_input_is_resolved(study, tmp_path, monkeypatch):
+    """A stage with `start` read by another is begun, the reader's next input is resolved,
+    and only then is it finished (once, also when it is a target of its own too); the tables
+    are the ones its compute gives, written to its file."""
+    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
+    events = []
+    for stage in _toy_stages(events):
+        monkeypatch.setitem(graph.REGISTRY, stage.name, stage)
+    config = load_config(study["tmp"] / "small.toml")
+    slow, sink = graph.ensure_all([("toy_slow", {}), ("toy_sink", {})], config, tmp_path / "out", SERIAL, use_cache=False)
+    assert events == ["slow begun", "side computed", "slow finished", "sink computed"]
+    assert sink["toy_sink"]["z"].tolist() == [6.0] and slow.status == "computed"
+    assert store.read_table(tmp_path / "out" / "toy_slow.parquet")[0]["x"].tolist() == [1.0, 2.0]
+    events.clear()
+    again = graph.ensure("toy_sink", config, tmp_path / "out", SERIAL)
+    assert again.status == "current" and events == []

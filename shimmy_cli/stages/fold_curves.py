@@ -126,8 +126,18 @@ def joined(task: FoldTask, up, down):
 def trace_from(tasks: list[FoldTask], executor: Executor) -> list:
     """[(points, None) of the fold curve through each section fold, both ways (`joined`), or
     (None, note) where it cannot be continued]: the halves side by side on the workers."""
-    halves = executor.map(_trace_half, [(task, way) for task in tasks for way in (1.0, -1.0)], "fold curves")
-    return [joined(task, *halves[2 * k : 2 * k + 2]) for k, task in enumerate(tasks)]
+    return _tracing(tasks, executor)()
+
+
+def _tracing(tasks: list[FoldTask], executor: Executor):
+    """`trace_from` started without waiting: the function that waits for it."""
+    pending = executor.submit(_trace_half, [(task, way) for task in tasks for way in (1.0, -1.0)], "fold curves")
+
+    def wait():
+        halves = pending()
+        return [joined(task, *halves[2 * k : 2 * k + 2]) for k, task in enumerate(tasks)]
+
+    return wait
 
 
 def _trace_half(item):
@@ -205,12 +215,23 @@ def compute_fold_curves(
     the window that no curve reaches: a section DH_OFFSET into its subcritical side is
     continued (hs: the Hopf settings of its start) and its folds start curves. Each curve's
     two halves (either way in l from its fold) are traced side by side."""
+    return start_fold_curves(p, branches, orbits, s, fs, executor, hopf_curves, codim2, hs)()
+
+
+def start_fold_curves(p, branches, orbits, s, fs, executor=None, hopf_curves=None, codim2=None, hs=None):
+    """`compute_fold_curves` started: the batch section's folds are handed to the workers at
+    once; returns the function that waits for them, traces the rest and returns (table, notes)."""
     executor = executor or Executor()
-    N = s.intervals * s.degree
     starts = list(_section_folds(branches, orbits))
     first = _batch_section(starts)
     batch = [FoldTask(p, s, fs, l0, V0, u0) for l0, V0, u0 in starts if l0 == first]
-    results = trace_from(batch, executor)
+    pending = _tracing(batch, executor)
+    return lambda: _assembled(p, s, fs, executor, starts, first, batch, pending(), hopf_curves, codim2, hs)
+
+
+def _assembled(p, s, fs, executor, starts, first, batch, results, hopf_curves, codim2, hs):
+    """compute_fold_curves' result from the batch section's curves (`results`)."""
+    N = s.intervals * s.degree
     curves, traced, notes = [], [], []
 
     def keep(task, pts, note):
@@ -275,15 +296,19 @@ def compute_fold_curves(
     return pd.DataFrame(rows, columns=COLUMNS), notes
 
 
-def _compute(model, settings, inputs, executor):
+def _start(model, settings, inputs, executor):
     cont_out = inputs["continue"]
     cs = cont_out.settings_as(ContinuationSettings)
     curves = inputs["curves"]
     hs = cont_out.inputs["hopf"].settings_as(HopfSettings)
-    table, _ = compute_fold_curves(
+    pending = start_fold_curves(
         model, cont_out["branches"], cont_out["orbits"], cs, settings, executor, curves["hopf_curves"], curves["codim2"], hs
     )
-    return {"fold_curves": table}
+    return lambda: {"fold_curves": pending()[0]}
+
+
+def _compute(model, settings, inputs, executor):
+    return _start(model, settings, inputs, executor)()
 
 
 def _draw(config, out, inputs, name):
@@ -301,6 +326,7 @@ STAGE = Stage(
     writes=("fold_curves",),
     settings=fold_curve_settings,
     compute=_compute,
+    start=_start,
     draw=_draw,
     figures=("curves",),
 )

@@ -51,7 +51,10 @@ class Stage:
     further upstream results the stage needs, computed beside the folder's (not read from or
     written to it), e.g. compare's extra sections, handed to compute as inputs[key];
     content_hash(settings) -> a hash of files the settings name (e.g. a measurement file);
-    unhashed: settings left out of the hash (a file's path, where its content is hashed).
+    unhashed: settings left out of the hash (a file's path, where its content is hashed);
+    start(model, settings, inputs, executor) -> a function returning compute's tables: the
+    stage's work started without waiting for it (on the worker processes), so that the
+    stages beside it are resolved meanwhile (compute must equal start(...)()).
     """
 
     name: str
@@ -65,6 +68,7 @@ class Stage:
     content_hash: Callable | None = None
     unhashed: tuple[str, ...] = ()
     figures: tuple[str, ...] = ()
+    start: Callable | None = None
 
     def files(self, out_dir: Path) -> list[Path]:
         return [Path(out_dir) / f"{name}.parquet" for name in self.writes]
@@ -98,6 +102,14 @@ class StageOutput:
     inputs: dict[str, StageOutput] = field(default_factory=dict)
     paths: list[Path] = field(default_factory=list)  # files written by this call
     _tables: dict = field(default_factory=dict)
+    _settle: Callable | None = None  # a started stage's completion (`Stage.start`)
+
+    def settle(self) -> StageOutput:
+        """Wait for a started stage (its tables, files and figures); the output itself."""
+        if self._settle is not None:
+            done, self._settle = self._settle, None
+            done()
+        return self
 
     @property
     def input_hash(self) -> str:
@@ -108,6 +120,7 @@ class StageOutput:
         return self.status in ("cached", "current")
 
     def __getitem__(self, name: str):
+        self.settle()
         if name not in self._tables:
             self._tables[name] = store.read_table(self.files[name])[0]
         return self._tables[name]
@@ -185,18 +198,27 @@ class Resolver:
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
 
-    def resolve(self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None):
+    def resolve(
+        self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None, started=False
+    ):
         """overrides: this stage's settings overrides (the target's from the command line);
-        detached: {stage: overrides} of a side computation, not read from nor written to the folder."""
+        detached: {stage: overrides} of a side computation, not read from nor written to the
+        folder; started: a stage with `start` may return before its work is done (the
+        caller settles the output)."""
         stage = _stage(name)
         detached = detached or {}
         is_detached = self._touches(name, detached)
         memo = (name, stable_hash(detached) if is_detached else "", target)
         if memo in self.done:
             return self.done[memo]
+        if (name, memo[1], True) in self.done:  # resolved as a target: what its files will hold
+            return self.done[(name, memo[1], True)]
         if target and not (is_detached and name in detached):
             stage.settings(self.config, **_tuples(overrides or {}))  # refuse bad settings before any upstream work
-        inputs = {up: self.resolve(up, detached=detached) for up in stage.reads}
+        # a started input (`Stage.start`) goes on while the next ones are resolved
+        inputs = {up: self.resolve(up, detached=detached, started=True) for up in stage.reads}
+        for out in inputs.values():
+            out.settle()
         files = stage.files(self.out)
         metas = [None] * len(files) if is_detached else [file_metadata(f) for f in files]
         old = metas[0]
@@ -235,16 +257,23 @@ class Resolver:
         elif self.dry:
             return self.done.setdefault(memo, StageOutput(name, meta, "detached", inputs=inputs))
         t0 = time.perf_counter()
-        tables, hit = cached_compute(
-            name, meta["input_hash"], lambda: stage.compute(self.config.model, settings, inputs, self.executor), self.use_cache
-        )
+        compute = functools.partial(stage.compute, self.config.model, settings, inputs, self.executor)
+        out = StageOutput(name, meta, "computed", inputs=inputs)
+        if started and stage.start is not None and not (self.use_cache and in_cache(name, meta["input_hash"])):
+            compute = stage.start(self.config.model, settings, inputs, self.executor)
+            out._settle = lambda: self._complete(stage, out, files, compute, t0, is_detached)
+        else:
+            self._complete(stage, out, files, compute, t0, is_detached)
+        return self.done.setdefault(memo, out)
+
+    def _complete(self, stage: Stage, out: StageOutput, files, compute, t0, is_detached):
+        tables, hit = cached_compute(stage.name, out.input_hash, compute, self.use_cache)
         if not hit:
-            self.report(f"{name}: computed in {time.perf_counter() - t0:.1f} s")
-        out = StageOutput(name, meta, "cached" if hit else "computed", inputs=inputs, _tables=dict(tables))
+            self.report(f"{stage.name}: computed in {time.perf_counter() - t0:.1f} s")
+        out.status, out._tables = ("cached" if hit else "computed"), dict(tables)
         if not is_detached:
             out.files = dict(zip(stage.writes, files, strict=True))  # before _write: drawn from these
             out.paths = self._write(stage, out)
-        return self.done.setdefault(memo, out)
 
     def _touches(self, name: str, detached: dict) -> bool:
         """Whether the stage or anything upstream of it is overridden by `detached`."""
@@ -386,7 +415,9 @@ def ensure_all(
     computes (all waited for at the end)."""
     resolver = Resolver(config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None))
     try:
-        results = [resolver.resolve(name, _given(overrides), target=True) for name, overrides in targets]
+        results = [resolver.resolve(name, _given(overrides), target=True, started=True) for name, overrides in targets]
+        for out in results:
+            out.settle()
     except BaseException:
         resolver.finish(raise_errors=False)  # the stage's own error is the one to report
         raise
@@ -405,6 +436,11 @@ def plan(name: str, config: Config, out_dir, overrides: dict | None = None) -> d
 def _given(overrides: dict | None) -> dict:
     """The overrides actually given (a None option is not an override)."""
     return {k: v for k, v in (overrides or {}).items() if v is not None}
+
+
+def in_cache(stage: str, key: str) -> bool:
+    """Whether the cache holds a value for (stage, key) (`cached_compute`)."""
+    return bool(store.memory(True).cache(_keyed_value, ignore=["compute"]).check_call_in_cache(stage, key, None))
 
 
 def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = True):
