@@ -58,6 +58,13 @@ class Executor:
             return self._collect(map(func, items), len(items), description or "working")
         return self.submit(func, items, description or "working")()
 
+    def start_workers(self) -> Executor:
+        """Start the worker processes now (where `pooled`), so that they import the stages
+        while this process plans the work; the executor itself."""
+        if self.pooled:
+            _queue(self.jobs - 1)
+        return self
+
     @property
     def pooled(self) -> bool:
         """Whether the work is shared with this machine's worker processes (loky, jobs > 1)."""
@@ -84,6 +91,10 @@ class Executor:
                 while (job := queue.take(jobs)) is not None:
                     job.future.set_result(job.func(job.item))
                     advance()
+                # while the workers end this map, the jobs queued after it (the figures of the
+                # stages before, a started stage's work) are done here rather than waited for
+                while not all(j.future.done() for j in jobs) and (other := queue.take()) is not None:
+                    other.run()
                 for _ in as_completed([j.future for j in jobs if j.where == "worker"]):
                     advance()
                 return [job.future.result() for job in jobs]
@@ -132,6 +143,13 @@ class _Job:
     future: Future = field(default_factory=Future)
     where: str = ""  # "" waiting, "worker" handed to a worker, "here" taken by this process
 
+    def run(self):
+        """Run here; the result or the error goes to the future (its map's waiter raises it)."""
+        try:
+            self.future.set_result(self.func(self.item))
+        except Exception as exc:  # noqa: BLE001 - handed to whoever waits for the job
+            self.future.set_exception(exc)
+
 
 class _Queue:
     """Work shared by this process and `workers` worker processes, first in first out. A
@@ -161,10 +179,10 @@ class _Queue:
                 self._send(job)
         return jobs
 
-    def take(self, jobs) -> _Job | None:
-        """The first of `jobs` still waiting, now this process's; None if there is none."""
+    def take(self, jobs=None) -> _Job | None:
+        """The first of `jobs` (of all) still waiting, now this process's; None if there is none."""
         with self.ready:
-            job = next((j for j in jobs if not j.where), None)
+            job = next((j for j in (self.pending if jobs is None else jobs) if not j.where), None)
             if job is not None:
                 job.where = "here"
                 self.pending.remove(job)

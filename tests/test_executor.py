@@ -1,0 +1,47 @@
+"""The executor: this process and the worker processes share a map's jobs; results in order,
+errors raised from the map they belong to."""
+
+import os
+import time
+
+import pytest
+
+from shimmy_cli.executor import SERIAL, Executor
+
+
+def _pid_square(x):
+    time.sleep(0.03)
+    return os.getpid(), x * x
+
+
+def _fails_at_three(x):
+    if x == 3:
+        raise ValueError(f"job {x} fails")
+    time.sleep(0.01)
+    return x
+
+
+def test_a_map_is_shared_with_this_process_and_keeps_the_order():
+    ex = Executor(jobs=2, progress=False).start_workers()
+    ex.map(_pid_square, range(4))  # the worker has started and imported
+    out = ex.map(_pid_square, range(60))
+    assert [r[1] for r in out] == [x * x for x in range(60)] == [r[1] for r in SERIAL.map(_pid_square, range(60))]
+    pids = {r[0] for r in out}
+    assert os.getpid() in pids and len(pids) == 2, "both this process and the worker took jobs"
+
+
+def test_a_failing_job_raises_from_its_map_and_the_executor_goes_on():
+    ex = Executor(jobs=2, progress=False)
+    with pytest.raises(ValueError, match="job 3 fails"):
+        ex.map(_fails_at_three, range(8))
+    assert [r[1] for r in ex.map(_pid_square, range(6))] == [x * x for x in range(6)]
+
+
+def test_a_job_of_another_map_done_here_keeps_its_error_for_that_map():
+    """Jobs queued by one submit may be done by this process while it waits for another map:
+    their error is raised by the submit's waiter, not by the map that happened to run them."""
+    ex = Executor(jobs=2, progress=False)
+    pending = ex.submit(_fails_at_three, [3, 4, 5])
+    assert [r[1] for r in ex.map(_pid_square, range(10))] == [x * x for x in range(10)]
+    with pytest.raises(ValueError, match="job 3 fails"):
+        pending()
