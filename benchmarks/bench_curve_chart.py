@@ -6,12 +6,15 @@ cache, 2 cores, in one run, through the CLI a user would type:
   labels; fold curves from the sections' folds; the domains' polygons);
 - sections: `shimmy label` with 33 sections (chart, Hopf, continuation, Floquet, labels).
 Both use the same linear chart over the window and 13001 speeds per section for the labels.
+Each is run REPEATS times, interleaved; the medians are compared (every run is recorded).
 Areas of the domains from the polygons and from the 33 sections side by side. Results: benchmarks/results/curve_chart.json.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -31,6 +34,7 @@ CURVE_SECTIONS = (0.15, 0.2, 0.25)
 # 1e-4 m/s between the sections' chart speeds: their areas count grid points, and at the
 # default 1e-3 m/s that count alone is uncertain by about 0.5 % of the bistable area
 LABELS = "[labels]\nn_v = 13001\n"
+REPEATS = 3  # runs of each, interleaved: medians (this machine's speed drifts by 10 % within minutes)
 
 
 def _config(folder: Path, name: str, continuation: str) -> Path:
@@ -47,15 +51,22 @@ def _timed(args, env) -> float:
     return time.perf_counter() - t0
 
 
-def main():
+def main(repeats: int = REPEATS):
     compile_kernels()  # into numba's cache before timing (as `make setup` does; both runs would share it)
+    runs_curves, runs_sections = [], []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        env = os.environ | {"SHIMMY_CACHE_DIR": str(tmp / "cache")}
         curves_cfg = _config(tmp, "curves", f"caster_lengths = {list(CURVE_SECTIONS)}\n")
         sections_cfg = _config(tmp, "sections", "n_sections = 33\n")
-        t_curves = _timed(["curves", "--config", str(curves_cfg), "--out", str(tmp / "curves"), "--no-cache"], env)
-        t_sections = _timed(["label", "--config", str(sections_cfg), "--out", str(tmp / "sections"), "--no-cache"], env)
+        for k in range(repeats):  # interleaved, each from an empty folder and an empty cache
+            env = os.environ | {"SHIMMY_CACHE_DIR": str(tmp / f"cache{k}")}
+            for name in ("curves", "sections"):
+                shutil.rmtree(tmp / name, ignore_errors=True)
+            args = ["--out", str(tmp / "curves"), "--no-cache"]
+            runs_curves.append(_timed(["curves", "--config", str(curves_cfg), *args], env))
+            args = ["--out", str(tmp / "sections"), "--no-cache"]
+            runs_sections.append(_timed(["label", "--config", str(sections_cfg), *args], env))
+        t_curves, t_sections = statistics.median(runs_curves), statistics.median(runs_sections)
         areas, _ = store.read_table(tmp / "curves" / "domain_areas.parquet")
         faces, _ = store.read_table(tmp / "curves" / "domain_faces.parquet")
         joins, _ = store.read_table(tmp / "curves" / "fold_joins.parquet")
@@ -82,6 +93,8 @@ def main():
             wall_s_curves=round(t_curves, 1),
             wall_s_33_sections=round(t_sections, 1),
             speedup=round(t_sections / t_curves, 2),
+            runs_s_curves=[round(t, 2) for t in runs_curves],
+            runs_s_33_sections=[round(t, 2) for t in runs_sections],
             curve_sections=list(CURVE_SECTIONS),
             fold_curves=int(folds["curve_id"].nunique()),
             fold_curve_points=len(folds),

@@ -85,8 +85,12 @@ class Executor:
         return lambda: self._shared(queue, jobs, description)
 
     def _shared(self, queue, jobs, description):
-        """The results of `jobs`: those no worker has taken computed by this process."""
-        with self._bar(len(jobs), description) as advance:
+        """The results of `jobs`: those no worker has taken computed by this process, on one
+        BLAS thread as in the workers (where numpy was loaded before shimmy_cli set that, a
+        second BLAS thread would contend with the worker for the cores: dense charts 2x slower)."""
+        from threadpoolctl import threadpool_limits
+
+        with self._bar(len(jobs), description) as advance, threadpool_limits(limits=1, user_api="blas"):
             try:
                 while (job := queue.take(jobs)) is not None:
                     job.future.set_result(job.func(job.item))

@@ -2,6 +2,8 @@
 errors raised from the map they belong to."""
 
 import os
+import subprocess
+import sys
 import time
 
 import pytest
@@ -45,3 +47,29 @@ def test_a_job_of_another_map_done_here_keeps_its_error_for_that_map():
     assert [r[1] for r in ex.map(_pid_square, range(10))] == [x * x for x in range(10)]
     with pytest.raises(ValueError, match="job 3 fails"):
         pending()
+
+
+BLAS_THREADS = """
+import os
+import numpy  # before shimmy_cli: its one-thread default comes too late for this process
+from threadpoolctl import threadpool_info
+from shimmy_cli.executor import Executor
+
+
+def threads(_):
+    return os.getpid(), max(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+
+
+out = Executor(jobs=2, progress=False).map(threads, range(8))
+print(threads(0)[1], sorted({n for pid, n in out if pid == os.getpid()}))
+"""
+
+
+def test_jobs_done_here_use_one_blas_thread_whatever_imported_numpy_first():
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    run = subprocess.run([sys.executable, "-c", BLAS_THREADS], env=env, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    outside, here = run.stdout.split(" ", 1)
+    if int(outside) == 1:
+        pytest.skip("one BLAS thread here anyway (one core)")
+    assert here.strip() == "[1]", "the jobs this process ran used more than one BLAS thread"
