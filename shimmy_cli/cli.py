@@ -76,8 +76,7 @@ def _executor(jobs: int = 2, quiet: bool = False, backend: str = "loky", schedul
         raise ShimmyInputError(f"--backend {backend!r} must be 'loky' or 'dask'")
     if backend == "dask" and not scheduler:
         raise ShimmyInputError("--backend dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
-    # the workers start at once: they import the stages while this process plans the work
-    return Executor(jobs=jobs, backend=backend, scheduler=scheduler, progress=not quiet).start_workers()
+    return Executor(jobs=jobs, backend=backend, scheduler=scheduler, progress=not quiet)
 
 
 @app.callback()
