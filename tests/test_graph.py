@@ -263,3 +263,9 @@ def test_a_started_stage_goes_on_while_the_next_input_is_resolved(study, tmp_pat
     events.clear()
     again = graph.ensure("toy_sink", config, tmp_path / "out", SERIAL)
     assert again.status == "current" and events == []
+    # with the cache: computed (started) once, then read from the cache, not started again
+    graph.ensure("toy_sink", config, tmp_path / "first", SERIAL)
+    events.clear()
+    fresh = graph.ensure("toy_sink", config, tmp_path / "second", SERIAL)
+    assert fresh.inputs["toy_slow"].status == "cached" and events == []
+    assert store.read_table(tmp_path / "second" / "toy_slow.parquet")[0]["x"].tolist() == [1.0, 2.0]

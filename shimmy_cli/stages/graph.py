@@ -438,9 +438,13 @@ def _given(overrides: dict | None) -> dict:
     return {k: v for k, v in (overrides or {}).items() if v is not None}
 
 
+def _cached():
+    return store.memory(True).cache(_keyed_value, ignore=["compute"])
+
+
 def in_cache(stage: str, key: str) -> bool:
     """Whether the cache holds a value for (stage, key) (`cached_compute`)."""
-    return bool(store.memory(True).cache(_keyed_value, ignore=["compute"]).check_call_in_cache(stage, key, None))
+    return bool(_cached().check_call_in_cache(stage, key, None))
 
 
 def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = True):
@@ -448,7 +452,7 @@ def cached_compute(stage: str, key: str, compute: Callable, use_cache: bool = Tr
     key it was computed for and is recomputed if that does not match."""
     if not use_cache:
         return compute(), False
-    func = store.memory(True).cache(_keyed_value, ignore=["compute"])
+    func = _cached()
     hit = bool(func.check_call_in_cache(stage, key, compute))
     with _joblib_load_failures() as failures:
         try:
