@@ -197,6 +197,7 @@ class Resolver:
         self._figures = None
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
+        self._computed: list[str] = []  # the stages computed, in order
 
     def resolve(
         self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None, started=False
@@ -261,15 +262,21 @@ class Resolver:
         out = StageOutput(name, meta, "computed", inputs=inputs)
         if started and stage.start is not None and not (self.use_cache and in_cache(name, meta["input_hash"])):
             compute = stage.start(self.config.model, settings, inputs, self.executor)
-            out._settle = lambda: self._complete(stage, out, files, compute, t0, is_detached)
+            mark = len(self._computed)
+            out._settle = lambda: self._complete(stage, out, files, compute, t0, is_detached, mark)
         else:
             self._complete(stage, out, files, compute, t0, is_detached)
         return self.done.setdefault(memo, out)
 
-    def _complete(self, stage: Stage, out: StageOutput, files, compute, t0, is_detached):
+    def _complete(self, stage: Stage, out: StageOutput, files, compute, t0, is_detached, mark=None):
+        """Compute (or take from the cache) and write; mark: where a started stage began in
+        the list of stages computed (those since then ran beside it, and are named)."""
         tables, hit = cached_compute(stage.name, out.input_hash, compute, self.use_cache)
         if not hit:
-            self.report(f"{stage.name}: computed in {time.perf_counter() - t0:.1f} s")
+            beside = self._computed[mark:] if mark is not None else []
+            note = f" (started; {', '.join(beside)} computed meanwhile)" if beside else ""
+            self.report(f"{stage.name}: computed in {time.perf_counter() - t0:.1f} s{note}")
+            self._computed.append(stage.name)
         out.status, out._tables = ("cached" if hit else "computed"), dict(tables)
         if not is_detached:
             out.files = dict(zip(stage.writes, files, strict=True))  # before _write: drawn from these
