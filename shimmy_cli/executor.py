@@ -55,14 +55,7 @@ class Executor:
             return _dask_map(func, items, self.scheduler)
         if self.jobs == 1 or len(items) <= 1:
             return self._collect(map(func, items), len(items), description)
-        # Workers ignore Ctrl-C: the parent gets it, and joblib ends the workers on the way out.
-        # They ignore it from birth (an ignored signal stays ignored across exec): the parent
-        # ignores it while the call starts (and spawns) them, so that a Ctrl-C while a worker
-        # is still importing prints no traceback of the worker's.
-        with parallel_config(backend="loky", initializer=_ignore_sigint):
-            with _sigint_ignored():
-                iterator = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
-            return self._collect(iterator, len(items), description)
+        return self.submit(func, items, description or "working")()
 
     @property
     def pooled(self) -> bool:
@@ -78,6 +71,10 @@ class Executor:
         if not self.pooled:
             results = self.map(func, items, description) if description else [func(it) for it in items]
             return lambda: results
+        # Workers ignore Ctrl-C: the parent gets it, and joblib ends the workers on the way out.
+        # They ignore it from birth (an ignored signal stays ignored across exec): the parent
+        # ignores it while the call starts (and spawns) them, so that a Ctrl-C while a worker
+        # is still importing prints no traceback of the worker's.
         with parallel_config(backend="loky", initializer=_ignore_sigint):
             with _sigint_ignored():
                 pending = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
