@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -114,16 +115,26 @@ def _sigint_ignored():
 
 
 def _ignore_sigint():
-    """Worker start-up: leave Ctrl-C to the parent, and (Linux) die with the parent even if it is
-    killed outright (PR_SET_PDEATHSIG)."""
+    """Worker start-up: leave Ctrl-C to the parent, and die with the parent even if it is
+    killed outright (`die_with_parent`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
+    die_with_parent()
 
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
+
+def die_with_parent():
+    """(Linux) SIGTERM to this process when its parent ends, however it ends (PR_SET_PDEATHSIG);
+    where the parent has ended already, this process ends now. Elsewhere a no-op."""
+    if not sys.platform.startswith("linux"):
+        return
+    parent = os.getppid()
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent ended before the request took effect
+        os._exit(1)
 
 
 def _dask_map(func, items, scheduler):

@@ -42,3 +42,41 @@ def test_a_started_map_keeps_its_error_for_its_own_waiter():
     assert [r[1] for r in ex.map(_pid_square, range(10))] == [x * x for x in range(10)]
     with pytest.raises(ValueError, match="job 3 fails"):
         pending()
+
+
+def test_the_launcher_knows_every_command_that_starts_workers():
+    """launch.WORKER_COMMANDS (read before the CLI is imported) against the CLI's own options."""
+    import typer
+
+    from shimmy_cli import launch
+    from shimmy_cli.cli import app
+
+    commands = typer.main.get_command(app).commands
+    with_jobs = {name for name, cmd in commands.items() if any(p.name == "jobs" for p in cmd.params)}
+    assert with_jobs == launch.WORKER_COMMANDS
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["curves", "--config", "c.toml"], True),  # --jobs 2 by default
+        (["chart", "--config", "c.toml", "--jobs", "4"], True),
+        (["chart", "--config", "c.toml", "--jobs=1"], False),
+        (["chart", "--jobs", "1", "--config", "c.toml"], False),
+        (["label", "--config", "c.toml", "--backend", "dask", "--scheduler", "tcp://x:1"], False),
+        (["label", "--config", "c.toml", "--backend=loky"], True),
+        (["chart", "--config", "c.toml", "--jobs", "two"], False),  # refused by the command
+        (["chart", "--help"], False),
+        (["simulate", "--config", "c.toml"], False),
+        (["run", "pipelines/default.toml"], True),
+        (["run", "pipelines/default.toml", "--dry-run"], False),
+        ([], False),
+    ],
+)
+def test_the_fork_server_is_started_only_where_workers_will_be(args, expected, monkeypatch):
+    from shimmy_cli import launch
+
+    monkeypatch.setattr(launch.os, "cpu_count", lambda: 2)
+    assert launch.wants_workers(args) is expected
+    monkeypatch.setattr(launch.os, "cpu_count", lambda: 1)
+    assert launch.wants_workers(args) is False  # --jobs is capped at the cores: no workers

@@ -203,15 +203,31 @@ def test_a_swapped_cache_entry_is_not_served(tmp_path, monkeypatch):
     assert value == "recomputed" and not hit
 
 
+# the command as run in-process (loky starts the workers) and as the console script runs it
+# (`launch`: the workers forked from a server that ends with the main process)
+ENTRIES = pytest.mark.parametrize("entry", ["shimmy_cli.cli", "shimmy_cli.launch"])
+# processes of the command's group once its two workers run: the parent and loky's resource
+# tracker; with `launch` also the fork server and multiprocessing's resource tracker
+STARTED = {"shimmy_cli.cli": 4, "shimmy_cli.launch": 6}
+
+
+def _wait_for_workers(proc, entry):
+    deadline = time.time() + 60
+    while time.time() < deadline and len(_group(proc.pid)) < STARTED[entry]:
+        time.sleep(0.2)
+    assert len(_group(proc.pid)) >= STARTED[entry], "the workers never started"
+
+
 @pytest.mark.skipif(sys.platform != "linux", reason="process groups and /proc")
-def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path):
+@ENTRIES
+def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path, entry):
     cfg = tmp_path / "rig.toml"
     cfg.write_text(config_text())
     env = dict(os.environ, SHIMMY_CACHE_DIR=str(tmp_path / "cache"))
     args = [
         sys.executable,
         "-m",
-        "shimmy_cli.cli",
+        entry,
         "chart",
         "--config",
         str(cfg),
@@ -233,10 +249,7 @@ def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path)
         # as from a terminal: Ctrl-C not ignored, whatever an earlier test left in this process
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    deadline = time.time() + 60
-    while time.time() < deadline and len(_group(proc.pid)) < 3:  # the parent and its two workers
-        time.sleep(0.2)
-    assert len(_group(proc.pid)) >= 3, "the workers never started"
+    _wait_for_workers(proc, entry)
     time.sleep(1.0)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -264,16 +277,14 @@ def _group(pgid):
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="process groups and /proc")
-def test_workers_die_with_a_killed_parent(tmp_path):
+@ENTRIES
+def test_workers_die_with_a_killed_parent(tmp_path, entry):
     cfg = tmp_path / "rig.toml"
     cfg.write_text(config_text())
     env = dict(os.environ, SHIMMY_CACHE_DIR=str(tmp_path / "cache"))
-    args = [sys.executable, "-m", "shimmy_cli.cli", "chart", "--config", str(cfg), "--out", str(tmp_path / "o"), "--quiet"]
+    args = [sys.executable, "-m", entry, "chart", "--config", str(cfg), "--out", str(tmp_path / "o"), "--quiet"]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and len(_group(proc.pid)) < 3:
-        time.sleep(0.2)
-    assert len(_group(proc.pid)) >= 3, "the workers never started"
+    _wait_for_workers(proc, entry)
     time.sleep(1.0)
     proc.kill()
     proc.wait(timeout=10)

@@ -1,0 +1,77 @@
+"""The `shimmy` console script: the workers' fork server is started first, then the command runs.
+
+A loky worker is a fresh interpreter: each imports numpy, scipy, numba, pandas and matplotlib
+and loads the numba kernels (about 1.7 s of one core) before its first task, and on 2 cores
+the workers of a run together spend as long on that as the chart takes. Here, before the main
+process imports anything heavy, one server process (multiprocessing's forkserver, with loky's
+workers started from it) imports all of it once (`shimmy_cli.preload`), on the core the main
+process leaves idle while it imports; each worker is then forked from it ready to work. Only
+for commands that will start workers (a command with --jobs, more than one job, the loky
+backend, not --help); in-process callers (`python -m shimmy_cli.cli`, CliRunner) keep loky's
+own start.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+# the commands that take --jobs (tests/test_hardening.py checks this against the CLI), and
+# `run`, whose steps do
+WORKER_COMMANDS = frozenset({"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "treadmill"})
+PRELOAD = ["shimmy_cli.preload"]
+
+
+def _option(args: list[str], name: str) -> str | None:
+    """The value of option `name` in args (`--name VALUE` or `--name=VALUE`; the last one given)."""
+    value = None
+    for k, arg in enumerate(args):
+        if arg == name and k + 1 < len(args):
+            value = args[k + 1]
+        elif arg.startswith(name + "="):
+            value = arg[len(name) + 1 :]
+    return value
+
+
+def wants_workers(args: list[str]) -> bool:
+    """Whether the command line args (without the program's name) will start worker processes."""
+    if not args or "--help" in args or "-h" in args or (os.cpu_count() or 1) < 2:
+        return False
+    if args[0] == "run":
+        return "--dry-run" not in args
+    if args[0] not in WORKER_COMMANDS or (_option(args, "--backend") or "loky") != "loky":
+        return False
+    try:
+        jobs = int(_option(args, "--jobs") or 2)
+    except ValueError:
+        return False  # the command refuses it
+    return jobs > 1
+
+
+def start_fork_server() -> None:
+    """Start the fork server (importing PRELOAD) and make it loky's way of starting workers.
+    The server ignores Ctrl-C from birth (an ignored signal stays ignored across exec; its
+    workers inherit that): the main process gets it and ends them."""
+    import multiprocessing
+    from multiprocessing import forkserver
+
+    from joblib.externals.loky.backend.context import set_start_method
+
+    from .executor import _sigint_ignored
+
+    multiprocessing.set_forkserver_preload(PRELOAD)
+    with _sigint_ignored():
+        forkserver.ensure_running()
+    set_start_method("forkserver", force=True)
+
+
+def main():  # pragma: no cover - console-script entry point (tests run it as a subprocess)
+    if wants_workers(sys.argv[1:]):
+        start_fork_server()
+    from .cli import main as run
+
+    run()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

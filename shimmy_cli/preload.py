@@ -1,0 +1,19 @@
+"""What the workers' fork server (`launch`) imports before it forks any worker: the stages, the
+figures and the numba kernels (loaded from their cache, or compiled into it), so that every
+worker starts with them. Importing this module does that work; nothing else imports it.
+
+The server ends with the main process (its workers, each holding the server alive, end with
+the server): without that, a main process killed outright would leave them all behind."""
+
+from .executor import die_with_parent
+
+die_with_parent()
+
+from . import plotting  # noqa: E402, F401 - matplotlib (Agg) and pyplot
+from .model.warmup import compile_kernels  # noqa: E402
+from .stages import registry  # noqa: E402, F401 - every stage module, pandas, scipy, numba
+
+try:
+    compile_kernels()
+except Exception:  # noqa: BLE001 - a worker then loads (or compiles) a kernel itself on its first call
+    pass
