@@ -51,17 +51,20 @@ def wants_workers(args: list[str]) -> bool:
 def start_fork_server() -> None:
     """Start the fork server (importing PRELOAD) and make it loky's way of starting workers.
     The server ignores Ctrl-C from birth (an ignored signal stays ignored across exec; its
-    workers inherit that): the main process gets it and ends them."""
+    workers inherit that): the main process gets it and ends them. joblib is imported after
+    the server is started: its import is time the server already works."""
     import multiprocessing
+    import signal
     from multiprocessing import forkserver
 
+    multiprocessing.set_forkserver_preload(PRELOAD)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     from joblib.externals.loky.backend.context import set_start_method
 
-    from .executor import _sigint_ignored
-
-    multiprocessing.set_forkserver_preload(PRELOAD)
-    with _sigint_ignored():
-        forkserver.ensure_running()
     set_start_method("forkserver", force=True)
 
 
