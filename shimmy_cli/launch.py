@@ -16,8 +16,8 @@ from __future__ import annotations
 import os
 import sys
 
-# the commands that take --jobs (tests/test_hardening.py checks this against the CLI), and
-# `run`, whose steps do
+# the commands that take --jobs (tests/test_executor.py checks this against the CLI); `run`,
+# whose steps take it, is decided apart
 WORKER_COMMANDS = frozenset({"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "treadmill"})
 PRELOAD = ["shimmy_cli.preload"]
 
