@@ -69,8 +69,11 @@ def start_fork_server() -> None:
 
 
 def main():  # pragma: no cover - console-script entry point (tests run it as a subprocess)
-    if wants_workers(sys.argv[1:]):
-        start_fork_server()
+    if sys.platform != "win32" and wants_workers(sys.argv[1:]):
+        try:
+            start_fork_server()
+        except (OSError, ValueError):  # no server: loky starts the workers its own way
+            pass
     from .cli import main as run
 
     run()
