@@ -32,6 +32,7 @@ from .config import (
     treadmill_settings,
 )
 from .errors import ShimmyInputError
+from .processes import DEFAULT_JOBS
 
 app = typer.Typer(
     help="Nonlinear dynamics of wheel shimmy: stability charts, limit cycles, measurements.",
@@ -42,7 +43,7 @@ app = typer.Typer(
 
 ConfigOpt = typer.Option(..., "--config", help="Model config (TOML), e.g. configs/paper-damped.toml.")
 OutOpt = typer.Option(None, "--out", help="Output folder [default: data/results/<config name>/].")
-JobsOpt = typer.Option(2, "--jobs", min=1, help="Parallel worker processes.")
+JobsOpt = typer.Option(DEFAULT_JOBS, "--jobs", min=1, help="Parallel worker processes.")
 NoCacheOpt = typer.Option(False, "--no-cache", help="Recompute even if a cached result exists.")
 QuietOpt = typer.Option(False, "--quiet", help="No progress bars.")
 BackendOpt = typer.Option("loky", help="loky (local processes) or dask (a dask.distributed cluster).")
@@ -65,7 +66,7 @@ def _default(cls, name: str) -> str:
     return f"[{table[cls.__name__]}] {name} of the config, else {getattr(cls(), name)!r}"
 
 
-def _executor(jobs: int = 2, quiet: bool = False, backend: str = "loky", scheduler: Optional[str] = None):
+def _executor(jobs: int = DEFAULT_JOBS, quiet: bool = False, backend: str = "loky", scheduler: Optional[str] = None):
     from .executor import Executor
 
     cores = os.cpu_count() or 1
@@ -708,7 +709,7 @@ def main():  # pragma: no cover - console-script entry point
     """Runs the command, and then ends the process without the interpreter's teardown (on 2
     cores half a second or more of freeing the numerical libraries' modules and of waiting
     for the worker processes to wind down): by then every file is written and closed, and
-    the workers end with their parent (`executor._ignore_sigint`). An error that is not the
+    the workers end with their parent (`processes.die_with_parent`; the fork server's too). An error that is not the
     command's own (a traceback) takes the ordinary way out."""
     try:
         app()

@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-import os
 import signal
-import sys
-import threading
 import warnings
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 from joblib import Parallel, delayed, parallel_config
 
 from .errors import ShimmyInputError
+from .processes import DEFAULT_JOBS, die_with_parent, sigint_ignored
 
 BACKENDS = ("loky", "dask")
 # loky replaces a worker whose memory, after garbage collection, has grown by 300 MB since its
@@ -28,7 +25,7 @@ class Executor:
     scheduler at `scheduler` (an address such as tcp://127.0.0.1:8786); progress: a progress
     bar on stderr."""
 
-    jobs: int = 2
+    jobs: int = DEFAULT_JOBS
     backend: str = "loky"
     scheduler: str | None = None
     progress: bool = True
@@ -77,7 +74,7 @@ class Executor:
         # ignores it while the call starts (and spawns) them, so that a Ctrl-C while a worker
         # is still importing prints no traceback of the worker's.
         with parallel_config(backend="loky", initializer=_ignore_sigint):
-            with _sigint_ignored():
+            with sigint_ignored():
                 pending = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
         if not description:
             return lambda: list(pending)
@@ -101,40 +98,11 @@ class Executor:
 SERIAL = Executor(jobs=1, progress=False)
 
 
-@contextmanager
-def _sigint_ignored():
-    """SIGINT ignored in this process for the block (main thread only; elsewhere a no-op)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def _ignore_sigint():
     """Worker start-up: leave Ctrl-C to the parent, and die with the parent even if it is
     killed outright (`die_with_parent`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent()
-
-
-def die_with_parent():
-    """(Linux) SIGTERM to this process when its parent ends, however it ends (PR_SET_PDEATHSIG);
-    where the parent has ended already, this process ends now. Elsewhere a no-op."""
-    if not sys.platform.startswith("linux"):
-        return
-    parent = os.getppid()
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != parent:  # the parent ended before the request took effect
-        os._exit(1)
 
 
 def _dask_map(func, items, scheduler):

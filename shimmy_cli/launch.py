@@ -16,6 +16,8 @@ from __future__ import annotations
 import os
 import sys
 
+from .processes import DEFAULT_JOBS, sigint_ignored
+
 # the commands that take --jobs (tests/test_executor.py checks this against the CLI); `run`,
 # whose steps take it, is decided apart
 WORKER_COMMANDS = frozenset({"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "treadmill"})
@@ -42,7 +44,7 @@ def wants_workers(args: list[str]) -> bool:
     if args[0] not in WORKER_COMMANDS or (_option(args, "--backend") or "loky") != "loky":
         return False
     try:
-        jobs = int(_option(args, "--jobs") or 2)
+        jobs = int(_option(args, "--jobs") or DEFAULT_JOBS)
     except ValueError:
         return False  # the command refuses it
     return jobs > 1
@@ -54,15 +56,11 @@ def start_fork_server() -> None:
     workers inherit that): the main process gets it and ends them. joblib is imported after
     the server is started: its import is time the server already works."""
     import multiprocessing
-    import signal
     from multiprocessing import forkserver
 
     multiprocessing.set_forkserver_preload(PRELOAD)
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
+    with sigint_ignored():
         forkserver.ensure_running()
-    finally:
-        signal.signal(signal.SIGINT, previous)
     from joblib.externals.loky.backend.context import set_start_method
 
     set_start_method("forkserver", force=True)

@@ -5,7 +5,7 @@ worker starts with them. Importing this module does that work; nothing else impo
 The server ends with the main process (its workers, each holding the server alive, end with
 the server): without that, a main process killed outright would leave them all behind."""
 
-from .executor import die_with_parent
+from .processes import die_with_parent
 
 die_with_parent()
 

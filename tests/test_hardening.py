@@ -371,9 +371,9 @@ def test_bad_floquet_settings_are_refused_before_any_upstream_work(tmp_path, opt
 
 def test_processes_started_while_workers_are_spawned_ignore_ctrl_c_from_birth():
     """What `Executor.map` does around starting its workers: a process started inside
-    `_sigint_ignored` has SIGINT ignored before it runs a line of its own (an ignored signal
+    `sigint_ignored` has SIGINT ignored before it runs a line of its own (an ignored signal
     stays ignored across exec), and the parent's own handler is back afterwards."""
-    from shimmy_cli.executor import _sigint_ignored
+    from shimmy_cli.processes import sigint_ignored
 
     probe = [
         sys.executable,
@@ -383,7 +383,7 @@ def test_processes_started_while_workers_are_spawned_ignore_ctrl_c_from_birth():
     # as from a terminal (a run in the background may have started with SIGINT ignored)
     before = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        with _sigint_ignored():
+        with sigint_ignored():
             inside = subprocess.run(probe, capture_output=True, text=True, check=True).stdout.strip()
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
         outside = subprocess.run(probe, capture_output=True, text=True, check=True).stdout.strip()
