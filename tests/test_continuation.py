@@ -120,6 +120,23 @@ def test_jobs_and_dask_give_identical_results(damped):
     assert len(one[0]) > 6
 
 
+@pytest.mark.parametrize("config, lengths", [("damped", (0.25,)), ("undamped", (0.065,))])
+def test_a_sections_lobes_side_by_side_give_the_tables_of_one_task_a_section(request, monkeypatch, config, lengths):
+    """Two lobes at l = 0.25 m (damped: 4 Hopf points, 2 branches) and the undamped chessboard at
+    0.065 m (6 Hopf points, 4 branches, not all joining neighbours): the branches followed on
+    two workers, then each section completed, equal the sections followed one task each."""
+    cfg = request.getfixturevalue(config)
+    s, hs = continuation_settings(cfg, caster_lengths=lengths), hopf_settings(cfg)
+    one = cstage.compute_continuation(cfg.model, None, s, hs, SERIAL)
+    calls, needs_more = [], cstage.needs_more
+    monkeypatch.setattr(cstage, "needs_more", lambda t, traced: calls.append(sorted(traced)) or needs_more(t, traced))
+    two = cstage.compute_continuation(cfg.model, None, s, hs, Executor(jobs=2, progress=False))
+    for a, b in zip(one, two, strict=True):
+        pd.testing.assert_frame_equal(a, b)
+    assert calls == ([[0, 2]] if config == "damped" else [[0, 2, 4]])  # the points followed side by side
+    assert one[0]["branch_id"].nunique() == (2 if config == "damped" else 4)
+
+
 def test_continue_command_writes_tables_and_is_cached(tmp_path, damped, monkeypatch):
     out = tmp_path / "out"
     base = ["--config", str(damped.path), "--out", str(out), "--quiet"]

@@ -3,7 +3,8 @@ continuation in V, along sections of fixed caster length.
 
 Reads hopf.parquet. Each section starts a branch at every Hopf point not yet reached by an
 earlier branch, with a small cycle on the predicted cone, and follows it until it returns to a
-Hopf point, leaves the speed window, or ends. Writes branches.parquet, orbits.parquet,
+Hopf point, leaves the speed window, or ends; on worker processes, a section's branches are
+followed side by side (`_sections_side_by_side`). Writes branches.parquet, orbits.parquet,
 folds.parquet and figures (the ψ_max surface, one-parameter diagrams per section).
 """
 
@@ -155,49 +156,128 @@ class SectionTask:
     settings: ContinuationSettings
 
 
-def continue_section(task: SectionTask):
-    """All branches at one caster length: (branch rows, orbit rows)."""
-    p, l, points, s = task.params, task.l, task.points, task.settings
-    problem = OrbitProblem(p, l, PeriodicMesh(s.intervals, s.degree), jacobian_method=s.jacobian)
-    branch_rows, orbit_rows = [], []
-    covered = np.zeros(len(points), dtype=bool)
+@dataclass(frozen=True)
+class TracedBranch:
+    """One branch's tables (branch rows without branch_id and hopf_end, its orbits without
+    branch_id) and where it ended: returned to a Hopf point (stopped) at speed V_end."""
+
+    stopped: bool
+    V_end: float
+    rows: list
+    orbits: pd.DataFrame
+
+
+def _problem(task: SectionTask) -> OrbitProblem:
+    s = task.settings
+    return OrbitProblem(task.params, task.l, PeriodicMesh(s.intervals, s.degree), jacobian_method=s.jacobian)
+
+
+def _traced(task: SectionTask, problem: OrbitProblem, h: int) -> TracedBranch | None:
+    """The branch from the section's Hopf point h, or None if its first cycle fails."""
+    V_cr, omega, slope, crit = task.points[h]
+    speeds = np.sort([pt[0] for pt in task.points])
+    branch = follow_branch(problem, V_cr, omega, slope, task.settings, step_limit(speeds, V_cr))
+    if branch is None:
+        return None
     theta = problem.mesh.points
-    speeds = np.sort([pt[0] for pt in points])
-    for h, (V_cr, omega, slope, crit) in enumerate(points):
+    rows, frames = [], []
+    for k, pt in enumerate(branch.points):
+        Om, psi, T = problem.split(pt.x)
+        rows.append(
+            dict(
+                l=task.l,
+                point=k,
+                V=pt.p,
+                T=T,
+                psi_max=float(np.max(np.abs(psi))),
+                kind=KIND[pt.kind],
+                smooth=bool(pt.smooth),
+                newton_iterations=pt.newton_iterations,
+                residual=pt.residual,
+                converged=bool(np.isfinite(pt.residual) and pt.residual < 1e-6),
+                hopf_start=crit,
+            )
+        )
+        frames.append(pd.DataFrame(dict(l=task.l, branch_id=-1, point=k, t=theta * T, psi=psi, Omega=Om)))
+    stopped = branch.status == cont.Status.STOPPED
+    return TracedBranch(stopped, float(branch.points[-1].p), rows, pd.concat(frames, ignore_index=True))
+
+
+def branch_from(item: tuple[SectionTask, int]) -> TracedBranch | None:
+    """`_traced` for item = (section task, Hopf point h): one branch, on a worker."""
+    task, h = item
+    return _traced(task, _problem(task), h)
+
+
+def continue_section(task: SectionTask, traced: dict | None = None):
+    """All branches at one caster length: (branch rows, orbit frames). A branch starts at
+    every Hopf point, in order, that no earlier branch returned to; traced: branches already
+    followed (`branch_from`), by Hopf point; the others are followed here."""
+    points, traced = task.points, dict(traced or {})
+    problem = None
+    covered = np.zeros(len(points), dtype=bool)
+    branch_rows, orbit_frames = [], []
+    for h in range(len(points)):
         if covered[h]:
             continue
         covered[h] = True
-        branch = follow_branch(problem, V_cr, omega, slope, s, step_limit(speeds, V_cr))
+        if h not in traced:
+            problem = problem or _problem(task)
+            traced[h] = _traced(task, problem, h)
+        branch = traced[h]
         if branch is None:
             continue
-        bid = len({r["branch_id"] for r in branch_rows})
         end = ""
-        if branch.status == cont.Status.STOPPED:  # returned to a Hopf point: do not start there again
-            V_end = branch.points[-1].p
-            nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - V_end))
+        if branch.stopped:  # returned to a Hopf point: do not start there again
+            nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - branch.V_end))
             end = points[nearest][3]
             covered[nearest] = True  # (a branch may also return to the point it left)
-        for k, pt in enumerate(branch.points):
-            Om, psi, T = problem.split(pt.x)
-            branch_rows.append(
-                dict(
-                    l=l,
-                    branch_id=bid,
-                    point=k,
-                    V=pt.p,
-                    T=T,
-                    psi_max=float(np.max(np.abs(psi))),
-                    kind=KIND[pt.kind],
-                    smooth=bool(pt.smooth),
-                    newton_iterations=pt.newton_iterations,
-                    residual=pt.residual,
-                    converged=bool(np.isfinite(pt.residual) and pt.residual < 1e-6),
-                    hopf_start=crit,
-                    hopf_end=end,
-                )
-            )
-            orbit_rows.append(pd.DataFrame(dict(l=l, branch_id=bid, point=k, t=theta * T, psi=psi, Omega=Om)))
-    return branch_rows, orbit_rows
+        bid = len(orbit_frames)
+        branch_rows += [r | dict(branch_id=bid, hopf_end=end) for r in branch.rows]
+        orbit_frames.append(branch.orbits.assign(branch_id=bid))
+    return branch_rows, orbit_frames
+
+
+def needs_more(task: SectionTask, traced: dict) -> bool:
+    """Whether the section needs a branch that `traced` lacks (`continue_section`'s order)."""
+    points = task.points
+    covered = np.zeros(len(points), dtype=bool)
+    for h in range(len(points)):
+        if covered[h]:
+            continue
+        if h not in traced:
+            return True
+        covered[h] = True
+        branch = traced[h]
+        if branch is not None and branch.stopped:
+            covered[min(range(len(points)), key=lambda i: abs(points[i][0] - branch.V_end))] = True
+    return False
+
+
+def _section_task(item):
+    return continue_section(*item)
+
+
+def _sections_side_by_side(tasks: list[SectionTask], executor: Executor) -> list:
+    """continue_section of every task, the branches of one section on several workers: first
+    from every other Hopf point of each section (0, 2, ...: a lobe's branch usually joins its
+    two Hopf points, so these are the ones not reached by an earlier branch), then each
+    section completed (on a worker where it needs more branches). The same tables as one
+    task per section."""
+    items = [(k, h) for k, t in enumerate(tasks) for h in range(0, len(t.points), 2)]
+    # dearest first: sections with more Hopf points, then slower points (more tips in the patch)
+    done = executor.map(
+        branch_from,
+        [(tasks[k], h) for k, h in items],
+        "sections",
+        cost=lambda it: (len(it[0].points), -it[0].points[it[1]][0]),
+    )
+    traced = [{} for _ in tasks]
+    for (k, h), branch in zip(items, done, strict=True):
+        traced[k][h] = branch
+    more = [k for k, t in enumerate(tasks) if needs_more(t, traced[k])]
+    completed = dict(zip(more, executor.map(_section_task, [(tasks[k], traced[k]) for k in more], "sections"), strict=True))
+    return [completed[k] if k in completed else continue_section(t, traced[k]) for k, t in enumerate(tasks)]
 
 
 def link_folds(folds: pd.DataFrame, sections=(), max_rel_dv=0.1) -> np.ndarray:
@@ -221,10 +301,12 @@ def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSetting
     hopf_table: the Hopf stage's rows (None: Hopf points evaluated at every section)."""
     executor = executor or Executor()
     tasks = [SectionTask(p, l, tuple(hopf_points_at(p, l, hopf_table, s, hs)), s) for l in section_lengths(s)]
-    # dearest first: more Hopf points (branches), then slower ones (more tips in the patch)
-    parts = executor.map(
-        continue_section, tasks, "sections", cost=lambda t: (len(t.points), -min((pt[0] for pt in t.points), default=0))
-    )
+    if executor.pooled and any(len(t.points) > 2 for t in tasks):  # a section with several branches
+        parts = _sections_side_by_side(tasks, executor)
+    else:  # dearest first: more Hopf points (branches), then slower ones (more tips in the patch)
+        parts = executor.map(
+            continue_section, tasks, "sections", cost=lambda t: (len(t.points), -min((pt[0] for pt in t.points), default=0))
+        )
     branches = pd.DataFrame([r for part in parts for r in part[0]], columns=BRANCH_COLUMNS)
     orbit_frames = [f for part in parts for f in part[1]]
     orbits = (
