@@ -328,13 +328,19 @@ def curves(
 def _print_domains(name, run):
     """The curve-based chart's areas beside the sections', and what the user should know."""
     areas, faces, joins = run["domain_areas"], run["domain_faces"], run["fold_joins"]
-    typer.echo(
-        f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (over the sections' span) vs the sections:"
-    )
-    for r in areas[(areas["area"] > 0) | (areas["area_sections"] > 0)].itertuples():
+    shown = areas[(areas["area"] > 0) | (areas["area_sections"] > 0)]
+    if areas["area_span"].isna().all():  # one section: no span of l to compare over
+        typer.echo(f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (one section: none of its own):")
+        for r in shown.itertuples():
+            typer.echo(f"  {r.domain:18s} {r.area:.6f}")
+    else:
         typer.echo(
-            f"  {r.domain:18s} {r.area:.6f} ({r.area_span:.6f}) vs {r.area_sections:.6f}  ({100 * r.rel_difference:+.2f} %)"
+            f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (over the sections' span) vs the sections:"
         )
+        for r in shown.itertuples():
+            typer.echo(
+                f"  {r.domain:18s} {r.area:.6f} ({r.area_span:.6f}) vs {r.area_sections:.6f}  ({100 * r.rel_difference:+.2f} %)"
+            )
     voted = faces[faces["samples"] > 0]
     if len(voted):
         typer.echo(f"  section samples inside a face that agree with its label: at least {100 * voted['agreement'].min():.1f} %")
