@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import threading
 import warnings
 from dataclasses import dataclass
 
@@ -54,37 +53,7 @@ class Executor:
             return _dask_map(func, items, self.scheduler)
         if self.jobs == 1 or len(items) <= 1:
             return self._collect(map(func, items), len(items), description)
-        if self.pooled and _pool_starting():
-            return self._map_while_starting(func, items, description)
         return self.submit(func, items, description or "working")()
-
-    def _map_while_starting(self, func, items, description: str) -> list:
-        """map's first call under the fork server: the workers are started on a thread (a
-        start waits until the server has imported everything) while this process works
-        through the items from the front; the workers take the rest once they are up. Only
-        under the fork server: its workers are the server's children, not the thread's (a
-        worker's death signal, `die_with_parent`, comes when the thread that started it ends)."""
-        global _POOL_MADE
-        error = []
-
-        def start():
-            try:
-                with parallel_config(backend="loky", initializer=_ignore_sigint):
-                    Parallel(n_jobs=self.jobs)(delayed(_nothing)(k) for k in range(self.jobs))
-            except BaseException as exc:  # noqa: BLE001 - raised on the calling thread below
-                error.append(exc)
-
-        starting = threading.Thread(target=start, name="workers-start", daemon=True)
-        starting.start()
-        done = []
-        while starting.is_alive() and len(done) < len(items):
-            done.append(func(items[len(done)]))
-        starting.join()
-        _POOL_MADE = True
-        if error:
-            raise error[0]
-        rest = items[len(done) :]
-        return done + (self.submit(func, rest, description or "working")() if rest else [])
 
     @property
     def pooled(self) -> bool:
@@ -104,11 +73,9 @@ class Executor:
         # They ignore it from birth (an ignored signal stays ignored across exec): the parent
         # ignores it while the call starts (and spawns) them, so that a Ctrl-C while a worker
         # is still importing prints no traceback of the worker's.
-        global _POOL_MADE
         with parallel_config(backend="loky", initializer=_ignore_sigint):
             with sigint_ignored():
                 pending = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
-        _POOL_MADE = True
         if not description:
             return lambda: list(pending)
         return lambda: self._collect(pending, len(items), description)
@@ -129,22 +96,6 @@ class Executor:
 
 
 SERIAL = Executor(jobs=1, progress=False)
-
-
-_POOL_MADE = False  # whether this process has started its worker processes
-
-
-def _pool_starting() -> bool:
-    """Whether the next pooled call starts the workers, from the fork server (`launch`)."""
-    if _POOL_MADE:
-        return False
-    from joblib.externals.loky.backend.context import get_start_method
-
-    return get_start_method() == "forkserver"
-
-
-def _nothing(k):
-    return k
 
 
 def _ignore_sigint():

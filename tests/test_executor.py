@@ -44,38 +44,6 @@ def test_a_started_map_keeps_its_error_for_its_own_waiter():
         pending()
 
 
-FIRST_MAP = """
-import json, os, sys
-sys.path.insert(0, {tests!r})
-from joblib.externals.loky.backend.context import set_start_method
-from shimmy_cli import executor
-from test_executor import _pid_square
-set_start_method("forkserver", force=True)
-ex = executor.Executor(jobs=2, progress=False)
-first = ex.map(_pid_square, range(40))
-second = ex.map(_pid_square, range(20))
-print(json.dumps(dict(pid=os.getpid(), first=first, second=second, made=executor._POOL_MADE)))
-"""
-
-
-def test_while_the_workers_start_from_the_fork_server_this_process_takes_items():
-    """The first map under the fork server (as `launch` sets it up, in a fresh process): this
-    process works through the items from the front while the workers start, the workers take
-    the rest; results in order. The next map is the workers' alone."""
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    script = FIRST_MAP.format(tests=str(Path(__file__).parent))
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
-    out = json.loads(done.stdout.strip().splitlines()[-1])
-    assert [r[1] for r in out["first"]] == [x * x for x in range(40)]
-    assert [r[1] for r in out["second"]] == [x * x for x in range(20)]
-    assert out["first"][0][0] == out["pid"]  # taken here before a worker was up
-    assert out["made"] and out["pid"] not in {r[0] for r in out["second"]}
-
-
 def test_the_launcher_knows_every_command_that_starts_workers():
     """launch.WORKER_COMMANDS (read before the CLI is imported) against the CLI's own options."""
     import typer
