@@ -198,7 +198,6 @@ class Resolver:
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
         self._computed: list[str] = []  # the stages computed, in order
-        self._targets: set[str] = set()  # the stages resolved as targets
 
     def resolve(
         self, name: str, overrides: dict | None = None, target: bool = False, detached: dict | None = None, started=False
@@ -208,8 +207,6 @@ class Resolver:
         folder; started: a stage with `start` may return before its work is done (the
         caller settles the output)."""
         stage = _stage(name)
-        if target:
-            self._targets.add(name)
         detached = detached or {}
         is_detached = self._touches(name, detached)
         memo = (name, stable_hash(detached) if is_detached else "", target)
@@ -332,10 +329,7 @@ class Resolver:
             self._drawn.add(stage.name)
             # a worker is sent the output without the tables its files hold; the thread shares them
             source = _portable(out) if self.executor.pooled else out
-            formats = [("png", "pdf")]
-            if self.executor.pooled and stage.name in self._targets and len(stage.figures) < self.executor.jobs:
-                formats = [("png",), ("pdf",)]  # a target's figure, likely the run's last: its files side by side
-            tasks = [FigureTask(stage.name, name, self.config, self.out, source, f) for name in stage.figures for f in formats]
+            tasks = [FigureTask(stage.name, name, self.config, self.out, source) for name in stage.figures]
             if self.executor.pooled:  # a task a figure: a stage's figures drawn side by side
                 pending = self.executor.submit(draw_figure, tasks)
                 self._drawing.append((out, lambda: [p for paths in pending() for p in paths]))
@@ -375,7 +369,6 @@ class FigureTask:
     config: Config
     folder: Path
     out: StageOutput
-    formats: tuple[str, ...] = ("png", "pdf")
 
 
 def _portable(out: StageOutput) -> StageOutput:
@@ -388,7 +381,7 @@ def _portable(out: StageOutput) -> StageOutput:
 def draw_figure(task: FigureTask) -> list[Path]:
     """Draw and save one figure (in a worker process or on a thread); the paths written."""
     fig = _stage(task.stage).draw(task.config, task.out, task.out.inputs, task.figure)
-    return store.save_figure(fig, task.folder / task.figure, formats=task.formats)
+    return store.save_figure(fig, task.folder / task.figure)
 
 
 def _tuples(overrides: dict) -> dict:
