@@ -351,50 +351,18 @@ def _amplitude_solver(problem: LineProblem, options):
     return s_of, solved, solve
 
 
-S_TOL = 1e-7  # scaled plane: the least s is sought to this (5e-9 m/s in V, 1e-9 m in l)
-
-
-def least_by_parabolas(f, lo, mid, hi, f_tol, x_tol, max_steps=12) -> float:
-    """The least place of f in the bracket lo < mid < hi (f(mid) below f(lo) and f(hi)) by
-    successive parabolas through the least value found and its neighbours; a golden step into
-    the larger side where a parabola opens downwards. Stops once the parabola promises less
-    than f_tol below the least value (at a smooth minimum after two or three steps), or the
-    neighbours are within 4 x_tol. f should cache its values (each is asked for again)."""
-    xs = [lo, mid, hi]
-    for _ in range(max_steps):
-        xs.sort()
-        k = min(range(1, len(xs) - 1), key=lambda i: f(xs[i]))
-        a, m, b = xs[k - 1], xs[k], xs[k + 1]
-        fa, fm, fb = f(a), f(m), f(b)
-        if b - a < 4 * x_tol:
-            return m
-        c = ((fb - fm) / (b - m) - (fm - fa) / (m - a)) / (b - a)  # the parabola fm + g (x - m) + c (x - m)²
-        g = (fm - fa) / (m - a) + c * (m - a)
-        if c > 0 and g * g / (4 * c) < f_tol:
-            return m
-        v = m - g / (2 * c) if c > 0 else np.nan
-        if not a < v < b:
-            v = m + 0.382 * ((b - m) if b - m > m - a else (a - m))
-        elif abs(v - m) < x_tol:  # too close to tell apart: x_tol towards the vertex
-            v = m + np.copysign(x_tol, v - m)
-        xs.append(float(v))
-    return min(xs, key=f)
-
-
 def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, width=0.04, tol=1e-3):
     """The turning point of the cycles on the line: the least s over the family of cycles
     parametrised by A = Ω(0), by bracketing around u_guess's A (relative half-width `width`)
-    and successive parabolas until they promise less than S_TOL in s (s is quadratic in A at
-    a smooth minimum, so the fold's place is far more accurate than A). Smooth or a corner:
-    the rise of s over 4δ beyond the minimum is 16 times that over δ at a smooth minimum, 4
-    times at a corner; at a corner, where s is linear on each side, bounded Brent to a
-    relative tol in A.
+    and bounded Brent to a relative tol in A (s is quadratic in A at a smooth minimum, so the
+    fold's place is far more accurate than A). Smooth or a corner: the rise of s over 4δ
+    beyond the minimum is 16 times that over δ at a smooth minimum, 4 times at a corner.
     Returns (u, V, l, newton iterations, residual, smooth) or None (no minimum found)."""
     from scipy.optimize import minimize_scalar
 
     from ..numerics.newton import NewtonOptions
 
-    options = NewtonOptions(tol=1e-8, max_iter=8, stall=2)  # fold places within 1e-6 m/s of those at 1e-10
+    options = NewtonOptions(tol=1e-10, max_iter=8, stall=2)
     s_of, solved, solve = _amplitude_solver(problem, options)
     N = orbits.mesh.size
     A0 = float(u_guess[0])
@@ -416,15 +384,14 @@ def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, width=0.04, tol=
         return None
     if s_of(mid) >= FAILED or lo <= 0:
         return None
-    A = least_by_parabolas(s_of, lo, mid, hi, S_TOL, tol * A0)
-    d = 1e-2 * A  # ten times the tolerance: the rise is s's, not the error of the minimum's place
-    rise = [s_of(A + k * d) - s_of(A) for k in (1, 4)]
-    smooth = bool(rise[1] > 8 * rise[0]) if rise[0] > 0 else True
-    if not smooth:  # a corner: s is linear on each side, and its least place needs the bracket small
-        A = float(minimize_scalar(s_of, bounds=(A - d, A + d), method="bounded", options=dict(xatol=tol * A0)).x)
+    best = minimize_scalar(s_of, bounds=(lo, hi), method="bounded", options=dict(xatol=tol * A0))
+    A = float(best.x)
     u, s_min, result = solved[A]
     if s_min >= FAILED:
         return None
+    d = 1e-2 * A  # ten times the tolerance: the rise is s's, not the error of the minimum's place
+    rise = [s_of(A + k * d) - s_min for k in (1, 4)]
+    smooth = bool(rise[1] > 8 * rise[0]) if rise[0] > 0 else True
     V, l = problem.at(s_min)
     return u, V, l, result.iterations, result.residual, smooth
 
