@@ -330,7 +330,7 @@ def _print_domains(name, run):
     areas, faces, joins = run["domain_areas"], run["domain_faces"], run["fold_joins"]
     shown = areas[(areas["area"] > 0) | (areas["area_sections"] > 0)]
     if areas["area_span"].isna().all():  # one section: no span of l to compare over
-        typer.echo(f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (one section: none of its own):")
+        typer.echo(f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (one section: none to compare):")
         for r in shown.itertuples():
             typer.echo(f"  {r.domain:18s} {r.area:.6f}")
     else:

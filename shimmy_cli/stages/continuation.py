@@ -209,22 +209,20 @@ def branch_from(item: tuple[SectionTask, int]) -> TracedBranch | None:
     return _traced(task, _problem(task), h)
 
 
-def continue_section(task: SectionTask, traced: dict | None = None):
-    """All branches at one caster length: (branch rows, orbit frames). A branch starts at
-    every Hopf point, in order, that no earlier branch returned to; traced: branches already
-    followed (`branch_from`), by Hopf point; the others are followed here."""
-    points, traced = task.points, dict(traced or {})
-    problem = None
+class _NotTraced(Exception):
+    """A branch that the branches given beforehand lack."""
+
+
+def _in_order(points, branch_at):
+    """(h, branch, criticality of the Hopf point it returned to or "") of a section's
+    branches in order: one from every Hopf point h that no earlier branch returned to;
+    branch_at(h) gives it (a TracedBranch, or None where its first cycle failed)."""
     covered = np.zeros(len(points), dtype=bool)
-    branch_rows, orbit_frames = [], []
     for h in range(len(points)):
         if covered[h]:
             continue
         covered[h] = True
-        if h not in traced:
-            problem = problem or _problem(task)
-            traced[h] = _traced(task, problem, h)
-        branch = traced[h]
+        branch = branch_at(h)
         if branch is None:
             continue
         end = ""
@@ -232,7 +230,23 @@ def continue_section(task: SectionTask, traced: dict | None = None):
             nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - branch.V_end))
             end = points[nearest][3]
             covered[nearest] = True  # (a branch may also return to the point it left)
-        bid = len(orbit_frames)
+        yield h, branch, end
+
+
+def continue_section(task: SectionTask, traced: dict | None = None):
+    """All branches at one caster length: (branch rows, orbit frames). traced: branches
+    already followed (`branch_from`), by Hopf point; the others are followed here."""
+    traced, problem = dict(traced or {}), None
+
+    def branch_at(h):
+        nonlocal problem
+        if h not in traced:
+            problem = problem or _problem(task)
+            traced[h] = _traced(task, problem, h)
+        return traced[h]
+
+    branch_rows, orbit_frames = [], []
+    for bid, (_, branch, end) in enumerate(_in_order(task.points, branch_at)):
         branch_rows += [r | dict(branch_id=bid, hopf_end=end) for r in branch.rows]
         orbit_frames.append(branch.orbits.assign(branch_id=bid))
     return branch_rows, orbit_frames
@@ -240,17 +254,17 @@ def continue_section(task: SectionTask, traced: dict | None = None):
 
 def needs_more(task: SectionTask, traced: dict) -> bool:
     """Whether the section needs a branch that `traced` lacks (`continue_section`'s order)."""
-    points = task.points
-    covered = np.zeros(len(points), dtype=bool)
-    for h in range(len(points)):
-        if covered[h]:
-            continue
+
+    def branch_at(h):
         if h not in traced:
-            return True
-        covered[h] = True
-        branch = traced[h]
-        if branch is not None and branch.stopped:
-            covered[min(range(len(points)), key=lambda i: abs(points[i][0] - branch.V_end))] = True
+            raise _NotTraced
+        return traced[h]
+
+    try:
+        for _ in _in_order(task.points, branch_at):
+            pass
+    except _NotTraced:
+        return True
     return False
 
 
