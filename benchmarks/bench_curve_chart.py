@@ -37,7 +37,8 @@ from shimmy_cli.model.warmup import compile_kernels
 from shimmy_cli.stages import labels as lstage
 
 ROOT = Path(__file__).resolve().parents[1]
-WINDOW = "v_min = 0.3\nv_max = 1.6\nl_min = 0.1\nl_max = 0.3\n"
+V_WINDOW, L_WINDOW = (0.3, 1.6), (0.1, 0.3)  # m/s, m
+WINDOW = f"v_min = {V_WINDOW[0]}\nv_max = {V_WINDOW[1]}\nl_min = {L_WINDOW[0]}\nl_max = {L_WINDOW[1]}\n"
 CHART = "[chart]\n" + WINDOW + "n_v = 66\nn_l = 41\n"
 CURVE_SECTIONS = (0.25,)  # one section through every face (checked)
 THREE_SECTIONS = (0.15, 0.2, 0.25)
@@ -87,7 +88,7 @@ def main(repeats: int = REPEATS):
         section_chart, _ = store.read_table(tmp / "sections" / "section_chart.parquet")
     # the sections label the faces: every face must hold samples of them, slivers of the
     # geometry aside (labelled from their neighbour: between a join's chord and its Hopf curve)
-    window_area = (1.6 - 0.3) * (0.3 - 0.1)
+    window_area = (V_WINDOW[1] - V_WINDOW[0]) * (L_WINDOW[1] - L_WINDOW[0])
     unlabelled = [int(((f["samples"] == 0) & (f["area"] >= SLIVER * window_area)).sum()) for f in (faces, faces_3)]
     present = areas_3["area"].to_numpy() > 0
     same_polygons = float(np.max(np.abs(areas["area"].to_numpy()[present] / areas_3["area"].to_numpy()[present] - 1)))
@@ -107,7 +108,7 @@ def main(repeats: int = REPEATS):
         "curve_chart",
         dict(
             config="paper-damped",
-            window=dict(V=[0.3, 1.6], l=[0.1, 0.3]),
+            window=dict(V=list(V_WINDOW), l=list(L_WINDOW)),
             cores=2,
             wall_s_curves=round(t_curves, 1),
             wall_s_33_sections=round(t_sections, 1),

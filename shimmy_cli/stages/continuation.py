@@ -214,8 +214,8 @@ class _NotTraced(Exception):
 
 
 def _in_order(points, branch_at):
-    """(h, branch, criticality of the Hopf point it returned to or "") of a section's
-    branches in order: one from every Hopf point h that no earlier branch returned to;
+    """(branch, criticality of the Hopf point it returned to or "") of a section's branches
+    in order: one from every Hopf point h that no earlier branch returned to;
     branch_at(h) gives it (a TracedBranch, or None where its first cycle failed)."""
     covered = np.zeros(len(points), dtype=bool)
     for h in range(len(points)):
@@ -230,7 +230,7 @@ def _in_order(points, branch_at):
             nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - branch.V_end))
             end = points[nearest][3]
             covered[nearest] = True  # (a branch may also return to the point it left)
-        yield h, branch, end
+        yield branch, end
 
 
 def continue_section(task: SectionTask, traced: dict | None = None):
@@ -246,7 +246,7 @@ def continue_section(task: SectionTask, traced: dict | None = None):
         return traced[h]
 
     branch_rows, orbit_frames = [], []
-    for bid, (_, branch, end) in enumerate(_in_order(task.points, branch_at)):
+    for bid, (branch, end) in enumerate(_in_order(task.points, branch_at)):
         branch_rows += [r | dict(branch_id=bid, hopf_end=end) for r in branch.rows]
         orbit_frames.append(branch.orbits.assign(branch_id=bid))
     return branch_rows, orbit_frames
