@@ -411,9 +411,8 @@ def _join(lower, upper, l1, l2):
 def _draw_domain_strip(ax, chart, lo, hi):
     sec = chart.sort_values("V")
     V, dom = sec["V"].to_numpy(), sec["domain"].to_numpy()
-    dv = np.diff(V).mean() if len(V) > 1 else 0.01
     for name, (colour, _) in DOMAIN_STYLE.items():
-        spans = [(v - dv / 2, dv) for v in V[dom == name]]
+        spans = [(a, b - a) for a, b in _intervals(V, dom == name)]  # a bar a run of speeds, not a speed
         if spans and name != "stable":
             ax.broken_barh(spans, (lo, hi - lo), facecolors=colour, edgecolor="none")
     ax.set_ylim(lo, hi)

@@ -76,6 +76,12 @@ def read_table(path) -> tuple[pd.DataFrame, dict]:
 
 def save_figure(fig, path, formats=("png", "pdf")) -> list[Path]:
     """Save a matplotlib figure atomically in each format: `path` plus ".png", ".pdf"."""
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+    if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):
+        # what fig.tight_layout() leaves behind: with it, every savefig draws the whole figure
+        # once more to lay out what is laid out already (the files are the same bytes without)
+        fig.set_layout_engine(None)
     out = []
     for fmt in formats:
         target = Path(path).parent / f"{Path(path).name}.{fmt}"
