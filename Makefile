@@ -18,7 +18,10 @@ $(VENV)/.kernels: $(BIN)/shimmy shimmy_cli/model/contact_kernels.py shimmy_cli/n
 	$(BIN)/python -m shimmy_cli.model.warmup
 	touch $@
 
+# The package's bytecode written beforehand too: with PYTHONDONTWRITEBYTECODE set (as on some
+# machines), every run and its fork server would compile its modules from source.
 setup: $(BIN)/shimmy $(VENV)/.kernels
+	$(BIN)/python -m compileall -q shimmy_cli
 
 # Lint and format check first (fast), then the suite.
 test: setup
