@@ -368,8 +368,9 @@ class CurveSettings(_Settings):
     """Two-parameter curves in the window V ∈ [v_min, v_max] m/s, l ∈ [l_min, l_max] m (each
     left out: the chart's). Hopf curves are started from every sign change of the residual on
     l_levels levels of l and phi_levels levels of the delay phase, and followed with steps of
-    at most step_max (scaled (φ [rad], l / (window height / 30))); figure points at most
-    max_gap apart in (V [m/s], l / 0.1 m)."""
+    at most step_max (scaled (φ [rad], l / (window height / 30))); points added where a chord
+    strays from the curve by more than max_sag, or neighbours are more than max_gap apart, in
+    (V [m/s], l / 0.1 m)."""
 
     v_min: float | None = setting(None, minimum=0, exclusive=True, why="towing speed V")
     v_max: float | None = setting(None, below=MAX_SPEED, why="m/s")
@@ -378,7 +379,8 @@ class CurveSettings(_Settings):
     l_levels: int = setting(25, minimum=2, below=1001)
     phi_levels: int = setting(400, minimum=2, below=10001)
     step_max: float = setting(0.2, minimum=0, exclusive=True, below=2.0)
-    max_gap: float = setting(0.01, minimum=0, exclusive=True, below=1.0)
+    max_gap: float = setting(0.05, minimum=0, exclusive=True, below=1.0)
+    max_sag: float = setting(1e-4, minimum=0, exclusive=True, below=0.1)
 
 
 def curve_settings(config: Config | None = None, **overrides) -> CurveSettings:

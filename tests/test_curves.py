@@ -123,6 +123,31 @@ def test_curves_stage_on_paper_damped(damped):
         assert count_roots_right_of(p, row.V_curve, row.l, re_min=0.02) > 0
 
 
+def test_resampled_chords_keep_within_max_sag_of_the_curve(damped, traced):
+    """After resampling, the curve's own point half way along each chord (Newton on R = 0
+    normal to the chord) lies within 2 max_sag of the chord in (V [m/s], l / 0.1 m), where
+    the traced chords strayed by up to ten times that; a smaller max_sag adds points."""
+    p = damped.model
+
+    def strays(c):
+        out = []
+        for i in range(len(c.V) - 1):
+            phi, l = hc._point_between(p, c, i, 0.5)
+            V, _ = hc.speed_and_frequency(p, phi, l)
+            a, b = np.array([c.V[i], c.l[i] / 0.1]), np.array([c.V[i + 1], c.l[i + 1] / 0.1])
+            t, r = (b - a) / np.linalg.norm(b - a), np.array([V, l / 0.1]) - a
+            out.append(abs(r[0] * t[1] - r[1] * t[0]))
+        return np.array(out)
+
+    worst_traced = max(strays(c).max() for c in traced(damped))
+    assert worst_traced > 1e-3
+    for max_sag in (1e-4, 3e-5):
+        resampled = [hc.resample(c, 1.0, p, max_sag=max_sag) for c in traced(damped)]
+        assert max(strays(c).max() for c in resampled) < 2 * max_sag
+    coarse, fine = (sum(len(hc.resample(c, 1.0, p, max_sag=m).V) for c in traced(damped)) for m in (1e-4, 3e-5))
+    assert sum(len(c.V) for c in traced(damped)) < coarse < fine
+
+
 def test_segment_crossings_of_a_sine_and_a_line_and_of_a_figure_eight():
     """y = sin x crosses y = 0.3 where x = asin 0.3 + 2kπ or π - asin 0.3 + 2kπ; a figure
     eight (x, y) = (sin 2t, sin t) crosses itself once, at the origin."""

@@ -395,13 +395,28 @@ def degenerate_hopf_points(
     return out
 
 
-def resample(curve: HopfCurve, max_gap: float, p: ModelParameters) -> HopfCurve:
-    """The curve with points added (projected onto R = 0) wherever two neighbours are further
-    apart than max_gap in (V / (m/s), l / 0.1 m), so that a figure of it is smooth."""
+def _turning(xy: np.ndarray) -> np.ndarray:
+    """The angle [rad] between the chords on either side of each point of the polyline xy
+    (0 at its ends)."""
+    d = np.diff(xy, axis=0)
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs(np.angle(np.exp(1j * np.diff(heading))))
+    return np.concatenate([[0.0], turn, [0.0]])
+
+
+def resample(curve: HopfCurve, max_gap: float, p: ModelParameters, max_sag: float = np.inf) -> HopfCurve:
+    """The curve with points added (projected onto R = 0) where a chord strays from the curve
+    by more than max_sag, or two neighbours are further apart than max_gap, in
+    (V / (m/s), l / 0.1 m): so that a figure of it, and a polygon bounded by it, is smooth.
+    A chord of length h turning by θ (the larger turning at its two ends, on an arc: h κ)
+    strays by about h θ / 8; cut into n pieces, by that over n²."""
+    xy = np.column_stack([curve.V, curve.l / 0.1])
+    turn = _turning(xy)
     phi, l = [curve.phi[0]], [curve.l[0]]
     for i in range(len(curve.phi) - 1):
-        gap = math.hypot(curve.V[i + 1] - curve.V[i], (curve.l[i + 1] - curve.l[i]) / 0.1)
-        n = int(math.ceil(gap / max_gap)) if np.isfinite(gap) else 1
+        gap = math.hypot(*(xy[i + 1] - xy[i]))
+        sag = gap * max(turn[i], turn[i + 1]) / 8
+        n = max(math.ceil(gap / max_gap), math.ceil(math.sqrt(sag / max_sag))) if np.isfinite(gap + sag) else 1
         for k in range(1, n):
             pt = _point_between(p, curve, i, k / n)
             if pt is not None:

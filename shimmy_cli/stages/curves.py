@@ -198,7 +198,7 @@ def compute_curves(p: ModelParameters, s: CurveSettings, chart: dict, boundaries
             f"(at most {MAX_PHASE:g}); raise v_min"
         )
     traced = hc.trace_hopf_curves(p, window, step_max=s.step_max, n_l_levels=s.l_levels, n_phi_levels=s.phi_levels)
-    curves = [hc.resample(c, s.max_gap, p) for c in traced]
+    curves = [hc.resample(c, s.max_gap, p, s.max_sag) for c in traced]
     quantities = _start_quantities(p, curves, hs, executor)  # δ on the workers while this process checks
     check = chart_check(p, curves, boundaries, chart, window)
     crossings = hc.hopf_hopf_points(p, curves) + hc.neutral_line_points(p, curves)

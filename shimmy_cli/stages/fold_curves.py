@@ -145,9 +145,10 @@ def _trace_half(item):
 
 
 def subcritical_section(hopf_curves: pd.DataFrame, dh, window) -> float | None:
-    """The caster length DH_OFFSET along the Hopf curve from the degenerate Hopf point dh
-    (a codim2 row) to the side where δ > 0 (there the fold curve born at dh runs beside the
-    Hopf curve), or None if that leaves the window (v_min, v_max, l_min, l_max)."""
+    """The caster length DH_OFFSET from the degenerate Hopf point dh (a codim2 row) in l,
+    towards the side of its Hopf curve where δ > 0 (there the fold curve born at dh runs
+    beside the Hopf curve), or None if that leaves the window (v_min, v_max, l_min, l_max).
+    Exactly DH_OFFSET: the section does not move with the sampling of the Hopf curve."""
     c = hopf_curves[hopf_curves["curve_id"] == dh.curve_id].sort_values("point")
     V, l, delta = c["V"].to_numpy(), c["l"].to_numpy(), c["delta"].to_numpy()
     if len(V) < 3:
@@ -158,8 +159,9 @@ def subcritical_section(hopf_curves: pd.DataFrame, dh, window) -> float | None:
         while 0 <= j < len(V) and abs(l[j] - dh.l) < DH_OFFSET:
             j += way
         if 0 <= j < len(V) and delta[j] > 0:
-            inside = window[0] <= V[j] <= window[1] and window[2] <= l[j] <= window[3]
-            return float(l[j]) if inside else None
+            l_start = float(dh.l + np.copysign(DH_OFFSET, l[j] - dh.l))  # not the point's l: the curve's sampling
+            inside = window[0] <= V[j] <= window[1] and window[2] <= l_start <= window[3]
+            return l_start if inside else None
     return None
 
 
