@@ -101,7 +101,8 @@ def load_config(path) -> Config:
     if path.is_dir():
         raise ShimmyInputError(f"config {str(path)!r} is a directory, not a TOML file")
     if not path.is_file():
-        raise ShimmyInputError(f"config file {str(path)!r} does not exist")
+        what = "is not a regular file" if path.exists() else "does not exist"
+        raise ShimmyInputError(f"config file {str(path)!r} {what}")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -379,8 +380,9 @@ class CurveSettings(_Settings):
     l_levels: int = setting(25, minimum=2, below=1001)
     phi_levels: int = setting(400, minimum=2, below=10001)
     step_max: float = setting(0.2, minimum=0, exclusive=True, below=2.0)
-    max_gap: float = setting(0.05, minimum=0, exclusive=True, below=1.0)
-    max_sag: float = setting(1e-4, minimum=0, exclusive=True, below=0.1)
+    # bounded below: each chord is cut into up to gap / max_gap or sqrt(stray / max_sag) pieces
+    max_gap: float = setting(0.05, minimum=1e-3, below=1.0, why="a smaller one multiplies the points")
+    max_sag: float = setting(1e-4, minimum=1e-7, below=0.1, why="a smaller one multiplies the points")
 
 
 def curve_settings(config: Config | None = None, **overrides) -> CurveSettings:

@@ -37,7 +37,8 @@ def _load(path: Path) -> pd.DataFrame:
     if path.is_dir():
         raise ShimmyInputError(f"measurement file {str(path)!r} is a folder")
     if not path.is_file():
-        raise ShimmyInputError(f"measurement file {str(path)!r} does not exist")
+        what = "is not a regular file" if path.exists() else "does not exist"
+        raise ShimmyInputError(f"measurement file {str(path)!r} {what}")
     try:
         if path.suffix.lower() == ".csv":
             return _load_csv(path)

@@ -61,7 +61,8 @@ def load_pipeline(path, commands, config_dir="configs") -> tuple[str, list[Step]
     """(name, steps) of a pipeline file; `commands` are the known command names."""
     path = Path(path)
     if not path.is_file():
-        raise ShimmyInputError(f"pipeline {str(path)!r} does not exist")
+        what = "is not a regular file" if path.exists() else "does not exist"
+        raise ShimmyInputError(f"pipeline {str(path)!r} {what}")
     try:
         spec = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

@@ -60,6 +60,23 @@ def test_bad_configs_are_refused(tmp_path, text, words):
     assert not out.exists()
 
 
+def test_a_config_that_is_no_regular_file_is_refused_as_such(tmp_path):
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["chart", "--config", os.devnull, "--out", str(out), "--quiet"])
+    refused(result, ["is not a regular file"])
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("key, value", [("max_sag", "1e-9"), ("max_gap", "1e-6")])
+def test_curve_resolutions_that_would_multiply_the_points_are_refused(tmp_path, key, value):
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text(extra=f"\n[curves]\n{key} = {value}\n"))
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["curves", "--config", str(cfg), "--out", str(out), "--quiet"])
+    refused(result, [key, "multiplies the points"])
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     "args, words",
     [
