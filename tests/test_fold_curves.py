@@ -1,6 +1,7 @@
 """Fold-of-cycles curves against the sections' folds and the simulator (paper-damped)."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from shimmy_cli.config import hopf_settings
@@ -127,6 +128,39 @@ def test_the_simulator_decays_just_below_the_fold_curve_and_keeps_shimmying_just
     assert sim.classify(below.t, below.psi, 0.03) == "rest"
     assert sim.classify(above.t, above.psi, 0.03) == "cycle"
     assert sim.late_amplitude(above.t, above.psi) > 0.005
+
+
+def test_a_smooth_fold_curve_that_runs_into_the_kink_is_carried_on_by_the_kink_condition(damped, traced, monkeypatch):
+    """From the smooth fold of the 0.225 m section (upper domain), the fold curve upwards
+    passes the corners by 0.24 m, where the fold runs into the kink, and the kink condition
+    takes over: every point above 0.25 m is a fold at a kink, the curve ends on the window's
+    edge, and it passes through the fold of the 0.25 m section (the fixture's, from the kink
+    condition at that section) within 0.1 %. Without the switch the smooth corrector follows
+    the same curve (within 0.1 % in V at the same l) but calls its folds there smooth."""
+    from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
+    from shimmy_cli.executor import Executor
+    from shimmy_cli.stages import continuation as cont_stage
+
+    p = damped.model
+    s = continuation_settings(damped, caster_lengths=(0.225,), l_min=0.1, l_max=0.3)
+    branches, orbits, _ = cont_stage.compute_continuation(p, None, s, hopf_settings(damped), Executor(jobs=2, progress=False))
+    l0, V0, u0 = next(st for st in fold_stage._section_folds(branches, orbits) if st[1] < 0.5)
+    task = fold_stage.FoldTask(p, s, fold_curve_settings(damped), l0, V0, u0)
+    kind, pts = fold_stage.trace_way(task, 1.0)
+    assert kind == "smooth" and pts[-1][3] == "window" and pts[-1][2] == pytest.approx(0.3, abs=1e-12)
+    above = [pt for pt in pts if pt[2] > 0.25]
+    assert above and not any(pt[6] for pt in above)
+    folds = traced[2]
+    upper = folds[np.isclose(folds["l"], 0.25) & (folds["V"] < 0.5)].iloc[0]
+    curve = pd.DataFrame({"l": [pt[2] for pt in pts], "V": [pt[1] for pt in pts]})
+    assert abs(_fold_speed(curve, 0.25) / upper.V - 1) < 1e-3
+
+    monkeypatch.setattr(fold_stage, "MAX_SWITCHES", 0)
+    _, alone = fold_stage.trace_way(task, 1.0)
+    assert any(pt[6] for pt in alone if pt[2] > 0.25)
+    for _, V, l, *_ in alone:
+        if 0.23 < l < 0.3:
+            assert abs(_fold_speed(curve, l) / V - 1) < 1e-3
 
 
 def test_a_fold_curve_no_section_crosses_is_started_from_its_degenerate_hopf_point(damped, traced, damped_window_hopf_curves):

@@ -396,7 +396,9 @@ def fold_on_line(orbits: Orbits, problem: LineProblem, u_guess, width=0.04, tol=
     return u, V, l, result.iterations, result.residual, smooth
 
 
-def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, step=0.4, step_max=1.6, max_points=60):
+def trace_smooth_fold(
+    orbits: Orbits, u, V, l, heading, stop_amplitude, window, step=0.4, step_max=1.6, max_points=60, on_corner=None
+):
     """The fold curve from (u, V, l) onwards, heading (dV, dl) its direction there, by a
     predictor along the curve and, as corrector, the turning point of the cycles on the line
     through the predicted point normal to it (`fold_on_line`): for smooth and non-smooth folds
@@ -449,6 +451,10 @@ def trace_smooth_fold(orbits: Orbits, u, V, l, heading, stop_amplitude, window, 
         if kind != "fold":
             return out
         d = (np.array([V_new, l_new]) - np.array([V, l])) / unit
+        if not smooth and on_corner is not None:
+            beyond = on_corner(u_new, V_new, l_new, tuple(d * unit))
+            if beyond is not None:
+                return out + beyond
         t, n_prev = d / np.linalg.norm(d), n
         du = (u_new - u) / np.linalg.norm(d)
         u, V, l = u_new, V_new, l_new

@@ -6,7 +6,8 @@ From every section fold at a kink (`model.fold_curves`), the kink condition is c
 (u, V, l) both ways, to the window, to a small cycle, or to the switch where the fold turns
 smooth; from a switch, the smooth fold is followed by a predictor along the curve and the
 turning point of the cycles on the line normal to it, to the degenerate Hopf point (the fold
-cycle shrinks to nothing) or the window. A section fold that lies on a curve already traced
+cycle shrinks to nothing) or the window; where that turning point is a corner at which the
+kink condition holds and the branch turns, the kink condition takes over again. A section fold that lies on a curve already traced
 starts none. A degenerate Hopf point (from the curves stage) that no curve reaches gets a
 section of its own, 0.01 m into its subcritical side, whose folds start curves: so a fold
 curve that no section crosses is found too. Writes fold_curves.parquet and curves.png (Hopf
@@ -34,6 +35,7 @@ DH_OFFSET = 0.01  # m in l from a degenerate Hopf point into its subcritical sid
 REACHED = 0.5  # scaled plane (V / 0.05 m/s, l / 0.01 m): a fold curve this close to a degenerate Hopf point reaches it
 COLUMNS = ["curve_id", "point", "V", "l", "T", "psi_max", "smooth", "kind", "newton_iterations", "residual"]
 SAME_FOLD = 1e-3  # relative in V: a section fold this close to a traced curve is on it
+MAX_SWITCHES = 6  # from a smooth stretch's corner to the kink condition, along one half of a fold curve
 
 
 def _section_folds(branches: pd.DataFrame, orbits: pd.DataFrame):
@@ -77,7 +79,9 @@ def trace_way(task: FoldTask, way: float):
     """One half of the fold curve through a section fold, the way `way` (+1 or -1) in l from
     it: ("kink", points from the section fold onwards, the smooth stretch beyond a switch
     included), ("smooth", points after the section fold) where it is no fold at a kink, or
-    (None, note) where it cannot be continued. Points (u, V, l, kind, newton iterations,
+    (None, note) where it cannot be continued. Where a smooth stretch meets a corner at which
+    the kink condition holds and the branch turns, the kink condition takes over again (at
+    most MAX_SWITCHES times). Points (u, V, l, kind, newton iterations,
     residual, smooth). Both halves make the same choice (each solves the same start)."""
     p, s, fs, l0, V0, u0 = task.params, task.settings, task.fold_settings, task.l0, task.V0, task.u0
     orbit_set = fc.Orbits(p, PeriodicMesh(s.intervals, s.degree))
@@ -98,16 +102,41 @@ def trace_way(task: FoldTask, way: float):
         newton=NewtonOptions(tol=1e-9, max_iter=8),
     )
     window = (s.v_min, s.v_max, options.p_min, options.p_max)
+    switches = 0
+
+    def smooth_from(u, V, l, heading):
+        return fc.trace_smooth_fold(orbit_set, u, V, l, heading, fs.stop_amplitude, window, on_corner=kink_from)
+
+    def onward(pts):
+        """A kink stretch (its start first) with the smooth stretch beyond its switch, the
+        start left out."""
+        pts = [(*pt, False) for pt in pts]  # non-smooth folds
+        if pts[-1][3] == "switch":
+            (_, V1, l1, *_), (u2, V2, l2, *_) = pts[-2], pts[-1]
+            pts = pts + smooth_from(u2, V2, l2, (V2 - V1, l2 - l1))
+        return pts[1:]
+
+    def kink_from(u, V, l, heading):
+        """Where a corner of the smooth stretch is a fold at a kink, the kink condition
+        continued from it (the same way in l) and whatever follows; None where it is not one
+        or holds for no step (the smooth stretch goes on)."""
+        nonlocal switches
+        if switches >= MAX_SWITCHES or heading[1] == 0:
+            return None
+        kink_args = args | dict(x_split=fc.split_between_zones(p, u, V, l, N))
+        pts, _ = fc.trace_kink_fold(kink_args, np.append(u, V), l, options, directions=(float(np.sign(heading[1])),))
+        if pts is None or not any(pt[3] == "fold" for pt in pts):
+            return None
+        switches += 1
+        return onward(pts)
+
     pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options, directions=(way,))
     if pts is None:  # not a fold at a kink: a smooth one, followed this way in l
-        pts = fc.trace_smooth_fold(orbit_set, u0, V0, l0, (0.0, way), fs.stop_amplitude, window)
+        pts = smooth_from(u0, V0, l0, (0.0, way))
         if pts[-1][3] == "end" and len(pts) == 1:
             pts = []
         return ("smooth", pts) if pts else (None, f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}")
-    pts = [(*pt, False) for pt in pts]  # the kink stretch: non-smooth folds
-    if pts[-1][3] == "switch":
-        pts = pts + _smooth_stretch(orbit_set, pts[-1], pts[-2], fs, window)
-    return "kink", pts
+    return "kink", [(*pts[0], False), *onward(pts)]
 
 
 def joined(task: FoldTask, up, down):
