@@ -137,7 +137,7 @@ def test_a_smooth_fold_curve_that_runs_into_the_kink_is_carried_on_by_the_kink_c
     edge, and it passes through the fold of the 0.25 m section (the fixture's, from the kink
     condition at that section) within 0.1 %. Without the switch the smooth corrector follows
     the same curve (within 0.1 % in V at the same l) but calls its folds there smooth."""
-    from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
+    from shimmy_cli.config import continuation_settings, fold_curve_settings
     from shimmy_cli.executor import Executor
     from shimmy_cli.stages import continuation as cont_stage
 

@@ -7,8 +7,8 @@ From every section fold at a kink (`model.fold_curves`), the kink condition is c
 smooth; from a switch, the smooth fold is followed by a predictor along the curve and the
 turning point of the cycles on the line normal to it, to the degenerate Hopf point (the fold
 cycle shrinks to nothing) or the window; where that turning point is a corner at which the
-kink condition holds and the branch turns, the kink condition takes over again. A section fold that lies on a curve already traced
-starts none. A degenerate Hopf point (from the curves stage) that no curve reaches gets a
+kink condition holds and the branch turns, the kink condition takes over again. A section
+fold that lies on a curve already traced starts none. A degenerate Hopf point (from the curves stage) that no curve reaches gets a
 section of its own, 0.01 m into its subcritical side, whose folds start curves: so a fold
 curve that no section crosses is found too. Writes fold_curves.parquet and curves.png (Hopf
 and fold curves together).
@@ -81,8 +81,8 @@ def trace_way(task: FoldTask, way: float):
     included), ("smooth", points after the section fold) where it is no fold at a kink, or
     (None, note) where it cannot be continued. Where a smooth stretch meets a corner at which
     the kink condition holds and the branch turns, the kink condition takes over again (at
-    most MAX_SWITCHES times). Points (u, V, l, kind, newton iterations,
-    residual, smooth). Both halves make the same choice (each solves the same start)."""
+    most MAX_SWITCHES times). Points (u, V, l, kind, newton iterations, residual, smooth).
+    Both halves make the same choice (each solves the same start)."""
     p, s, fs, l0, V0, u0 = task.params, task.settings, task.fold_settings, task.l0, task.V0, task.u0
     orbit_set = fc.Orbits(p, PeriodicMesh(s.intervals, s.degree))
     N = orbit_set.mesh.size
