@@ -14,7 +14,7 @@ import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
-from .errors import ShimmyInputError
+from .errors import ShimmyInputError, no_file
 from .model.parameters import ModelParameters
 
 MODEL_KEYS = tuple(f.name for f in fields(ModelParameters))
@@ -101,8 +101,7 @@ def load_config(path) -> Config:
     if path.is_dir():
         raise ShimmyInputError(f"config {str(path)!r} is a directory, not a TOML file")
     if not path.is_file():
-        what = "is not a regular file" if path.exists() else "does not exist"
-        raise ShimmyInputError(f"config file {str(path)!r} {what}")
+        raise ShimmyInputError(f"config file {str(path)!r} {no_file(path)}")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -509,7 +508,7 @@ def compare_settings(config: Config | None = None, **overrides) -> CompareSettin
     s = _settings(CompareSettings, "compare", config, overrides)
     _require(bool(s.measurements), "[compare] measurements: a measurement file is needed")
     _require(not Path(s.measurements).is_dir(), f"measurement file {s.measurements!r} is a folder")
-    _require(Path(s.measurements).is_file(), f"measurement file {s.measurements!r} does not exist")
+    _require(Path(s.measurements).is_file(), f"measurement file {s.measurements!r} {no_file(s.measurements)}")
     return s
 
 

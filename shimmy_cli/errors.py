@@ -10,3 +10,11 @@ def plain(value) -> str:
     if hasattr(value, "item") and not isinstance(value, (str, bytes)):
         value = value.item()
     return repr(value)
+
+
+def no_file(path) -> str:
+    """Why a path that is no regular file cannot be read: "is not a regular file" (a device, a
+    fifo) or "does not exist"."""
+    from pathlib import Path
+
+    return "is not a regular file" if Path(path).exists() else "does not exist"

@@ -22,7 +22,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .errors import ShimmyInputError, plain
+from .errors import ShimmyInputError, no_file, plain
 
 REQUIRED = ["l", "V_onset", "V_decay"]
 OPTIONAL = ["V_onset_std", "V_decay_std", "run"]
@@ -37,8 +37,7 @@ def _load(path: Path) -> pd.DataFrame:
     if path.is_dir():
         raise ShimmyInputError(f"measurement file {str(path)!r} is a folder")
     if not path.is_file():
-        what = "is not a regular file" if path.exists() else "does not exist"
-        raise ShimmyInputError(f"measurement file {str(path)!r} {what}")
+        raise ShimmyInputError(f"measurement file {str(path)!r} {no_file(path)}")
     try:
         if path.suffix.lower() == ".csv":
             return _load_csv(path)

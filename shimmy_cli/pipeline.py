@@ -18,7 +18,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ShimmyInputError
+from .errors import ShimmyInputError, no_file
 
 
 @dataclass
@@ -61,8 +61,7 @@ def load_pipeline(path, commands, config_dir="configs") -> tuple[str, list[Step]
     """(name, steps) of a pipeline file; `commands` are the known command names."""
     path = Path(path)
     if not path.is_file():
-        what = "is not a regular file" if path.exists() else "does not exist"
-        raise ShimmyInputError(f"pipeline {str(path)!r} {what}")
+        raise ShimmyInputError(f"pipeline {str(path)!r} {no_file(path)}")
     try:
         spec = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
