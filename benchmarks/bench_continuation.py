@@ -23,9 +23,9 @@ import numpy as np
 import pandas as pd
 from results_io import write_result
 
+from shimmy_cli.analysis import branches as cstage
 from shimmy_cli.config import continuation_settings, hopf_settings, load_config
 from shimmy_cli.executor import Executor
-from shimmy_cli.stages import continuation as cstage
 
 ROOT = Path(__file__).resolve().parents[1]
 

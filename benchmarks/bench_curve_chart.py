@@ -32,9 +32,9 @@ import numpy as np
 from results_io import write_result
 
 from shimmy_cli import store
+from shimmy_cli.analysis import labels as lstage
 from shimmy_cli.model.domains import SLIVER
 from shimmy_cli.model.warmup import compile_kernels
-from shimmy_cli.stages import labels as lstage
 
 ROOT = Path(__file__).resolve().parents[1]
 V_WINDOW, L_WINDOW = (0.3, 1.6), (0.1, 0.3)  # m/s, m

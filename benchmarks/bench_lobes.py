@@ -19,10 +19,10 @@ from pathlib import Path
 
 from results_io import write_result
 
+from shimmy_cli.analysis import branches as cstage
 from shimmy_cli.config import continuation_settings, floquet_settings, hopf_settings, load_config
 from shimmy_cli.executor import SERIAL
 from shimmy_cli.numerics import continuation as cont
-from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
 
 ROOT = Path(__file__).resolve().parents[1]

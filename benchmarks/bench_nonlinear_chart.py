@@ -14,12 +14,12 @@ import numpy as np
 from results_io import write_result
 
 from shimmy_cli import __version__
+from shimmy_cli.analysis import branches as cstage
+from shimmy_cli.analysis import labels as lstage
+from shimmy_cli.cache import cached_compute
 from shimmy_cli.config import continuation_settings, hopf_settings, label_settings, load_config, stable_hash
 from shimmy_cli.executor import Executor
-from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
-from shimmy_cli.stages import labels as lstage
-from shimmy_cli.stages.graph import cached_compute
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -87,7 +87,7 @@ def _root():
 
 def user_errors(func):
     """Turn bad input into one line on stderr and exit code 2, without a traceback."""
-    from .stages.graph import UpstreamNotCurrent
+    from .errors import UpstreamNotCurrent
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -145,14 +145,15 @@ def _stage(name, config, out, executor, overrides, no_cache, no_upstream=False):
     return _stages([(name, overrides)], config, out, executor, no_cache, no_upstream)[0]
 
 
-def _stages(targets, config, out, executor, no_cache, no_upstream=False):
-    """Run the (stage, overrides) targets in turn through one resolution of the stage graph."""
-    from .stages.graph import ensure_all
+def _stages(targets, config, out, executor, no_cache, no_upstream=False, also=()):
+    """Run the (stage, overrides) targets in turn through one resolution of the stage graph
+    (and return the outputs of the upstream stages `also` as they were used)."""
+    from .stages.registry import ensure_all
 
     def report(message):
         typer.echo(message, err=True)
 
-    return ensure_all(targets, config, _out_dir(out, config), executor, not no_cache, not no_upstream, report)
+    return ensure_all(targets, config, _out_dir(out, config), executor, not no_cache, not no_upstream, report, also)
 
 
 def _origin(result) -> str:
@@ -496,13 +497,14 @@ def label(
     """Stability of the limit cycles (topology, Floquet, simulation) and the nonlinear chart.
 
     Reads the continuation's and the Floquet stage's outputs (computed first if missing or stale)."""
-    from .stages.labels import domain_areas, summary
+    from .analysis.labels import domain_areas, summary
 
     cfg = load_config(config)
     overrides = dict(sample=sample)
     label_settings(cfg, **overrides)
-    run = _stage("label", cfg, out, _executor(jobs, quiet, backend, scheduler), overrides, no_cache, no_upstream)
-    s = summary(run["labels"], run["branch_checks"], run.inputs["continue"]["branches"])
+    executor = _executor(jobs, quiet, backend, scheduler)
+    run, cont = _stages([("label", overrides)], cfg, out, executor, no_cache, no_upstream, also=("continue",))
+    s = summary(run["labels"], run["branch_checks"], cont["branches"])
     _print_label_summary(cfg.name + _origin(run), s, domain_areas(run["section_chart"]))
     _report_written(run.paths)
 

@@ -8,7 +8,6 @@ Every problem raises `ShimmyInputError` with a one-line message naming the key a
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -16,6 +15,7 @@ from pathlib import Path
 
 from .errors import ShimmyInputError, no_file
 from .model.parameters import ModelParameters
+from .provenance import stable_hash
 
 MODEL_KEYS = tuple(f.name for f in fields(ModelParameters))
 _POSITIVE = ("mass", "J_C", "k", "Fz", "mu", "a")
@@ -61,11 +61,6 @@ class Config:
     def hash(self) -> str:
         """Short SHA-256 of the model parameters (canonical JSON)."""
         return stable_hash(self.model.as_dict())
-
-
-def stable_hash(obj) -> str:
-    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _number(table: str, key: str, value) -> float:

@@ -18,3 +18,7 @@ def no_file(path) -> str:
     from pathlib import Path
 
     return "is not a regular file" if Path(path).exists() else "does not exist"
+
+
+class UpstreamNotCurrent(ShimmyInputError):
+    """An upstream stage's files are missing or stale and recomputing them was not allowed."""

@@ -1,5 +1,5 @@
 """Stage I/O shared by all stages: atomic Parquet and figure writes with run metadata, and
-the joblib cache."""
+the joblib cache's folder."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import os
 import stat
 import tempfile
 from contextlib import contextmanager
-from datetime import UTC, datetime
 from pathlib import Path
 
 import pandas as pd
@@ -16,27 +15,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from joblib import Memory
 
-from . import __version__
-
 METADATA_KEY = b"shimmy"
-
-
-def run_metadata(stage: str, config, settings: dict) -> dict:
-    """What a stand-alone tool's output (simulate, treadmill) records: stage, config name and
-    hash, settings, code version, and input_hash = hash(stage, model, settings, version)."""
-    from .config import stable_hash
-
-    model = config.model.as_dict()
-    return {
-        "stage": stage,
-        "config_name": config.name,
-        "config_hash": config.hash,
-        "model": model,
-        "settings": settings,
-        "input_hash": stable_hash([stage, model, settings, __version__]),
-        "shimmy_version": __version__,
-        "created": datetime.now(UTC).isoformat(timespec="seconds"),
-    }
 
 
 @contextmanager

@@ -12,7 +12,7 @@ from shimmy_cli.config import chart_settings, load_config
 from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.model import linear
 from shimmy_cli.stages import chart as chart_stage
-from shimmy_cli.stages.graph import ensure
+from shimmy_cli.stages.registry import ensure
 
 GOOD_MODEL = dict(mass=5.236, J_C=0.164, lC_over_l=1.0, k=240000.0, Fz=51.3651, mu=1.0, a=0.05, b_t=0.61)
 SMALL = ["--v-min", "0.5", "--v-max", "1.0", "--n-v", "6", "--l-min", "0.1", "--l-max", "0.2", "--n-l", "3", "--quiet"]

@@ -6,6 +6,7 @@ import pytest
 from typer.testing import CliRunner
 
 from shimmy_cli import store
+from shimmy_cli.analysis import branches as cstage
 from shimmy_cli.cli import app
 from shimmy_cli.config import continuation_settings, hopf_settings
 from shimmy_cli.executor import SERIAL, Executor
@@ -13,7 +14,6 @@ from shimmy_cli.model import linear
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.orbit import OrbitProblem
 from shimmy_cli.numerics.collocation import PeriodicMesh
-from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import hopf as hopf_stage
 
 L = 0.15

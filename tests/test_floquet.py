@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 from scipy.special import lambertw
 
+from shimmy_cli.analysis import branches as cstage
 from shimmy_cli.config import continuation_settings, hopf_settings
 from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.model import linear
@@ -13,7 +14,6 @@ from shimmy_cli.model.orbit import OrbitProblem
 from shimmy_cli.numerics import floquet as fq
 from shimmy_cli.numerics.collocation import PeriodicMesh
 from shimmy_cli.numerics.floquet import monodromy, multipliers
-from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
 
 
@@ -136,8 +136,8 @@ def test_multipliers_change_stability_at_the_fold_only(section_with_multipliers)
 def test_floquet_and_labels_run_the_same_on_a_dask_cluster(damped, section_with_multipliers):
     from distributed import LocalCluster
 
+    from shimmy_cli.analysis import labels as lstage
     from shimmy_cli.config import label_settings
-    from shimmy_cli.stages import labels as lstage
 
     branches, orbits, table = section_with_multipliers
     p, s = damped.model, continuation_settings(damped)

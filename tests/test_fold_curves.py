@@ -137,9 +137,9 @@ def test_a_smooth_fold_curve_that_runs_into_the_kink_is_carried_on_by_the_kink_c
     edge, and it passes through the fold of the 0.25 m section (the fixture's, from the kink
     condition at that section) within 0.1 %. Without the switch the smooth corrector follows
     the same curve (within 0.1 % in V at the same l) but calls its folds there smooth."""
+    from shimmy_cli.analysis import branches as cont_stage
     from shimmy_cli.config import continuation_settings, fold_curve_settings
     from shimmy_cli.executor import Executor
-    from shimmy_cli.stages import continuation as cont_stage
 
     p = damped.model
     s = continuation_settings(damped, caster_lengths=(0.225,), l_min=0.1, l_max=0.3)
@@ -168,9 +168,9 @@ def test_a_fold_curve_no_section_crosses_is_started_from_its_degenerate_hopf_poi
     0.22 m), the upper domain's fold curve is found from its degenerate Hopf point: it passes
     through the fold of the 0.25 m section (computed by the fixture, not a start here) within
     0.1 % and ends next to that point."""
+    from shimmy_cli.analysis import branches as cont_stage
     from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
     from shimmy_cli.executor import Executor
-    from shimmy_cli.stages import continuation as cont_stage
 
     p = damped.model
     ex = Executor(jobs=2, progress=False)

@@ -6,15 +6,16 @@ from datetime import datetime
 import pytest
 from typer.testing import CliRunner
 
-from shimmy_cli import store
+from shimmy_cli import provenance, store
+from shimmy_cli.analysis import branches as cstage
+from shimmy_cli.analysis import labels as lstage
 from shimmy_cli.cli import app
 from shimmy_cli.config import load_config
 from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.stages import chart as chart_stage
-from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
-from shimmy_cli.stages import graph
-from shimmy_cli.stages import labels as lstage
+from shimmy_cli.stages import graph, registry
+from shimmy_cli.stages.base import Stage
 
 STAGES = ["chart", "hopf", "continue", "floquet", "label", "compare"]
 # A small study: a coarse chart round l = 0.15 m, one short section, labels without simulation.
@@ -42,7 +43,7 @@ def study(tmp_path_factory, damped):
     measured.write_text(MEASURED)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("SHIMMY_CACHE_DIR", str(tmp / "cache"))
-        out = graph.ensure("compare", load_config(config), tmp / "out", SERIAL, overrides=dict(measurements=str(measured)))
+        out = registry.ensure("compare", load_config(config), tmp / "out", SERIAL, overrides=dict(measurements=str(measured)))
     assert out.status == "computed"
     return dict(tmp=tmp, model_text=model_text, out=tmp / "out", measured=measured, cache=tmp / "cache")
 
@@ -75,7 +76,7 @@ def test_editing_a_table_makes_exactly_the_downstream_stages_stale(study, tmp_pa
     config = load_config(write_config(tmp_path / "small.toml", model_text, tables))
     measured = tmp_path / "measured.csv"
     measured.write_text(edit.get("measurements", MEASURED))
-    plan = graph.plan("compare", config, study["out"], dict(measurements=str(measured)))
+    plan = registry.plan("compare", config, study["out"], dict(measurements=str(measured)))
     assert sorted(plan) == sorted(STAGES)
     assert sorted(k for k, v in plan.items() if v != "current") == sorted(stale), plan
     assert all(v.startswith("stale: ") for k, v in plan.items() if k in stale)
@@ -84,7 +85,7 @@ def test_editing_a_table_makes_exactly_the_downstream_stages_stale(study, tmp_pa
 def test_the_reason_names_the_changed_setting(study, tmp_path):
     tables = dict(TABLES, hopf="tips_per_patch = 120\n")
     config = load_config(write_config(tmp_path / "small.toml", study["model_text"], tables))
-    plan = graph.plan("label", config, study["out"])
+    plan = registry.plan("label", config, study["out"])
     assert plan["hopf"] == "stale: hopf setting tips_per_patch changed (100 -> 120)"
     assert plan["continue"] == "stale: its input hopf changed" and plan["chart"] == "current"
 
@@ -99,13 +100,13 @@ def test_two_continuations_in_the_same_second_are_told_apart(study, tmp_path, mo
         def now(cls, tz=None):
             return datetime(2026, 12, 14, 12, 0, 0, tzinfo=tz)
 
-    monkeypatch.setattr(graph, "datetime", Frozen)
-    first = graph.ensure("continue", config, out, SERIAL, overrides=dict(max_points=4))
-    second = graph.ensure("continue", config, out, SERIAL, overrides=dict(max_points=5))
+    monkeypatch.setattr(provenance, "datetime", Frozen)
+    first = registry.ensure("continue", config, out, SERIAL, overrides=dict(max_points=4))
+    second = registry.ensure("continue", config, out, SERIAL, overrides=dict(max_points=5))
     assert first.meta["created"] == second.meta["created"]
     assert first.input_hash != second.input_hash
     # floquet.parquet was made from the config's continuation (max_points = 6): stale now
-    plan = graph.plan("floquet", config, out)
+    plan = registry.plan("floquet", config, out)
     assert plan["floquet"] == "stale: its input continue changed"
 
 
@@ -127,7 +128,7 @@ def test_a_mixed_set_of_files_is_stale(study, tmp_path):
     out = _copy(study, tmp_path)
     branches, meta = store.read_table(out / "branches.parquet")
     store.write_table(branches, out / "branches.parquet", meta | {"input_hash": "0" * 20})
-    plan = graph.plan("continue", load_config(study["tmp"] / "small.toml"), out)
+    plan = registry.plan("continue", load_config(study["tmp"] / "small.toml"), out)
     assert plan["continue"].startswith("stale: ")
 
 
@@ -149,10 +150,10 @@ def test_a_second_identical_run_computes_nothing(study, tmp_path, monkeypatch):
     config = load_config(study["tmp"] / "small.toml")
     overrides = dict(measurements=str(study["measured"]))
     # the same folder: every output is current
-    again = graph.ensure("compare", config, _copy(study, tmp_path), SERIAL, overrides=overrides)
+    again = registry.ensure("compare", config, _copy(study, tmp_path), SERIAL, overrides=overrides)
     assert again.status == "current"
     # an empty folder: everything comes from the cache
-    fresh = graph.ensure("compare", config, tmp_path / "fresh", SERIAL, overrides=overrides)
+    fresh = registry.ensure("compare", config, tmp_path / "fresh", SERIAL, overrides=overrides)
     assert fresh.status == "cached" and all(fresh.inputs[k].status == "cached" for k in fresh.inputs)
     assert (tmp_path / "fresh" / "floquet.parquet").is_file()
 
@@ -168,7 +169,7 @@ def test_missing_figures_are_drawn_once_each_when_several_targets_share_them(stu
     real = store.save_figure
     monkeypatch.setattr(store, "save_figure", lambda fig, path, **kw: saved.append(path.name) or real(fig, path, **kw))
     config = load_config(study["tmp"] / "small.toml")
-    label, compare = graph.ensure_all(
+    label, compare = registry.ensure_all(
         [("label", {}), ("compare", dict(measurements=str(study["measured"])))], config, out, SERIAL
     )
     assert label.status == compare.status == "current"
@@ -186,7 +187,7 @@ def test_worker_processes_draw_the_same_figures_as_the_thread(study, tmp_path, m
     config = load_config(study["tmp"] / "small.toml")
     pooled = Executor(jobs=2, progress=False)
     assert pooled.pooled and not SERIAL.pooled
-    result = graph.ensure("compare", config, out, pooled, overrides=dict(measurements=str(study["measured"])))
+    result = registry.ensure("compare", config, out, pooled, overrides=dict(measurements=str(study["measured"])))
     drawn = sorted(study["out"].glob("*.png"))
     assert len(drawn) >= 6
     for f in drawn:
@@ -206,7 +207,7 @@ def test_a_figure_that_fails_to_save_is_reported_from_a_worker_too(study, tmp_pa
     (out / "chart.pdf").mkdir()
     config = load_config(study["tmp"] / "small.toml")
     with pytest.raises(OSError):
-        graph.ensure("chart", config, out, Executor(jobs=jobs, progress=False))
+        registry.ensure("chart", config, out, Executor(jobs=jobs, progress=False))
 
 
 class _NoSettings:
@@ -241,9 +242,9 @@ def _toy_stages(events):
         return {"toy_sink": pd.DataFrame({"z": [total]})}
 
     return [
-        graph.Stage("toy_slow", (), ("toy_slow",), settings, lambda *a: start(*a)(), start=start),
-        graph.Stage("toy_side", (), ("toy_side",), settings, side),
-        graph.Stage("toy_sink", ("toy_slow", "toy_side"), ("toy_sink",), settings, sink),
+        Stage("toy_slow", (), ("toy_slow",), settings, lambda *a: start(*a)(), start=start),
+        Stage("toy_side", (), ("toy_side",), settings, side),
+        Stage("toy_sink", ("toy_slow", "toy_side"), ("toy_sink",), settings, sink),
     ]
 
 
@@ -253,19 +254,18 @@ def test_a_started_stage_goes_on_while_the_next_input_is_resolved(study, tmp_pat
     are the ones its compute gives, written to its file."""
     monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
     events = []
-    for stage in _toy_stages(events):
-        monkeypatch.setitem(graph.REGISTRY, stage.name, stage)
+    toys = {stage.name: stage for stage in _toy_stages(events)}
     config = load_config(study["tmp"] / "small.toml")
-    slow, sink = graph.ensure_all([("toy_slow", {}), ("toy_sink", {})], config, tmp_path / "out", SERIAL, use_cache=False)
+    slow, sink = graph.ensure_all(toys, [("toy_slow", {}), ("toy_sink", {})], config, tmp_path / "out", SERIAL, use_cache=False)
     assert events == ["slow begun", "side computed", "slow finished", "sink computed"]
     assert sink["toy_sink"]["z"].tolist() == [6.0] and slow.status == "computed"
     assert store.read_table(tmp_path / "out" / "toy_slow.parquet")[0]["x"].tolist() == [1.0, 2.0]
     events.clear()
-    again = graph.ensure("toy_sink", config, tmp_path / "out", SERIAL)
+    again = graph.ensure(toys, "toy_sink", config, tmp_path / "out", SERIAL)
     assert again.status == "current" and events == []
     # with the cache: computed (started) once, then read from the cache, not started again
-    graph.ensure("toy_sink", config, tmp_path / "first", SERIAL)
+    graph.ensure(toys, "toy_sink", config, tmp_path / "first", SERIAL)
     events.clear()
-    fresh = graph.ensure("toy_sink", config, tmp_path / "second", SERIAL)
+    fresh = graph.ensure(toys, "toy_sink", config, tmp_path / "second", SERIAL)
     assert fresh.inputs["toy_slow"].status == "cached" and events == []
     assert store.read_table(tmp_path / "second" / "toy_slow.parquet")[0]["x"].tolist() == [1.0, 2.0]

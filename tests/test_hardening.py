@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from shimmy_cli import store
+from shimmy_cli import cache, store
 from shimmy_cli.cli import app
 from shimmy_cli.config import load_config
 from shimmy_cli.executor import SERIAL
-from shimmy_cli.stages import graph
+from shimmy_cli.stages import registry
 
 ROOT = Path(__file__).resolve().parents[1]
 GOOD_MODEL = dict(mass=5.236, J_C=0.164, lC_over_l=1.0, k=240000.0, Fz=51.3651, mu=1.0, a=0.05, b_t=0.61)
@@ -208,15 +208,15 @@ def test_a_swapped_cache_entry_is_not_served(tmp_path, monkeypatch):
     """The entry computed for one chart is put where another chart's entry is: recomputed."""
     monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
     config = _small_config(tmp_path)
-    a = graph.ensure("chart", config, tmp_path / "a", SERIAL)
-    b = graph.ensure("chart", config, tmp_path / "b", SERIAL, overrides=dict(n_v=7))
-    func = store.memory(True).cache(graph._keyed_value, ignore=["compute"])
+    a = registry.ensure("chart", config, tmp_path / "a", SERIAL)
+    b = registry.ensure("chart", config, tmp_path / "b", SERIAL, overrides=dict(n_v=7))
+    func = store.memory(True).cache(cache._keyed_value, ignore=["compute"])
     dirs = {
         h: Path(func.store_backend.location) / func.func_id / func._get_args_id("chart", h, None)
         for h in (a.input_hash, b.input_hash)
     }
     (dirs[b.input_hash] / "output.pkl").write_bytes((dirs[a.input_hash] / "output.pkl").read_bytes())
-    value, hit = graph.cached_compute("chart", b.input_hash, lambda: "recomputed")
+    value, hit = cache.cached_compute("chart", b.input_hash, lambda: "recomputed")
     assert value == "recomputed" and not hit
 
 
@@ -325,12 +325,12 @@ def test_jobs_beyond_the_cores_are_capped_with_a_note(tmp_path):
 
 def test_an_unreadable_cache_entry_is_recomputed_with_a_note(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
-    value, hit = graph.cached_compute("chart", "k" * 20, lambda: {"x": 1})
+    value, hit = cache.cached_compute("chart", "k" * 20, lambda: {"x": 1})
     assert value == {"x": 1} and not hit
-    func = store.memory(True).cache(graph._keyed_value, ignore=["compute"])
+    func = store.memory(True).cache(cache._keyed_value, ignore=["compute"])
     entry = Path(func.store_backend.location) / func.func_id / func._get_args_id("chart", "k" * 20, None) / "output.pkl"
     entry.write_bytes(entry.read_bytes()[:10])  # truncated
-    value, hit = graph.cached_compute("chart", "k" * 20, lambda: {"x": 2})
+    value, hit = cache.cached_compute("chart", "k" * 20, lambda: {"x": 2})
     assert value == {"x": 2} and not hit
     err = capsys.readouterr().err
     assert "unreadable: recomputed" in err and "Traceback" not in err
@@ -361,7 +361,7 @@ def test_no_old_figure_is_left_beside_new_tables(tmp_path, monkeypatch):
     monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
     config = _small_config(tmp_path)
     out = tmp_path / "o"
-    graph.ensure("chart", config, out, SERIAL)
+    registry.ensure("chart", config, out, SERIAL)
     assert (out / "chart.png").is_file()
 
     def killed(*args, **kwargs):
@@ -370,9 +370,9 @@ def test_no_old_figure_is_left_beside_new_tables(tmp_path, monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(store, "save_figure", killed)
         with pytest.raises(KeyboardInterrupt):
-            graph.ensure("chart", config, out, SERIAL, overrides=dict(n_v=7))
+            registry.ensure("chart", config, out, SERIAL, overrides=dict(n_v=7))
     assert (out / "chart.parquet").is_file() and not (out / "chart.png").exists()
-    again = graph.ensure("chart", config, out, SERIAL, overrides=dict(n_v=7))
+    again = registry.ensure("chart", config, out, SERIAL, overrides=dict(n_v=7))
     assert again.status == "current" and (out / "chart.png").is_file()
 
 

@@ -5,14 +5,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from shimmy_cli.analysis import branches as cstage
+from shimmy_cli.analysis import labels as lstage
 from shimmy_cli.config import continuation_settings, floquet_settings, hopf_settings, label_settings
 from shimmy_cli.executor import Executor
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.orbit import OrbitProblem
 from shimmy_cli.numerics.collocation import PeriodicMesh
-from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
-from shimmy_cli.stages import labels as lstage
 
 SECTIONS = (0.065, 0.08)
 

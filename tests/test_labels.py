@@ -7,13 +7,13 @@ from oracles import count_roots_right_of
 from typer.testing import CliRunner
 
 from shimmy_cli import store
+from shimmy_cli.analysis import branches as cstage
+from shimmy_cli.analysis import labels as lstage
 from shimmy_cli.cli import app
 from shimmy_cli.config import continuation_settings, hopf_settings, label_settings
 from shimmy_cli.executor import Executor
 from shimmy_cli.model import linear
-from shimmy_cli.stages import continuation as cstage
 from shimmy_cli.stages import floquet as fstage
-from shimmy_cli.stages import labels as lstage
 
 
 def test_topology_flips_at_every_fold_and_starts_from_the_criticality():

@@ -20,7 +20,7 @@ from ..model import linear
 from ..model.parameters import ModelParameters
 from ..numerics.linking import link_nearest
 from ..numerics.roots import sign_changes
-from .graph import Stage
+from .base import Stage
 
 NEUTRAL_TOL = 1e-9  # |growth rate| [1/s] below which a point counts as neutral, not unstable
 EXACT_BRACKET = 0.02  # a missed exact crossing is bracketed within 2 % of its speed

@@ -3,8 +3,8 @@
 For each measured caster length the model's onset speed (the lowest speed at which the
 rectilinear motion loses stability as V increases, from the exact D) and decay speed (the
 lower end of the stable limit cycles reaching that speed: the fold below it, from the labelled
-branches; the onset itself if the bifurcation there is supercritical). Reads the label stage
-(and through it the continuation); measured caster lengths its sections lack are asked of the
+branches; the onset itself if the bifurcation there is supercritical). Reads the label and
+continuation stages; measured caster lengths its sections lack are asked of the
 graph as a side computation (continuation, Floquet, labels at those lengths; cached, not written
 to the folder). Writes comparison.parquet, comparison_model.parquet and comparison.png/.pdf.
 """
@@ -16,11 +16,11 @@ import functools
 import numpy as np
 import pandas as pd
 
+from ..analysis.labels import stable_segments
 from ..config import CompareSettings, compare_settings, file_hash
 from ..measurements import read_measurements
 from ..model import linear
-from .graph import Stage
-from .labels import stable_segments
+from .base import Stage
 
 COLUMNS = [
     "l",
@@ -132,13 +132,18 @@ def _extra_inputs(settings, inputs):
     _, _, missing = _known_and_missing(settings, inputs["label"])
     if not missing:
         return {}
-    return {"missing": {"stage": "label", "overrides": {"continue": {"caster_lengths": tuple(missing)}}}}
+    overrides = {"continue": {"caster_lengths": tuple(missing)}}
+    return {
+        "missing": {"stage": "label", "overrides": overrides},
+        "missing_continue": {"stage": "continue", "overrides": overrides},
+    }
 
 
 def _parts(inputs):
     """(branches, labels, nonlinear chart) of the folder's sections and the extra ones."""
     outs = [inputs[k] for k in ("label", "missing") if k in inputs]
-    branches = pd.concat([o.inputs["continue"]["branches"] for o in outs], ignore_index=True)
+    conts = [inputs[k] for k in ("continue", "missing_continue") if k in inputs]
+    branches = pd.concat([o["branches"] for o in conts], ignore_index=True)
     labels = pd.concat([o["labels"] for o in outs], ignore_index=True)
     chart = pd.concat([o["section_chart"] for o in outs], ignore_index=True)
     return branches, labels, chart
@@ -147,7 +152,7 @@ def _parts(inputs):
 def _compute(model, settings, inputs, executor):
     measured, wanted, _ = _known_and_missing(settings, inputs["label"])
     branches, labels, _ = _parts(inputs)
-    cs = inputs["label"].inputs["continue"].settings
+    cs = inputs["continue"].settings
     model_table = model_speeds(model, branches, labels, wanted, (cs["v_min"], cs["v_max"]))
     return {"comparison": compare(measured, model_table), "comparison_model": model_table}
 
@@ -166,7 +171,7 @@ def _describe(settings, inputs):
 
 STAGE = Stage(
     name="compare",
-    reads=("label",),
+    reads=("label", "continue"),
     writes=("comparison", "comparison_model"),
     settings=compare_settings,
     compute=_compute,

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..analysis.windows import curve_window
 from ..config import CurveSettings, HopfSettings, curve_settings
 from ..errors import ShimmyInputError
 from ..executor import Executor
@@ -26,7 +27,7 @@ from ..model import hopf, linear
 from ..model import hopf_curves as hc
 from ..model.parameters import ModelParameters
 from ..numerics.roots import sign_changes
-from .graph import Stage
+from .base import Stage
 
 CURVE_COLUMNS = ["curve_id", "point", "V", "l", "omega", "phi", "crossing", "dmu_dV", "delta", "criticality", "cone_slope"]
 CODIM2_COLUMNS = ["kind", "V", "l", "omega", "curve_id", "omega_2", "curve_id_2"]
@@ -44,16 +45,6 @@ CHECK_COLUMNS = [
 ]
 MAX_PHASE = 4000.0  # rad: the phase scan's length (2e6 samples per level) at the lowest speed
 SAME_CROSSING = 1e-6  # relative difference in V below which a chart point and a curve crossing are the same
-
-
-def window_of(s: CurveSettings, chart: dict) -> hc.Window:
-    """The curves' window: the settings' bounds, each left out taken from the chart's settings."""
-
-    def pick(name):
-        value = getattr(s, name)
-        return float(chart[name] if value is None else value)
-
-    return hc.Window(pick("v_min"), pick("v_max"), pick("l_min"), pick("l_max"))
 
 
 @dataclass(frozen=True)
@@ -187,7 +178,7 @@ def chart_check(p, curves, boundaries: pd.DataFrame, chart: dict, window: hc.Win
 def compute_curves(p: ModelParameters, s: CurveSettings, chart: dict, boundaries, hs: HopfSettings, executor=None):
     """{hopf_curves, codim2, chart_check} DataFrames; chart: the chart stage's settings. Pure."""
     executor = executor or Executor()
-    window = window_of(s, chart)
+    window = curve_window(s, chart)
     if window.v_max <= window.v_min or window.l_max <= window.l_min:
         raise ShimmyInputError(
             f"[curves] the window V = {window.v_min:g}-{window.v_max:g} m/s, l = {window.l_min:g}-{window.l_max:g} m is empty"

@@ -20,30 +20,18 @@ import numpy as np
 import pandas as pd
 from shapely.geometry import box
 
+from ..analysis.labels import CHART_COLUMNS, DOMAINS, domain_areas
+from ..analysis.windows import curve_window, domain_window
 from ..config import ContinuationSettings, CurveSettings, DomainSettings, LabelSettings, domain_settings
 from ..model import domains as dm
 from ..model import linear
 from ..model.hopf_curves import Window
-from . import curves as curves_stage
-from . import labels as label_stage
-from .graph import Stage
+from .base import Stage
 
 DOMAIN_COLUMNS = ["domain", "polygon_id", "ring", "vertex", "V", "l"]
 AREA_COLUMNS = ["domain", "area", "area_span", "area_sections", "rel_difference"]
 FACE_COLUMNS = ["face_id", "domain", "V", "l", "unstable_pairs", "stable_cycles", "samples", "agreement", "area"]
 JOIN_COLUMNS = ["curve_id", "V", "l", "V_hopf", "l_hopf", "gap", "end"]
-
-
-def domain_window(cs: ContinuationSettings, hopf_window: Window) -> Window:
-    """The continuation's window (where the fold curves live) within the Hopf curves' window."""
-    l_lo = min([cs.l_min, *(cs.caster_lengths or ())])
-    l_hi = max([cs.l_max, *(cs.caster_lengths or ())])
-    return Window(
-        max(cs.v_min, hopf_window.v_min),
-        min(cs.v_max, hopf_window.v_max),
-        max(l_lo, hopf_window.l_min),
-        min(l_hi, hopf_window.l_max),
-    )
 
 
 def _vertex_rows(named, scale: dm.Scale) -> pd.DataFrame:
@@ -61,10 +49,10 @@ def _areas(named, scale: dm.Scale, sections: pd.DataFrame) -> pd.DataFrame:
     sections' own (trapezoid over the sections of each domain's speed width)."""
     ls = np.sort(sections["l"].unique())
     span = box(0, float(scale.to_unit(0, ls[0])[1]), 1, float(scale.to_unit(0, ls[-1])[1])) if len(ls) > 1 else None
-    by_sections = label_stage.domain_areas(sections)
+    by_sections = domain_areas(sections)
     rows = []
     present = {n for n, _ in named}
-    for name in (*label_stage.DOMAINS, *(["unlabelled"] if "unlabelled" in present else [])):
+    for name in (*DOMAINS, *(["unlabelled"] if "unlabelled" in present else [])):
         polys = [g for n, g in named if n == name]
         area = sum(g.area for g in polys) * scale.area
         area_span = sum(g.intersection(span).area for g in polys) * scale.area if span is not None else np.nan
@@ -101,7 +89,7 @@ def compute_domains(p, hopf_curves, codim2, fold_curves, sections, window: Windo
             stable_cycles=cycles,
             unstable_pairs=unstable,
         ),
-        columns=label_stage.CHART_COLUMNS,
+        columns=CHART_COLUMNS,
     )
     face_rows = []
     for k, f in enumerate(labelled):
@@ -131,8 +119,8 @@ def compute_domains(p, hopf_curves, codim2, fold_curves, sections, window: Windo
 
 def _window(inputs) -> Window:
     curves = inputs["curves"]
-    hopf_window = curves_stage.window_of(curves.settings_as(CurveSettings), curves.inputs["chart"].settings)
-    return domain_window(inputs["fold_curves"].inputs["continue"].settings_as(ContinuationSettings), hopf_window)
+    hopf_window = curve_window(curves.settings_as(CurveSettings), inputs["chart"].settings)
+    return domain_window(inputs["continue"].settings_as(ContinuationSettings), hopf_window)
 
 
 def _compute(model, settings, inputs, executor):
@@ -169,7 +157,7 @@ def _draw(config, out, inputs, name):
 
 STAGE = Stage(
     name="domains",
-    reads=("curves", "fold_curves", "label"),
+    reads=("chart", "curves", "continue", "fold_curves", "label"),
     writes=("domains", "nonlinear_chart", "domain_areas", "domain_faces", "fold_joins"),
     settings=domain_settings,
     compute=_compute,

@@ -26,7 +26,7 @@ from ..model.parameters import ModelParameters
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.floquet import crossings, leading, monodromy_map, multipliers
 from ..numerics.newton import Inadmissible
-from .graph import Stage
+from .base import Stage
 
 COLUMNS = [
     "l",

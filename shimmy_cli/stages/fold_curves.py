@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
+from ..analysis.branches import compute_continuation
 from ..config import ContinuationSettings, FoldCurveSettings, HopfSettings, fold_curve_settings
 from ..executor import Executor
 from ..model import fold_curves as fc
@@ -28,8 +29,7 @@ from ..model.parameters import ModelParameters
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import NewtonOptions
-from . import continuation as cont_stage
-from .graph import Stage
+from .base import Stage
 
 DH_OFFSET = 0.01  # m in l from a degenerate Hopf point into its subcritical side: a section to start its fold curve
 REACHED = 0.5  # scaled plane (V / 0.05 m/s, l / 0.01 m): a fold curve this close to a degenerate Hopf point reaches it
@@ -298,7 +298,7 @@ def _assembled(p, s, fs, executor, starts, first, batch, results, hopf_curves, c
                 )
                 continue
             extra = replace(s, caster_lengths=(l_start,))
-            more_branches, more_orbits, _ = cont_stage.compute_continuation(p, None, extra, hs, executor)
+            more_branches, more_orbits, _ = compute_continuation(p, None, extra, hs, executor)
             found = False
             for l0, V0, u0 in _section_folds(more_branches, more_orbits):
                 if not _on_traced(l0, V0, traced):
@@ -331,7 +331,7 @@ def _start(model, settings, inputs, executor):
     cont_out = inputs["continue"]
     cs = cont_out.settings_as(ContinuationSettings)
     curves = inputs["curves"]
-    hs = cont_out.inputs["hopf"].settings_as(HopfSettings)
+    hs = inputs["hopf"].settings_as(HopfSettings)
     pending = start_fold_curves(
         model, cont_out["branches"], cont_out["orbits"], cs, settings, executor, curves["hopf_curves"], curves["codim2"], hs
     )
@@ -353,7 +353,7 @@ def _draw(config, out, inputs, name):
 
 STAGE = Stage(
     name="fold_curves",
-    reads=("chart", "curves", "continue"),
+    reads=("chart", "hopf", "curves", "continue"),
     writes=("fold_curves",),
     settings=fold_curve_settings,
     compute=_compute,

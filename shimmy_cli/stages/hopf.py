@@ -17,7 +17,7 @@ from ..config import HopfSettings, hopf_settings
 from ..executor import Executor
 from ..model import hopf, linear
 from ..model.parameters import ModelParameters
-from .graph import Stage
+from .base import Stage
 
 COLUMNS = ["l", "V", "omega", "dmu_dV", "delta", "criticality", "cone_slope", "curve_id"]
 

@@ -13,11 +13,12 @@ from pathlib import Path
 import pandas as pd
 
 from .. import store
+from ..cache import cached_compute
 from ..config import Config, SimulationSettings
 from ..model import simulate as sim
 from ..model.linear import reference_frequency
 from ..model.parameters import ModelParameters
-from .graph import cached_compute
+from ..provenance import metadata
 
 
 def compute_simulation(p: ModelParameters, s: SimulationSettings, progress: bool = False):
@@ -65,7 +66,7 @@ def default_output(config: Config, s: SimulationSettings) -> Path:
 def run_simulation(config: Config, s: SimulationSettings, out_file=None, use_cache=True, progress=True) -> SimulationRun:
     from ..plotting import simulation_figure
 
-    meta = store.run_metadata("simulate", config, s.as_dict())
+    meta = metadata("simulate", config, s.as_dict())
     (series, summary, patch), _ = cached_compute(
         "simulate", meta["input_hash"], lambda: compute_simulation(config.model, s, progress), use_cache
     )

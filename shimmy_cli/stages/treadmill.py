@@ -18,12 +18,13 @@ import numpy as np
 import pandas as pd
 
 from .. import store
+from ..cache import cached_compute
 from ..config import Config, TreadmillSettings
 from ..executor import Executor
 from ..measurements import simulated_measurements
 from ..model import simulate as sim
 from ..model.parameters import ModelParameters
-from .graph import cached_compute
+from ..provenance import metadata
 
 MAX_HOLDS = 6  # dwell times an operator waits at one speed while an oscillation builds up
 
@@ -126,7 +127,7 @@ def run_treadmill(
     from ..plotting import treadmill_figure
 
     settings = s.as_dict() | {"caster_lengths": [float(v) for v in caster_lengths], "runs": runs}
-    meta = store.run_metadata("treadmill", config, settings)
+    meta = metadata("treadmill", config, settings)
     (summary, steps), _ = cached_compute(
         "treadmill", meta["input_hash"], lambda: compute_treadmill(config.model, caster_lengths, s, executor, runs), use_cache
     )

@@ -1,0 +1,94 @@
+"""Figure scheduling: a stage's figures are drawn while the next stage computes, on the
+worker processes where the executor has them (not on this process's interpreter lock, which
+the next stage's own work needs), else on one background thread."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from .. import store
+from ..config import Config
+from .base import Stage, StageOutput
+
+
+@dataclass(frozen=True)
+class FigureTask:
+    """One figure to draw into `folder` with the stage's `draw` from its output (`_portable`
+    for a worker process)."""
+
+    draw: Callable
+    figure: str
+    config: Config
+    folder: Path
+    out: StageOutput
+
+
+def _portable(out: StageOutput) -> StageOutput:
+    """out and its inputs without the tables that their files hold (read again where drawn):
+    what a worker process is sent to draw from."""
+    kept = {} if out.files else out._tables
+    return replace(out, inputs={k: _portable(v) for k, v in out.inputs.items()}, paths=[], _tables=kept)
+
+
+def draw_figure(task: FigureTask) -> list[Path]:
+    """Draw and save one figure (in a worker process or on a thread); the paths written."""
+    fig = task.draw(task.config, task.out, task.out.inputs, task.figure)
+    return store.save_figure(fig, task.folder / task.figure)
+
+
+class FigureScheduler:
+    """The figures of one resolution: started with `draw`, waited for with `finish`."""
+
+    def __init__(self, config: Config, folder: Path, executor):
+        self.config, self.folder, self.executor = config, Path(folder), executor
+        self._thread = None
+        self._drawing: list = []
+        self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
+
+    def remove_old(self, stage: Stage):
+        """Old figures go first: a run killed after the tables leaves no figure of the old tables
+        beside them, and the next run redraws the missing ones from the current tables."""
+        for fig_name in stage.figures:
+            for f in self.folder.glob(f"{fig_name}.*"):
+                if f.suffix in (".png", ".pdf"):
+                    f.unlink()
+
+    def draw(self, stage: Stage, out: StageOutput):
+        """Start drawing the stage's figures (their files join out.paths in finish()), once
+        per resolution."""
+        if not stage.draw or stage.name in self._drawn:
+            return
+        self._drawn.add(stage.name)
+        # a worker is sent the output without the tables its files hold; the thread shares them
+        source = _portable(out) if self.executor.pooled else out
+        tasks = [FigureTask(stage.draw, name, self.config, self.folder, source) for name in stage.figures]
+        if self.executor.pooled:  # a task a figure: a stage's figures drawn side by side
+            pending = self.executor.submit(draw_figure, tasks)
+            self._drawing.append((out, lambda: [p for paths in pending() for p in paths]))
+            return
+        if self._thread is None:
+            self._thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
+        futures = [self._thread.submit(draw_figure, task) for task in tasks]
+        self._drawing.append((out, lambda: [p for f in futures for p in f.result()]))
+
+    def draw_missing(self, stage: Stage, out: StageOutput):
+        if any(not (self.folder / f"{n}.png").is_file() for n in stage.figures):
+            self.draw(stage, out)
+
+    def finish(self, raise_errors=True):
+        """Wait for the figures being drawn; the first error in drawing is raised."""
+        error = None
+        for out, wait in self._drawing:
+            try:
+                out.paths += wait()
+            except Exception as exc:  # noqa: BLE001 - raised below, once every figure is done
+                error = error or exc
+        self._drawing = []
+        if self._thread is not None:
+            self._thread.shutdown()
+            self._thread = None
+        if error is not None and raise_errors:
+            raise error
