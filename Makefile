@@ -71,6 +71,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/bench_continuation.py
 	$(BIN)/python benchmarks/bench_nonlinear_chart.py
 	$(BIN)/python benchmarks/bench_curve_chart.py
+	$(BIN)/python benchmarks/report.py
 
 lint: setup
 	$(BIN)/ruff check shimmy_cli tests benchmarks

@@ -8,7 +8,7 @@ empty cache, 2 cores, in one run, through the CLI a user would type:
   chart needs a section through every face of the arrangement: at l = 0.25 m one section
   crosses them all (both lobes, their bistable bands, the stable rest; two slivers between a
   fold curve's closing chord and its Hopf curve take their neighbour's label), checked below.
-  It is also run with the three sections of earlier sessions (0.15, 0.2, 0.25 m): the
+  It is also run with three sections (0.15, 0.2, 0.25 m): the
   polygons are the same.
 - sections: `shimmy label` with 33 sections (chart, Hopf, continuation, Floquet, labels).
 All use the same linear chart over the window and 13001 speeds per section for the labels.

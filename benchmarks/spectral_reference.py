@@ -1,6 +1,6 @@
 """An independent reference for the linear chart: Chebyshev collocation of the infinitesimal
 generator of the linearised caster DDE (Breda, Maset & Vermiglio's method), written from the
-equation of motion in shared PHYSICS.md, sharing no code with shimmy's semi-discretisation.
+equation of motion in docs/theory.md, sharing no code with shimmy's semi-discretisation.
 
     J_A ψ'' + b_t ψ' = -k I2 ψ(t) + ∫_0^τ w(θ) ψ(t - θ) dθ,  τ = 2a/V,
     I2 = 2 a l² + 2 a³/3,  w(θ) = k (a - l) V (a - l - V θ),  J_A = J_C + m (lC/l · l)².

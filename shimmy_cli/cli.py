@@ -80,8 +80,18 @@ def _executor(jobs: int = DEFAULT_JOBS, quiet: bool = False, backend: str = "lok
     return Executor(jobs=jobs, backend=backend, scheduler=scheduler, progress=not quiet)
 
 
+def _print_version(value: bool):
+    if value:
+        from . import __version__
+
+        typer.echo(f"shimmy {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def _root():
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True, help="Print the version and exit."),
+):
     """shimmy: a research pipeline for the nonlinear dynamics of a towed caster wheel."""
 
 
@@ -676,6 +686,16 @@ def treadmill(
         tag = f" (run {row.run})" if runs > 1 else ""
         typer.echo(f"l = {row.l:g} m{tag}: onset {row.V_onset:.3g} m/s, decay {row.V_decay:.3g} m/s")
     _report_written(run.paths)
+
+
+@app.command()
+@user_errors
+def info(file: Path = typer.Argument(..., help="A Parquet file a shimmy stage wrote.")):
+    """A stage file's columns with their units, and its provenance (stage, version, config,
+    settings, the hashes of its inputs)."""
+    from .info import describe_file
+
+    typer.echo(describe_file(file))
 
 
 @app.command(name="run")

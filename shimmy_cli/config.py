@@ -192,6 +192,9 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
     unknown = sorted(set(table) - set(allowed))
     if unknown:
         raise ShimmyInputError(f"[{table_name}] unknown key {unknown[0]} (allowed: {', '.join(allowed)})")
+    wrong = sorted(set(overrides) - set(allowed))
+    if wrong:
+        raise ShimmyInputError(f"unknown setting {wrong[0]!r} of [{table_name}] (settings: {', '.join(allowed)})")
     table.update({k: v for k, v in overrides.items() if v is not None})
     values = {key: _convert(table_name, key, allowed[key].split(" ")[0], value) for key, value in table.items()}
     s = replace(cls(), **values)

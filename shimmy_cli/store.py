@@ -36,8 +36,13 @@ def atomic_path(path):
 
 
 def write_table(df: pd.DataFrame, path, metadata: dict) -> Path:
-    """Write `df` as Parquet atomically, with `metadata` (JSON) in the schema metadata."""
+    """Write `df` as Parquet atomically, with `metadata` (JSON) in the schema metadata and each
+    column's unit (`units.UNITS`) in its field's metadata (key `unit`)."""
+    from .units import unit_of
+
     table = pa.Table.from_pandas(df, preserve_index=False)
+    fields = [f.with_metadata({**(f.metadata or {}), b"unit": unit_of(f.name).encode()}) for f in table.schema]
+    table = table.cast(pa.schema(fields, metadata=table.schema.metadata))
     meta = dict(table.schema.metadata or {})
     meta[METADATA_KEY] = json.dumps(metadata, default=str).encode()
     table = table.replace_schema_metadata(meta)

@@ -32,7 +32,7 @@ def fit_mode(t, psi):
 
 
 def closed_form_D(p, lam, towing_speed, caster_length):
-    """D(λ) written out again from shared PHYSICS.md (no series branch: keep λ away from 0):
+    """D(λ) written out again from docs/theory.md (no series branch: keep λ away from 0):
     J_A λ² + b_t λ + k I2 - k (a - l) [(a - l) L g1(z) - L² g2(z)], z = λ L / V, L = 2a."""
     a, l, L = p.a, caster_length, 2.0 * p.a
     z = np.asarray(lam, dtype=complex) * L / towing_speed

@@ -11,7 +11,7 @@ from shimmy_cli.numerics import semidiscretisation as sd
 @pytest.mark.parametrize("l", [0.0, 0.03, 0.05, 0.15, 0.3])
 def test_static_stiffness_closed_form(undamped, l):
     p = undamped.model
-    expected = 2 * p.k * p.a**2 * (l + p.a / 3)  # D(0), PHYSICS.md
+    expected = 2 * p.k * p.a**2 * (l + p.a / 3)  # D(0), docs/theory.md
     assert linear.characteristic_function(p, 0.0, 1.0, l).real == pytest.approx(expected, rel=1e-12)
     # the series branch near z = 0 joins the closed form continuously
     assert linear.characteristic_function(p, 1e-3, 1.0, l).real == pytest.approx(expected, rel=1e-3)

@@ -1,6 +1,6 @@
 """Brush-tyre contact with sticking and sliding: tip kinematics, the sliding clamp, the torque.
 
-Conventions (shared PHYSICS.md): caster frame x forward along the wheel plane, joint at x = l,
+Conventions (docs/theory.md): caster frame x forward along the wheel plane, joint at x = l,
 contact patch x ∈ [-a, a], leading edge x = a. A tip anchored at caster coordinates (x0, q0)
 when the yaw angle was ψ0, after the joint has travelled a distance s [m] since, sits at
 

@@ -1,7 +1,7 @@
 """Linearised caster dynamics: the distributed-delay DDE and its exact characteristic function.
 
 Around rectilinear rolling (ψ ≡ 0) sliding drops out and the contact deformation is
-q(x, t) = (l - x) ψ(t) + (a - l) ψ(t - (a - x)/V), so (see shared PHYSICS.md)
+q(x, t) = (l - x) ψ(t) + (a - l) ψ(t - (a - x)/V), so (see docs/theory.md)
 
     J_A ψ'' + b_t ψ' = -k I2 ψ(t) + ∫_0^{2a/V} w(θ) ψ(t - θ) dθ,
     I2 = 2 a l² + 2 a³ / 3,   w(θ) = k (a - l) V (a - l - V θ).

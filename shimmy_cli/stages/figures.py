@@ -42,8 +42,9 @@ def draw_figure(task: FigureTask) -> list[Path]:
 class FigureScheduler:
     """The figures of one resolution: started with `draw`, waited for with `finish`."""
 
-    def __init__(self, config: Config, folder: Path, executor):
+    def __init__(self, config: Config, folder: Path, executor, enabled: bool = True):
         self.config, self.folder, self.executor = config, Path(folder), executor
+        self.enabled = enabled  # False: no figure drawn (old ones are still removed with their tables)
         self._thread = None
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
@@ -59,7 +60,7 @@ class FigureScheduler:
     def draw(self, stage: Stage, out: StageOutput):
         """Start drawing the stage's figures (their files join out.paths in finish()), once
         per resolution."""
-        if not stage.draw or stage.name in self._drawn:
+        if not self.enabled or not stage.draw or stage.name in self._drawn:
             return
         self._drawn.add(stage.name)
         # a worker is sent the output without the tables its files hold; the thread shares them

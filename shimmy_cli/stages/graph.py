@@ -30,14 +30,16 @@ class Resolver:
     """One resolution over `stages`: every stage resolved at most once (per set of detached
     overrides)."""
 
-    def __init__(self, stages: Mapping[str, Stage], config, out_dir, executor, use_cache, upstream, report, dry=False):
+    def __init__(
+        self, stages: Mapping[str, Stage], config, out_dir, executor, use_cache, upstream, report, dry=False, figures=True
+    ):
         self.stages = stages
         self.config, self.out = config, Path(out_dir)
         self.executor, self.use_cache, self.upstream, self.report = executor, use_cache, upstream, report
         self.dry = dry  # only find out what would be computed, and why (self.plan)
         self.done: dict = {}
         self.plan: dict[str, str] = {}
-        self.figures = FigureScheduler(config, self.out, executor)
+        self.figures = FigureScheduler(config, self.out, executor, enabled=figures)
         self._computed: list[str] = []  # the stages computed, in order
 
     def stage(self, name: str) -> Stage:
@@ -174,15 +176,16 @@ def ensure(
     use_cache: bool = True,
     upstream: bool = True,
     report: Callable[[str], None] | None = None,
+    figures: bool = True,
 ) -> StageOutput:
     """The outputs of stage `name` in out_dir for this config: current ones are read, missing
     or stale ones (this stage's and upstream) are computed and written.
 
     overrides: settings overrides of this stage (None values are ignored). upstream=False
     refuses (UpstreamNotCurrent) to recompute a missing or stale upstream stage. report(message)
-    is told about every upstream stage that is recomputed, and why.
+    is told about every upstream stage that is recomputed, and why. figures=False draws none.
     """
-    return ensure_all(stages, [(name, overrides)], config, out_dir, executor, use_cache, upstream, report)[0]
+    return ensure_all(stages, [(name, overrides)], config, out_dir, executor, use_cache, upstream, report, figures=figures)[0]
 
 
 def ensure_all(
@@ -195,12 +198,15 @@ def ensure_all(
     upstream: bool = True,
     report: Callable[[str], None] | None = None,
     also: tuple[str, ...] = (),
+    figures: bool = True,
 ) -> list[StageOutput]:
     """`ensure` for several (stage, overrides) targets in turn, in one resolution: a stage
     upstream of several is resolved once, and the figures of each are drawn while the next
     computes (all waited for at the end). also: upstream stages whose outputs (as the targets
     were made from them) are returned after the targets'."""
-    resolver = Resolver(stages, config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None))
+    resolver = Resolver(
+        stages, config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None), figures=figures
+    )
     try:
         results = [resolver.resolve(name, _given(overrides), target=True, started=True) for name, overrides in targets]
         results += [resolver.resolve(name) for name in also]

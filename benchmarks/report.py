@@ -1,0 +1,128 @@
+"""Writes benchmarks/README.md: one table of the current results in benchmarks/results/*.json
+(`make benchmark` runs every benchmark, then this). The history of the numbers is in git."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+
+HEADER = """# Benchmarks
+
+Each script in this folder measures one stage or study on the machine it runs on and writes
+`results/<name>.json`; `make benchmark` runs them all and then `report.py`, which writes this
+page from those files. The table shows the current numbers only: their history is in git
+(`git log -p benchmarks/results/`). Timings on a shared 2-core machine vary by 20-30 % between
+single runs, so the scripts that compare two methods interleave their runs and report medians.
+
+| benchmark | what it measures | result | target |
+| --- | --- | --- | --- |
+"""
+
+
+def _load(name: str) -> dict | None:
+    path = RESULTS / f"{name}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _rows() -> list[tuple[str, str, str, str]]:
+    rows = []
+    if d := _load("chart"):
+        for r in d["results"]:
+            rows.append(
+                (
+                    "`bench_chart.py`",
+                    f"linear chart {r['grid']} of {r['config']}, {r['jobs']} processes",
+                    f"{r['wall_s']} s; {r['boundary_points']} boundary points, "
+                    f"max relative error against the exact D {r['max_rel_error_phase_scan']:.1e}",
+                    "",
+                )
+            )
+    if d := _load("chart_methods"):
+        for r in d["results"]:
+            rows.append(
+                (
+                    "`bench_chart_methods.py`",
+                    f"chart {r['grid']} of {r['config']} against an independent spectral method "
+                    f"(Chebyshev, N = {r['spectral_reference_N']})",
+                    f"fast {r['wall_s_chart_fast']} s, dense {r['wall_s_chart_dense']} s, reference "
+                    f"{r['wall_s_spectral_reference']} s ({r['speedup_fast_vs_reference']}x); stability flags differing "
+                    f"from the reference: {r['flags_differ_from_reference_fast']} of {r['decided_points']}",
+                    "",
+                )
+            )
+    if d := _load("continuation"):
+        rows.append(
+            (
+                "`bench_continuation.py`",
+                f"continuation of {d['config']}, mesh {d['mesh']}",
+                f"{d['s_per_point_analytic_1core']} s a point on one core (analytic Jacobian) against "
+                f"{d['s_per_point_dense_fd_1core']} s (finite differences), {d['speedup']}x; "
+                f"{d['sections']} sections on 2 cores {d['wall_s_30_sections_2cores']} s "
+                f"({d['branch_points_30_sections']} points); the whole command at l = 0.15 m "
+                f"{d['whole_command_l015_wall_s']} s",
+                "",
+            )
+        )
+    if d := _load("curve_chart"):
+        areas = ", ".join(
+            f"{a['domain']} {a['polygons']:.6f} ({100 * a['rel_difference']:+.2f} % against the sections)"
+            for a in d["areas"]
+            if a["polygons"] > 0
+        )
+        rows.append(
+            (
+                "`bench_curve_chart.py`",
+                f"nonlinear chart of {d['config']} from the curves ({len(d['curve_sections'])} section) "
+                f"against 33 sections, {d['cores']} cores",
+                f"{d['wall_s_curves']} s against {d['wall_s_33_sections']} s: {d['speedup']}x; {d['faces']} faces"
+                + (f"; areas [{d['area_units']}] {areas}" if areas else ""),
+                "5x",
+            )
+        )
+    if d := _load("nonlinear_chart"):
+        refinement = ", ".join(f"{r['sections']}: {r['bistable_area']}" for r in d["refinement"])
+        rows.append(
+            (
+                "`bench_nonlinear_chart.py`",
+                f"nonlinear chart of {d['config']} from {d['sections']} sections",
+                f"continuation {d['wall_s_continuation_2cores']} s, Floquet {d['wall_s_floquet_2cores']} s, "
+                f"labels {d['wall_s_labels_2cores']} s on 2 cores; bistable area [{d['area_units']}] by sections "
+                f"{refinement}; branch ends consistent {d['branch_ends_consistent']}",
+                "",
+            )
+        )
+    if d := _load("lobes"):
+        now = d["now"]
+        rows.append(
+            (
+                "`bench_lobes.py`",
+                "the undamped low-speed lobes (paper-undamped, l = 0.065 and 0.08 m)",
+                f"continuation {now['continuation_s']} s, Floquet {now['floquet_s']} s ({d['machine']}); "
+                f"{now['points']} points, {now['branches']} branches, {now['kinks']} kinks",
+                "",
+            )
+        )
+    if d := _load("simulate"):
+        rows.append(
+            (
+                "`bench_simulate.py`",
+                f"simulator, {d['config']} at V = {d['V']} m/s, l = {d['l']} m, {d['t_end_s']} s",
+                f"{d['wall_s_best_of_3']} s ({d['simulated_s_per_wall_s']} simulated s per s); late amplitude "
+                f"changes by {d['amplitude_change_on_halving_dt']:.1e} relative when dt is halved",
+                "",
+            )
+        )
+    return rows
+
+
+def write(path: Path = HERE / "README.md") -> Path:
+    text = HEADER + "".join(f"| {' | '.join(r)} |\n" for r in _rows())
+    path.write_text(text)
+    return path
+
+
+if __name__ == "__main__":
+    print(write())
