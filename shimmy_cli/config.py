@@ -10,10 +10,11 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
+from contextvars import ContextVar
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
-from .errors import ShimmyInputError, no_file
+from .errors import ShimmyInputError, no_file, plain
 from .model.parameters import ModelParameters
 from .provenance import stable_hash
 
@@ -118,17 +119,68 @@ def load_config(path) -> Config:
 
 
 class _Settings:
-    """Base of the stages' settings dataclasses. A field's bounds are declared once, in its
-    metadata (see `setting`), and checked by `_settings`."""
+    """Base of the stages' settings dataclasses. Each field is declared once (see `setting`):
+    its help, unit, default and bounds, from which the command-line options, their --help
+    and the refusals are made."""
 
     def as_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
 
-def setting(default, *, minimum=None, exclusive=False, below=None, choices=None, why=""):
-    """A settings field with its bounds: value > minimum (exclusive) or ≥ minimum, value <
-    below, value in choices; `why` is added to the message of a refusal."""
-    return field(default=default, metadata=dict(minimum=minimum, exclusive=exclusive, below=below, choices=choices, why=why))
+def setting(
+    default,
+    *,
+    help: str,
+    unit: str = "",
+    minimum=None,
+    exclusive=False,
+    below=None,
+    choices=None,
+    why="",
+    option: str | None = None,
+    default_text: str | None = None,
+):
+    """A settings field, declared once: help (one sentence), unit, its bounds (value > minimum
+    (exclusive) or ≥ minimum, value < below, value in choices; `why` is added to a refusal),
+    option: the command-line option where it is not --NAME-WITH-DASHES, default_text: what a
+    default of None means."""
+    meta = dict(help=help, unit=unit, minimum=minimum, exclusive=exclusive, below=below, choices=choices, why=why)
+    return field(default=default, metadata=meta | dict(option=option, default_text=default_text))
+
+
+def option_name(f) -> str:
+    """The command-line option of a settings field."""
+    return f.metadata.get("option") or "--" + f.name.replace("_", "-")
+
+
+# How a setting given as an override is named in a message: "cli" (`--v-max 0.2`, set by the
+# command line) or "python" (`v_max=0.2`, the Python API's keyword).
+OPTION_STYLE: ContextVar[str] = ContextVar("shimmy_option_style", default="python")
+
+
+class _Namer:
+    """Names a setting as the user gave it: the option or keyword they typed, the config
+    table's line (and file), or the default."""
+
+    def __init__(self, cls, table: str, config: Config | None, given: set[str]):
+        self.fields = {f.name: f for f in fields(cls)}
+        self.table, self.config, self.given = table, config, given
+
+    def __call__(self, key: str, value) -> str:
+        if key in self.given:
+            if OPTION_STYLE.get() == "cli":
+                option = option_name(self.fields[key])
+                values = value if isinstance(value, (list, tuple)) else [value]
+                return " ".join(f"{option} {plain(v)}" for v in values)
+            return f"{key}={plain(value)}"
+        in_file = self.config is not None and key in self.config.study.get(self.table, {})
+        return (f"{self.config.path}: " if in_file else "") + f"[{self.table}] {key} = {plain(value)}"
+
+    def label(self, key: str) -> str:
+        """The setting's name as the user gave it, without its value."""
+        if key in self.given:
+            return option_name(self.fields[key]) if OPTION_STYLE.get() == "cli" else key
+        return f"[{self.table}] {key}"
 
 
 def _rule_broken(f, value) -> str | None:
@@ -147,46 +199,54 @@ def _rule_broken(f, value) -> str | None:
     return None
 
 
-def _check_bounds(table_name: str, s):
+def _check_bounds(s, name: _Namer):
     for f in fields(s):
         broken = _rule_broken(f, getattr(s, f.name))
         if broken:
             why = f.metadata.get("why")
             if why and broken in ("must be positive", "must not be negative"):
-                raise ShimmyInputError(f"[{table_name}] {f.name} = {getattr(s, f.name)!r}: {why} {broken}")
-            raise ShimmyInputError(f"[{table_name}] {f.name} = {getattr(s, f.name)!r} {broken}" + (f" ({why})" if why else ""))
+                raise ShimmyInputError(f"{name(f.name, getattr(s, f.name))}: {why} {broken}")
+            raise ShimmyInputError(f"{name(f.name, getattr(s, f.name))} {broken}" + (f" ({why})" if why else ""))
 
 
-def _validate_grid(table: str, s, name: str, lo: str, hi: str, n: str):
+def _validate_grid(s, name: _Namer, what: str, lo: str, hi: str, n: str):
     vlo, vhi, count = getattr(s, lo), getattr(s, hi), getattr(s, n)
     if vhi <= vlo:
-        raise ShimmyInputError(f"[{table}] {hi} = {vhi!r} must be greater than {lo} = {vlo!r}")
+        raise ShimmyInputError(f"{name(hi, vhi)} must be greater than {name(lo, vlo)}")
     if count < 2:
-        raise ShimmyInputError(f"[{table}] {n} = {count!r}: the {name} grid needs at least 2 points")
+        raise ShimmyInputError(f"{name(n, count)}: the {what} grid needs at least 2 points")
 
 
-def _convert(table_name: str, key: str, kind: str, value):
+def _convert(label: str, kind: str, value):
+    """value as the field's kind (str, int, float, tuple of floats); label names it."""
     if kind == "str":
         if not isinstance(value, str):
-            raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be a string")
+            raise ShimmyInputError(f"{label} must be a string")
         return value
     if kind.startswith("tuple"):
         if value is None:
             return None
         if not isinstance(value, (list, tuple)) or not value:
-            raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be a non-empty list of numbers")
-        return tuple(_number(table_name, key, v) for v in value)
-    number = _number(table_name, key, value)
+            raise ShimmyInputError(f"{label} must be a non-empty list of numbers")
+        return tuple(_finite(label, v) for v in value)
+    number = _finite(label, value)
     if kind == "int":
         if number != int(number):
-            raise ShimmyInputError(f"[{table_name}] {key} = {value!r} must be an integer")
+            raise ShimmyInputError(f"{label} must be an integer")
         number = int(number)
     return number
 
 
+def _finite(label: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ShimmyInputError(f"{label} is not a finite number")
+    return float(value)
+
+
 def _settings(cls, table_name: str, config: Config | None, overrides: dict):
-    """Build a settings dataclass from defaults, the config's table, then non-None overrides;
-    every field's declared bounds are checked."""
+    """(settings, namer): the settings dataclass from defaults, the config's table, then the
+    non-None overrides, every field's declared bounds checked; the namer names a setting as
+    the user gave it, for the settings function's own checks."""
     table = dict(config.study.get(table_name, {})) if config else {}
     allowed = {f.name: f.type for f in fields(cls)}
     unknown = sorted(set(table) - set(allowed))
@@ -195,11 +255,26 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
     wrong = sorted(set(overrides) - set(allowed))
     if wrong:
         raise ShimmyInputError(f"unknown setting {wrong[0]!r} of [{table_name}] (settings: {', '.join(allowed)})")
-    table.update({k: v for k, v in overrides.items() if v is not None})
-    values = {key: _convert(table_name, key, allowed[key].split(" ")[0], value) for key, value in table.items()}
+    given = {k for k, v in overrides.items() if v is not None}
+    name = _Namer(cls, table_name, config, given)
+    table.update({k: overrides[k] for k in given})
+    values = {key: _convert(name(key, value), allowed[key].split(" ")[0], value) for key, value in table.items()}
     s = replace(cls(), **values)
-    _check_bounds(table_name, s)
-    return s
+    _check_bounds(s, name)
+    return s, name
+
+
+def _require(condition: bool, message: str):
+    if not condition:
+        raise ShimmyInputError(message)
+
+
+def check_caster_lengths(lengths, label: str = "caster length"):
+    """Each caster length [m] in [0, MAX_CASTER)."""
+    for l in lengths or ():
+        _require(math.isfinite(l), f"{label} {plain(l)} is not a finite number")
+        _require(l >= 0, f"{label} {plain(l)} must not be negative")
+        _require(l < MAX_CASTER, f"{label} {plain(l)} m must be below {MAX_CASTER:g} m")
 
 
 _SPEED = "towing speed V must be positive"
@@ -223,31 +298,38 @@ class ChartSettings(_Settings):
     argument principle) or dense (all eigenvalues; the reference).
     """
 
-    v_min: float = setting(0.1, minimum=0, exclusive=True, why="towing speed V")
-    v_max: float = setting(3.0, below=MAX_SPEED, why="m/s")
-    n_v: int = setting(200, below=20001)
-    l_min: float = setting(0.0, minimum=0, why="caster length")
-    l_max: float = setting(0.3, below=MAX_CASTER, why="m")
-    n_l: int = setting(150, below=20001)
-    steps_per_period: int = setting(24, minimum=2, below=2001)
-    min_steps_per_delay: int = setting(20, minimum=2, below=2001)
-    refine_factor: int = setting(4, minimum=1, below=101)
-    method: str = setting("fast", choices=("fast", "dense"))
+    v_min: float = setting(0.1, help="Lowest towing speed.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
+    v_max: float = setting(3.0, help="Highest towing speed.", unit="m/s", below=MAX_SPEED, why="m/s")
+    n_v: int = setting(200, help="Number of speeds in the grid.", below=20001)
+    l_min: float = setting(0.0, help="Shortest caster length.", unit="m", minimum=0, why="caster length")
+    l_max: float = setting(0.3, help="Longest caster length.", unit="m", below=MAX_CASTER, why="m")
+    n_l: int = setting(150, help="Number of caster lengths in the grid.", below=20001)
+    steps_per_period: int = setting(24, help="Semi-discretisation steps per natural period.", minimum=2, below=2001)
+    min_steps_per_delay: int = setting(20, help="Least semi-discretisation steps per delay 2a/V.", minimum=2, below=2001)
+    refine_factor: int = setting(4, help="Boundary points solved at this many times the grid's resolution.", minimum=1, below=101)
+    method: str = setting(
+        "fast",
+        help="Dominant eigenvalue of each map: fast (Newton, verified by the argument principle) or dense (the reference).",
+        choices=("fast", "dense"),
+    )
 
 
 def chart_settings(config: Config | None = None, **overrides) -> ChartSettings:
     """Chart settings: defaults < config `[chart]` < overrides; validated, and the work they
     ask for bounded (with the config's model)."""
-    s = _settings(ChartSettings, "chart", config, overrides)
-    _validate_grid("chart", s, "speed", "v_min", "v_max", "n_v")
-    _validate_grid("chart", s, "caster-length", "l_min", "l_max", "n_l")
-    _require(s.n_v * s.n_l <= MAX_GRID_POINTS, f"[chart] n_v x n_l = {s.n_v * s.n_l} grid points: at most {MAX_GRID_POINTS}")
+    s, name = _settings(ChartSettings, "chart", config, overrides)
+    _validate_grid(s, name, "speed", "v_min", "v_max", "n_v")
+    _validate_grid(s, name, "caster-length", "l_min", "l_max", "n_l")
+    _require(
+        s.n_v * s.n_l <= MAX_GRID_POINTS,
+        f"{name('n_v', s.n_v)} x {name('n_l', s.n_l)} = {s.n_v * s.n_l} grid points: at most {MAX_GRID_POINTS}",
+    )
     if config is not None:
-        _check_chart_work(config.model, s)
+        _check_chart_work(config.model, s, name)
     return s
 
 
-def _check_chart_work(p: ModelParameters, s: ChartSettings):
+def _check_chart_work(p: ModelParameters, s: ChartSettings, name: _Namer):
     """Refuse a chart whose semi-discretised maps would not fit: the lowest speed has the
     longest delay and so the most steps r per delay; a map is (r + 2)² numbers, and a grid
     column stacks n_l of them."""
@@ -260,15 +342,10 @@ def _check_chart_work(p: ModelParameters, s: ChartSettings):
     column_bytes = s.n_l * (r + 2) ** 2 * 8
     _require(
         r <= MAX_STEPS_PER_DELAY and column_bytes <= MAX_COLUMN_BYTES,
-        f"[chart] v_min = {s.v_min!r} m/s needs {r} semi-discretisation steps per delay (maps of {r + 2}² numbers, "
+        f"{name('v_min', s.v_min)} m/s needs {r} semi-discretisation steps per delay (maps of {r + 2}² numbers, "
         f"{column_bytes / 2**30:.3g} GiB per speed): at most {MAX_STEPS_PER_DELAY} steps and "
         f"{MAX_COLUMN_BYTES / 2**30:g} GiB; raise v_min or lower steps_per_period / min_steps_per_delay / n_l",
     )
-
-
-def _require(condition: bool, message: str):
-    if not condition:
-        raise ShimmyInputError(message)
 
 
 @dataclass(frozen=True)
@@ -289,9 +366,9 @@ def simulation_settings(speed, caster_length, psi0, omega0=0.0, t_end=10.0, dt=N
     scheme's accuracy (a quarter of the delay 2a/V, an eighth of the natural period), the
     kick Ω(0) by one radian's worth at the natural frequency, and t_end / dt by the memory."""
     for key, value in dict(speed=speed, caster_length=caster_length, psi0=psi0, omega0=omega0, t_end=t_end).items():
-        _number("simulate", key, value)
+        _finite(f"{key} = {plain(value)}", value)
     if dt is not None:
-        _number("simulate", "dt", dt)
+        _finite(f"dt = {plain(dt)}", dt)
     _require(speed > 0, f"speed = {speed!r}: {_SPEED}")
     _require(speed < MAX_SPEED, f"speed = {speed!r} m/s must be below {MAX_SPEED:g} m/s")
     _require(caster_length >= 0, f"caster_length = {caster_length!r} must not be negative")
@@ -328,22 +405,20 @@ class TreadmillSettings(_Settings):
     speed is held for dwell [s]; at each step the belt kicks the wheel by a random yaw of at
     most disturbance [rad]; shimmy means a late amplitude above threshold [rad]."""
 
-    v_start: float = setting(0.3, minimum=0, exclusive=True, why="towing speed V")
-    v_stop: float = setting(1.5, below=MAX_SPEED, why="m/s")
-    v_step: float = setting(0.02, minimum=0, exclusive=True)
-    dwell: float = setting(8.0, minimum=0, exclusive=True, below=3601, why="s")
-    disturbance: float = setting(5e-4, minimum=0, below=1, why="rad")
-    threshold: float = setting(5e-3, minimum=0, exclusive=True)
-    seed: int = 0
+    v_start: float = setting(0.3, help="First belt speed.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
+    v_stop: float = setting(1.5, help="Highest belt speed.", unit="m/s", below=MAX_SPEED, why="m/s")
+    v_step: float = setting(0.02, help="Speed step.", unit="m/s", minimum=0, exclusive=True)
+    dwell: float = setting(8.0, help="Time held at each speed.", unit="s", minimum=0, exclusive=True, below=3601, why="s")
+    disturbance: float = setting(5e-4, help="Largest random yaw kick per step.", unit="rad", minimum=0, below=1, why="rad")
+    threshold: float = setting(5e-3, help="Late amplitude that counts as shimmy.", unit="rad", minimum=0, exclusive=True)
+    seed: int = setting(0, help="Seed of the random kicks.")
 
 
 def treadmill_settings(config: Config | None = None, **overrides) -> TreadmillSettings:
-    s = _settings(TreadmillSettings, "treadmill", config, overrides)
-    _require(s.v_stop > s.v_start, f"[treadmill] v_stop = {s.v_stop!r} must be greater than v_start = {s.v_start!r}")
+    s, name = _settings(TreadmillSettings, "treadmill", config, overrides)
+    _require(s.v_stop > s.v_start, f"{name('v_stop', s.v_stop)} must be greater than {name('v_start', s.v_start)}")
     speeds = (s.v_stop - s.v_start) / s.v_step
-    _require(
-        speeds <= 10_000, f"[treadmill] v_step = {s.v_step!r} gives {speeds:.3g} speeds from v_start to v_stop: at most 10000"
-    )
+    _require(speeds <= 10_000, f"{name('v_step', s.v_step)} gives {speeds:.3g} speeds from v_start to v_stop: at most 10000")
     return s
 
 
@@ -352,13 +427,24 @@ class HopfSettings(_Settings):
     """δ by first-harmonic balance: evaluation amplitude [rad] of ψ = r cos ωt, tips in the
     patch per mesh, and |δ| [1/(s rad)] below which a boundary point counts as neutral."""
 
-    amplitude: float = setting(1e-4, minimum=0, exclusive=True, below=0.01, why="rad: a small cycle")
-    tips_per_patch: int = setting(200, minimum=20)
-    neutral_tol: float = setting(1.0, minimum=0)
+    amplitude: float = setting(
+        1e-4,
+        help="Amplitude of the critical mode used to evaluate δ.",
+        unit="rad",
+        minimum=0,
+        exclusive=True,
+        below=0.01,
+        why="rad: a small cycle",
+    )
+    tips_per_patch: int = setting(200, help="Bristle tips in the contact patch on the mesh of δ.", minimum=20)
+    neutral_tol: float = setting(1.0, help="|δ| below which a point counts as neutral.", unit="1/(s rad)", minimum=0)
 
 
 def hopf_settings(config: Config | None = None, **overrides) -> HopfSettings:
-    return _settings(HopfSettings, "hopf", config, overrides)
+    return _settings(HopfSettings, "hopf", config, overrides)[0]
+
+
+_CHARTS = "the chart's"
 
 
 @dataclass(frozen=True)
@@ -370,24 +456,42 @@ class CurveSettings(_Settings):
     strays from the curve by more than max_sag, or neighbours are more than max_gap apart, in
     (V [m/s], l / 0.1 m)."""
 
-    v_min: float | None = setting(None, minimum=0, exclusive=True, why="towing speed V")
-    v_max: float | None = setting(None, below=MAX_SPEED, why="m/s")
-    l_min: float | None = setting(None, minimum=0, why="caster length")
-    l_max: float | None = setting(None, below=MAX_CASTER, why="m")
-    l_levels: int = setting(25, minimum=2, below=1001)
-    phi_levels: int = setting(400, minimum=2, below=10001)
-    step_max: float = setting(0.2, minimum=0, exclusive=True, below=2.0)
+    v_min: float | None = setting(
+        None, help="Lowest towing speed.", unit="m/s", minimum=0, exclusive=True, why="towing speed V", default_text=_CHARTS
+    )
+    v_max: float | None = setting(
+        None, help="Highest towing speed.", unit="m/s", below=MAX_SPEED, why="m/s", default_text=_CHARTS
+    )
+    l_min: float | None = setting(
+        None, help="Shortest caster length.", unit="m", minimum=0, why="caster length", default_text=_CHARTS
+    )
+    l_max: float | None = setting(None, help="Longest caster length.", unit="m", below=MAX_CASTER, why="m", default_text=_CHARTS)
+    l_levels: int = setting(25, help="Levels of l scanned for starts of Hopf curves.", minimum=2, below=1001)
+    phi_levels: int = setting(400, help="Levels of the delay phase scanned for starts of Hopf curves.", minimum=2, below=10001)
+    step_max: float = setting(0.2, help="Largest step along a Hopf curve (scaled).", minimum=0, exclusive=True, below=2.0)
     # bounded below: each chord is cut into up to gap / max_gap or sqrt(stray / max_sag) pieces
-    max_gap: float = setting(0.05, minimum=1e-3, below=1.0, why="a smaller one multiplies the points")
-    max_sag: float = setting(1e-4, minimum=1e-7, below=0.1, why="a smaller one multiplies the points")
+    max_gap: float = setting(
+        0.05,
+        help="Largest distance of neighbouring curve points in (V [m/s], l / 0.1 m).",
+        minimum=1e-3,
+        below=1.0,
+        why="a smaller one multiplies the points",
+    )
+    max_sag: float = setting(
+        1e-4,
+        help="Largest stray of a chord from the curve in (V [m/s], l / 0.1 m).",
+        minimum=1e-7,
+        below=0.1,
+        why="a smaller one multiplies the points",
+    )
 
 
 def curve_settings(config: Config | None = None, **overrides) -> CurveSettings:
-    s = _settings(CurveSettings, "curves", config, overrides)
+    s, name = _settings(CurveSettings, "curves", config, overrides)
     if s.v_min is not None and s.v_max is not None:
-        _require(s.v_max > s.v_min, f"[curves] v_max = {s.v_max!r} must be greater than v_min = {s.v_min!r}")
+        _require(s.v_max > s.v_min, f"{name('v_max', s.v_max)} must be greater than {name('v_min', s.v_min)}")
     if s.l_min is not None and s.l_max is not None:
-        _require(s.l_max > s.l_min, f"[curves] l_max = {s.l_max!r} must be greater than l_min = {s.l_min!r}")
+        _require(s.l_max > s.l_min, f"{name('l_max', s.l_max)} must be greater than {name('l_min', s.l_min)}")
     return s
 
 
@@ -397,11 +501,19 @@ class FoldCurveSettings(_Settings):
     and window, end where the fold cycle's ψ_max falls below stop_amplitude [rad] (next to a
     degenerate Hopf point)."""
 
-    stop_amplitude: float = setting(1e-3, minimum=0, exclusive=True, below=0.05, why="rad")
+    stop_amplitude: float = setting(
+        1e-3,
+        help="Fold-cycle amplitude below which a fold curve ends (next to a degenerate Hopf point).",
+        unit="rad",
+        minimum=0,
+        exclusive=True,
+        below=0.05,
+        why="rad",
+    )
 
 
 def fold_curve_settings(config: Config | None = None, **overrides) -> FoldCurveSettings:
-    return _settings(FoldCurveSettings, "fold_curves", config, overrides)
+    return _settings(FoldCurveSettings, "fold_curves", config, overrides)[0]
 
 
 @dataclass(frozen=True)
@@ -409,12 +521,12 @@ class DomainSettings(_Settings):
     """The nonlinear chart from the curves, in the continuation's window: nonlinear_chart.parquet
     samples the polygons on n_v speeds × n_l caster lengths."""
 
-    n_v: int = setting(521, minimum=2, below=10_001)
-    n_l: int = setting(201, minimum=2, below=10_001)
+    n_v: int = setting(521, help="Speeds of the sampled nonlinear chart.", minimum=2, below=10_001)
+    n_l: int = setting(201, help="Caster lengths of the sampled nonlinear chart.", minimum=2, below=10_001)
 
 
 def domain_settings(config: Config | None = None, **overrides) -> DomainSettings:
-    return _settings(DomainSettings, "domains", config, overrides)
+    return _settings(DomainSettings, "domains", config, overrides)[0]
 
 
 @dataclass(frozen=True)
@@ -428,30 +540,44 @@ class ContinuationSettings(_Settings):
     analytic or dense-fd.
     """
 
-    n_sections: int = setting(5, minimum=1, below=1001)
-    l_min: float = setting(0.1, minimum=0, why="caster length")
-    l_max: float = setting(0.3, below=MAX_CASTER, why="m")
-    v_min: float = setting(0.3, minimum=0, exclusive=True, why="towing speed V")
-    v_max: float = setting(1.6, below=MAX_SPEED, why="m/s")
-    intervals: int = setting(40, minimum=4, below=1001)
-    degree: int = setting(3, minimum=1, below=9)
-    start_amplitude: float = setting(2e-3, minimum=0, exclusive=True, below=0.05, why="rad")
-    step: float = setting(0.5, minimum=0, exclusive=True)
-    step_max: float = setting(3.0, minimum=0, exclusive=True)
-    max_points: int = setting(200, minimum=2, below=100_001)
-    jacobian: str = setting("analytic", choices=("analytic", "dense-fd"))
-    caster_lengths: tuple[float, ...] | None = None
+    n_sections: int = setting(5, help="Number of sections in [l-min, l-max] (without --caster-length).", minimum=1, below=1001)
+    l_min: float = setting(0.1, help="Shortest section caster length.", unit="m", minimum=0, why="caster length")
+    l_max: float = setting(0.3, help="Longest section caster length.", unit="m", below=MAX_CASTER, why="m")
+    v_min: float = setting(0.3, help="Lowest speed of the window.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
+    v_max: float = setting(1.6, help="Highest speed of the window.", unit="m/s", below=MAX_SPEED, why="m/s")
+    intervals: int = setting(40, help="Collocation intervals per period.", minimum=4, below=1001)
+    degree: int = setting(3, help="Degree of the collocation's Lagrange pieces.", minimum=1, below=9)
+    start_amplitude: float = setting(
+        2e-3,
+        help="Amplitude of a branch's first cycle on the Hopf cone.",
+        unit="rad",
+        minimum=0,
+        exclusive=True,
+        below=0.05,
+        why="rad",
+    )
+    step: float = setting(0.5, help="First arclength step (scaled).", minimum=0, exclusive=True)
+    step_max: float = setting(3.0, help="Largest arclength step (scaled).", minimum=0, exclusive=True)
+    max_points: int = setting(200, help="Most points of a branch.", minimum=2, below=100_001)
+    jacobian: str = setting(
+        "analytic", help="The contact's Jacobian: analytic, or dense-fd (the reference).", choices=("analytic", "dense-fd")
+    )
+    caster_lengths: tuple[float, ...] | None = setting(
+        None,
+        help="A section's caster length; repeat for several (instead of n-sections in [l-min, l-max]).",
+        unit="m",
+        option="--caster-length",
+        default_text="n-sections evenly in [l-min, l-max]",
+    )
 
 
 def continuation_settings(config: Config | None = None, **overrides) -> ContinuationSettings:
-    s = _settings(ContinuationSettings, "continuation", config, overrides)
-    _require(s.v_max > s.v_min, f"[continuation] v_max = {s.v_max!r} must be greater than v_min = {s.v_min!r}")
-    _require(s.l_max >= s.l_min, f"[continuation] l_max = {s.l_max!r} must not be below l_min = {s.l_min!r}")
-    _require(s.step <= s.step_max, f"[continuation] step = {s.step!r} must not exceed step_max = {s.step_max!r}")
-    for l in s.caster_lengths or ():
-        _require(l >= 0, f"[continuation] caster_lengths: {l!r} must not be negative")
-        _require(l < MAX_CASTER, f"[continuation] caster_lengths: {l!r} m must be below {MAX_CASTER:g} m")
-    _require(len(s.caster_lengths or ()) <= 1000, "[continuation] caster_lengths: at most 1000 sections")
+    s, name = _settings(ContinuationSettings, "continuation", config, overrides)
+    _require(s.v_max > s.v_min, f"{name('v_max', s.v_max)} must be greater than {name('v_min', s.v_min)}")
+    _require(s.l_max >= s.l_min, f"{name('l_max', s.l_max)} must not be below {name('l_min', s.l_min)}")
+    _require(s.step <= s.step_max, f"{name('step', s.step)} must not exceed {name('step_max', s.step_max)}")
+    check_caster_lengths(s.caster_lengths, name.label("caster_lengths"))
+    _require(len(s.caster_lengths or ()) <= 1000, f"{name.label('caster_lengths')}: at most 1000 sections")
     return s
 
 
@@ -461,12 +587,14 @@ class FloquetSettings(_Settings):
     trivial_tol from 1 and that error could change the verdict (|μ_max - 1| < 5 × the error),
     the orbit is solved again on meshes of twice as many intervals, up to max_intervals."""
 
-    trivial_tol: float = setting(1e-3, minimum=0, exclusive=True, below=1)
-    max_intervals: int = setting(80, minimum=4, below=1001)
+    trivial_tol: float = setting(
+        1e-3, help="Refine the mesh where the trivial multiplier is further than this from 1.", minimum=0, exclusive=True, below=1
+    )
+    max_intervals: int = setting(80, help="Finest mesh of the refinement [intervals].", minimum=4, below=1001)
 
 
 def floquet_settings(config: Config | None = None, **overrides) -> FloquetSettings:
-    return _settings(FloquetSettings, "floquet", config, overrides)
+    return _settings(FloquetSettings, "floquet", config, overrides)[0]
 
 
 @dataclass(frozen=True)
@@ -481,16 +609,22 @@ class LabelSettings(_Settings):
     the nonlinear chart.
     """
 
-    sample: int = setting(1, minimum=0, below=101)
-    periods: int = setting(25, minimum=8, below=10_001)
-    substeps: int = setting(2, minimum=1, below=101)
-    kick: float = setting(2e-3, minimum=0, exclusive=True, below=0.1)
-    margin: float = setting(5e-3, minimum=0, exclusive=True, below=0.5)
-    n_v: int = setting(1301, minimum=2, below=1_000_001)
+    sample: int = setting(1, help="Simulated points per stretch of equal topology label.", minimum=0, below=101)
+    periods: int = setting(25, help="Most periods the simulator judges a cycle over.", minimum=8, below=10_001)
+    substeps: int = setting(2, help="Simulator steps per collocation mesh step.", minimum=1, below=101)
+    kick: float = setting(2e-3, help="Relative kick of Ω(0) the simulator starts from.", minimum=0, exclusive=True, below=0.1)
+    margin: float = setting(
+        5e-3,
+        help="Margin of the growth factor about 1 within which the simulation is undecided.",
+        minimum=0,
+        exclusive=True,
+        below=0.5,
+    )
+    n_v: int = setting(1301, help="Speeds per section of the sections' nonlinear chart.", minimum=2, below=1_000_001)
 
 
 def label_settings(config: Config | None = None, **overrides) -> LabelSettings:
-    return _settings(LabelSettings, "labels", config, overrides)
+    return _settings(LabelSettings, "labels", config, overrides)[0]
 
 
 @dataclass(frozen=True)
@@ -498,16 +632,31 @@ class CompareSettings(_Settings):
     """The measurement file (CSV or Parquet; its content is part of the provenance) and the
     unit of its speeds: ms (m/s) or kmh (km/h)."""
 
-    measurements: str = ""
-    speed_unit: str = "ms"
+    measurements: str = setting("", help="Measurement file (.csv or .parquet): l, V_onset, V_decay.", default_text="none")
+    speed_unit: str = setting("ms", help="Unit of the file's speeds: ms (m/s) or kmh (km/h).")
 
 
 def compare_settings(config: Config | None = None, **overrides) -> CompareSettings:
-    s = _settings(CompareSettings, "compare", config, overrides)
-    _require(bool(s.measurements), "[compare] measurements: a measurement file is needed")
+    s, name = _settings(CompareSettings, "compare", config, overrides)
+    _require(bool(s.measurements), "a measurement file is needed (--measurements FILE, or [compare] measurements in the config)")
     _require(not Path(s.measurements).is_dir(), f"measurement file {s.measurements!r} is a folder")
     _require(Path(s.measurements).is_file(), f"measurement file {s.measurements!r} {no_file(s.measurements)}")
     return s
+
+
+# Each study table of a config: its settings dataclass and settings function.
+SETTINGS = {
+    "chart": (ChartSettings, chart_settings),
+    "hopf": (HopfSettings, hopf_settings),
+    "curves": (CurveSettings, curve_settings),
+    "fold_curves": (FoldCurveSettings, fold_curve_settings),
+    "domains": (DomainSettings, domain_settings),
+    "continuation": (ContinuationSettings, continuation_settings),
+    "floquet": (FloquetSettings, floquet_settings),
+    "labels": (LabelSettings, label_settings),
+    "compare": (CompareSettings, compare_settings),
+    "treadmill": (TreadmillSettings, treadmill_settings),
+}
 
 
 def file_hash(path) -> str:

@@ -118,3 +118,17 @@ def _dask_map(func, items, scheduler):
         raise ShimmyInputError(f"cannot reach the dask scheduler at {scheduler!r} ({exc})") from None
     with client, parallel_config(backend="dask"):
         return Parallel()(delayed(func)(it) for it in items)
+
+
+def check_scheduler(address: str, timeout: float = 5.0):
+    """Reach the dask scheduler at `address` once (before any work is sent); ShimmyInputError
+    naming it if it cannot be reached."""
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - a declared dependency
+        raise ShimmyInputError("backend dask needs the package 'distributed'") from None
+    try:
+        with Client(address, timeout=timeout):
+            pass
+    except (OSError, ValueError, TypeError) as exc:
+        raise ShimmyInputError(f"cannot reach the dask scheduler at {address!r} ({exc})") from None

@@ -40,8 +40,8 @@ def test_a_stage_runs_from_a_script(tmp_path, monkeypatch):
     "name, settings, named",
     [
         ("chart", dict(n_vv=3), "n_vv"),
-        ("chart", dict(n_v=1), "n_v = 1"),
-        ("chart", dict(method="slow"), "method = 'slow'"),
+        ("chart", dict(n_v=1), "n_v=1"),
+        ("chart", dict(method="slow"), "method='slow'"),
         ("hopf", dict(n_v=10), "n_v"),  # a setting of another stage
         ("charts", {}, "charts"),
     ],

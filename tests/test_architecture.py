@@ -98,7 +98,8 @@ def test_below_the_front_ends_only_the_registry_imports_stage_modules():
     graph = _graph()
     stage_modules = {m for m in graph if m.startswith("shimmy_cli.stages.") and m not in GRAPH_MODULES}
     assert "shimmy_cli.stages.chart" in stage_modules
-    front_ends = {"shimmy_cli.cli", "shimmy_cli.api", "shimmy_cli.preload", "shimmy_cli.stages.registry"}
+    front_ends = {"shimmy_cli.cli", "shimmy_cli.options", "shimmy_cli.reports", "shimmy_cli.api", "shimmy_cli.preload"}
+    front_ends.add("shimmy_cli.stages.registry")
     for module, imported in graph.items():
         if module not in front_ends:
             assert not (imported & stage_modules), f"{module} imports {sorted(imported & stage_modules)}"

@@ -168,7 +168,7 @@ def test_continue_command_writes_tables_and_is_cached(tmp_path, damped, monkeypa
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--jacobian", "magic"], "jacobian = 'magic' must be 'analytic' or 'dense-fd'"),
+        (["--jacobian", "magic"], "--jacobian 'magic' must be 'analytic' or 'dense-fd'"),
         (["--v-min", "0"], "towing speed V must be positive"),
         (["--backend", "mpi"], "--backend 'mpi' must be 'loky' or 'dask'"),
         (["--backend", "dask"], "--backend dask needs --scheduler"),

@@ -80,7 +80,7 @@ def test_curve_resolutions_that_would_multiply_the_points_are_refused(tmp_path, 
 @pytest.mark.parametrize(
     "args, words",
     [
-        (["chart", "--v-max", "1e300"], ["v_max = 1e+300 must be below 100"]),
+        (["chart", "--v-max", "1e300"], ["--v-max 1e+300 must be below 100"]),
         (["chart", "--v-min", "1e-9"], ["semi-discretisation steps per delay", "raise v_min"]),
         (["continue", "--caster-length", "inf"], ["--caster-length inf"]),
         (
@@ -382,7 +382,7 @@ def test_bad_floquet_settings_are_refused_before_any_upstream_work(tmp_path, opt
     result = CliRunner().invoke(
         app, ["floquet", "--config", str(ROOT / "configs" / "paper-damped.toml"), "--out", str(out), *option]
     )
-    refused(result, ["[floquet]", option[0].lstrip("-").replace("-", "_")])
+    refused(result, [f"{option[0]} {option[1]}"])  # named as the user typed it
     assert not out.exists()  # not even the chart was computed
 
 

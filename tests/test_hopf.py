@@ -112,4 +112,4 @@ def test_hopf_without_chart_computes_it_first(tmp_path, damped):
 
 def test_hopf_bad_amplitude(damped):
     result = CliRunner().invoke(app, ["hopf", "--config", str(damped.path), "--amplitude", "0.5"])
-    assert result.exit_code == 2 and "amplitude = 0.5" in result.output
+    assert result.exit_code == 2 and "--amplitude 0.5 must be below 0.01" in result.output

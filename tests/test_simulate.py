@@ -106,6 +106,6 @@ def test_treadmill_parallel_equals_serial(damped):
 
 def test_treadmill_bad_input():
     result = CliRunner().invoke(app, ["treadmill", "--config", ROOT_CFG, "--caster-length", "0.15", "--v-step", "-0.1"])
-    assert result.exit_code == 2 and "v_step = -0.1 must be positive" in result.output
+    assert result.exit_code == 2 and "--v-step -0.1 must be positive" in result.output
     result = CliRunner().invoke(app, ["treadmill", "--config", ROOT_CFG, "--caster-length", "0.15", "--v-stop", "0.1"])
-    assert result.exit_code == 2 and "v_stop = 0.1 must be greater than v_start" in result.output
+    assert result.exit_code == 2 and "--v-stop 0.1 must be greater than [treadmill] v_start = 0.3" in result.output

@@ -1,0 +1,91 @@
+"""What the commands print beyond their one-line summaries: the domains' areas and warnings,
+the Floquet stage's accuracy notes, the labels' table."""
+
+from __future__ import annotations
+
+import numpy as np
+import typer
+
+
+def floquet_notes(out):
+    """What a user should know of the Floquet stage's accuracy: points whose trivial
+    multiplier is off, and those whose verdict stays uncertain on the finest mesh."""
+    from .stages.floquet import AT_STAKE, inaccurate_points
+
+    t = out["floquet"]
+    tol, cap = out.settings["trivial_tol"], out.settings["max_intervals"]
+    inaccurate = inaccurate_points(t, tol)
+    if len(inaccurate):
+        uncertain = inaccurate[~(np.abs(inaccurate["mu_max"] - 1) >= AT_STAKE * inaccurate["trivial_error"])]
+        worst = inaccurate.sort_values("trivial_error", ascending=False).iloc[0]
+        typer.echo(
+            f"note: {len(inaccurate)} points have their trivial multiplier further than {tol:g} from 1 "
+            f"(worst {worst['trivial_error']:.3g} at l = {worst['l']:.4g} m, branch {int(worst['branch_id'])}, "
+            f"point {int(worst['point'])}); {int((t['intervals'] > t['intervals'].min()).sum())} points were solved "
+            f"again on finer meshes (up to {cap} intervals) where the error could change the verdict",
+            err=True,
+        )
+        if len(uncertain):
+            typer.echo(
+                f"warning: {len(uncertain)} points have |mu_max - 1| below {AT_STAKE:g} times their trivial error "
+                f"even on {cap} intervals: their stability is uncertain (raise --max-intervals)",
+                err=True,
+            )
+
+
+def domains(name, run):
+    """The curve-based chart's areas beside the sections', and what the user should know."""
+    areas, faces, joins = run["domain_areas"], run["domain_faces"], run["fold_joins"]
+    shown = areas[(areas["area"] > 0) | (areas["area_sections"] > 0)]
+    if areas["area_span"].isna().all():  # one section: no span of l to compare over
+        typer.echo(f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (one section: none to compare):")
+        for r in shown.itertuples():
+            typer.echo(f"  {r.domain:18s} {r.area:.6f}")
+    else:
+        typer.echo(
+            f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (over the sections' span) vs the sections:"
+        )
+        for r in shown.itertuples():
+            typer.echo(
+                f"  {r.domain:18s} {r.area:.6f} ({r.area_span:.6f}) vs {r.area_sections:.6f}  ({100 * r.rel_difference:+.2f} %)"
+            )
+    voted = faces[faces["samples"] > 0]
+    if len(voted):
+        typer.echo(f"  section samples inside a face that agree with its label: at least {100 * voted['agreement'].min():.1f} %")
+    for j in joins.itertuples():
+        if j.end != "small":  # the corrector stopped short: the chord is a guess
+            typer.echo(
+                f"  warning: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, l = {j.l:.4g} m (no fold found beyond); "
+                f"the bistable region is closed there by a straight chord onto the Hopf curve at "
+                f"V = {j.V_hopf:.4g} m/s, l = {j.l_hopf:.4g} m (next to its degenerate Hopf point)",
+                err=True,
+            )
+    for f in faces[faces["stable_cycles"] < 0].itertuples():
+        typer.echo(
+            f"  warning: a region of {f.area:.3g} m/s * m around V = {f.V:.4g} m/s, l = {f.l:.4g} m is crossed by no section: "
+            "unlabelled (add a section there)",
+            err=True,
+        )
+
+
+def label_summary(name, s, areas):
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"label {name}: {s['points']} limit-cycle points")
+    table.add_column("indicator")
+    table.add_column("points labelled", justify="right")
+    table.add_column("note")
+    ends = f"branch ends on a Hopf point consistent: {s['branch_ends_consistent']}/{s['branch_ends_checked']}"
+    table.add_row("topology", str(s["topology"]), ends)
+    disagree = f"disagrees with topology at {s['disagreements']} points ({s['disagreements_at_folds']} at folds, neutral there)"
+    table.add_row("Floquet", str(s["floquet"]), disagree)
+    agree = f"agrees with topology {s['simulation_vs_topology']}, with the verdict {s['simulation_vs_verdict']}"
+    table.add_row("simulation", str(s["simulated_decided"]), agree)
+    Console().print(table)
+    if s["disagreement_places"]:
+        places = ", ".join(f"(l = {l:.3g} m, V = {V:.3g} m/s, {kind})" for l, V, kind in s["disagreement_places"][:8])
+        more = len(s["disagreement_places"]) - 8
+        typer.echo(f"Floquet vs topology disagree at {places}" + (f" and {more} more" if more > 0 else ""))
+    typer.echo("verdicts from: " + ", ".join(f"{k} {v}" for k, v in s["verdict_sources"].items()))
+    typer.echo("domain areas [m/s · m]: " + ", ".join(f"{k} {v:.4g}" for k, v in areas.items()))
