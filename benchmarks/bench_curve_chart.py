@@ -33,7 +33,7 @@ from results_io import write_result
 
 from shimmy_cli import store
 from shimmy_cli.analysis import labels as lstage
-from shimmy_cli.model.domains import SLIVER
+from shimmy_cli.model.arrangement import SLIVER
 from shimmy_cli.model.warmup import compile_kernels
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -499,7 +499,9 @@ def curve_settings(config: Config | None = None, **overrides) -> CurveSettings:
 class FoldCurveSettings(_Settings):
     """Fold-of-cycles curves, continued from the sections' folds on the continuation's mesh
     and window, end where the fold cycle's ψ_max falls below stop_amplitude [rad] (next to a
-    degenerate Hopf point)."""
+    degenerate Hopf point). A fold at a kink is continued in l by the pseudo-arclength engine
+    (kink_*: its steps in the scaled plane V / 0.05 m/s, l / 0.01 m, its Newton options), a
+    smooth fold by the predictor and the turning point on the normal line (smooth_*)."""
 
     stop_amplitude: float = setting(
         1e-3,
@@ -510,6 +512,19 @@ class FoldCurveSettings(_Settings):
         below=0.05,
         why="rad",
     )
+    kink_step: float = setting(
+        0.3, help="First step of a fold curve at kinks (scaled: V / 0.05 m/s, l / 0.01 m).", minimum=0, exclusive=True
+    )
+    kink_step_max: float = setting(1.0, help="Largest step of a fold curve at kinks (scaled).", minimum=0, exclusive=True)
+    kink_step_min: float = setting(1e-3, help="Smallest step of a fold curve at kinks (scaled).", minimum=0, exclusive=True)
+    kink_max_points: int = setting(200, help="Most points of a stretch of a fold curve at kinks.", minimum=2, below=100_001)
+    kink_newton_tol: float = setting(
+        1e-9, help="Newton tolerance on the kink condition's system.", minimum=0, exclusive=True, below=1
+    )
+    kink_newton_max_iter: int = setting(8, help="Most Newton iterations a point of a fold curve at kinks.", minimum=1, below=101)
+    smooth_step: float = setting(0.4, help="First step of a smooth fold curve (scaled).", minimum=0, exclusive=True)
+    smooth_step_max: float = setting(1.6, help="Largest step of a smooth fold curve (scaled).", minimum=0, exclusive=True)
+    smooth_max_points: int = setting(60, help="Most points of a smooth stretch of a fold curve.", minimum=2, below=100_001)
 
 
 def fold_curve_settings(config: Config | None = None, **overrides) -> FoldCurveSettings:

@@ -33,9 +33,9 @@ def damped_fold_curves(damped):
     """paper-damped at three sections: (continuation settings, branches, orbits, folds, fold
     curves, notes), shared by the fold-curve and domain tests (a minute of work)."""
     from shimmy_cli.analysis import branches as cont_stage
+    from shimmy_cli.analysis import fold_curves as fold_stage
     from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
     from shimmy_cli.executor import Executor
-    from shimmy_cli.stages import fold_curves as fold_stage
 
     p = damped.model
     s = continuation_settings(damped, caster_lengths=DAMPED_SECTIONS)

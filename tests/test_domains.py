@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from shimmy_cli.model import domains as dm
+from shimmy_cli.model import arrangement as dm
 from shimmy_cli.model.hopf_curves import Window
 
 WINDOW = Window(0.0, 1.0, 0.0, 1.0)
@@ -83,10 +83,10 @@ def test_a_region_no_section_crosses_is_unlabelled_and_sampling_follows_the_face
 def damped_domains(damped, damped_fold_curves, damped_window_hopf_curves):
     """The curve-based chart of paper-damped in V ∈ [0.3, 1.6] m/s, l ∈ [0.1, 0.3] m from
     three sections (0.15, 0.2, 0.25 m)."""
+    from shimmy_cli.analysis import domains as domains_stage
     from shimmy_cli.analysis import labels as label_stage
     from shimmy_cli.config import domain_settings, label_settings
     from shimmy_cli.executor import Executor
-    from shimmy_cli.stages import domains as domains_stage
     from shimmy_cli.stages import floquet as floquet_stage
 
     p = damped.model

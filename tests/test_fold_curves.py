@@ -4,13 +4,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from shimmy_cli.analysis import fold_curves as fold_stage
 from shimmy_cli.config import hopf_settings
-from shimmy_cli.model import fold_curves as fc
 from shimmy_cli.model import hopf
 from shimmy_cli.model import hopf_curves as hc
+from shimmy_cli.model import kink_folds as fc
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.model.contact import periodic_contact, sliding_limit
-from shimmy_cli.stages import fold_curves as fold_stage
 
 
 @pytest.fixture(scope="module")
@@ -147,20 +147,20 @@ def test_a_smooth_fold_curve_that_runs_into_the_kink_is_carried_on_by_the_kink_c
     l0, V0, u0 = next(st for st in fold_stage._section_folds(branches, orbits) if st[1] < 0.5)
     task = fold_stage.FoldTask(p, s, fold_curve_settings(damped), l0, V0, u0)
     kind, pts = fold_stage.trace_way(task, 1.0)
-    assert kind == "smooth" and pts[-1][3] == "window" and pts[-1][2] == pytest.approx(0.3, abs=1e-12)
-    above = [pt for pt in pts if pt[2] > 0.25]
-    assert above and not any(pt[6] for pt in above)
+    assert kind == "smooth" and pts[-1].kind == "window" and pts[-1].l == pytest.approx(0.3, abs=1e-12)
+    above = [pt for pt in pts if pt.l > 0.25]
+    assert above and not any(pt.smooth for pt in above)
     folds = traced[2]
     upper = folds[np.isclose(folds["l"], 0.25) & (folds["V"] < 0.5)].iloc[0]
-    curve = pd.DataFrame({"l": [pt[2] for pt in pts], "V": [pt[1] for pt in pts]})
+    curve = pd.DataFrame({"l": [pt.l for pt in pts], "V": [pt.V for pt in pts]})
     assert abs(_fold_speed(curve, 0.25) / upper.V - 1) < 1e-3
 
     monkeypatch.setattr(fold_stage, "MAX_SWITCHES", 0)
     _, alone = fold_stage.trace_way(task, 1.0)
-    assert any(pt[6] for pt in alone if pt[2] > 0.25)
-    for _, V, l, *_ in alone:
-        if 0.23 < l < 0.3:
-            assert abs(_fold_speed(curve, l) / V - 1) < 1e-3
+    assert any(pt.smooth for pt in alone if pt.l > 0.25)
+    for pt in alone:
+        if 0.23 < pt.l < 0.3:
+            assert abs(_fold_speed(curve, pt.l) / pt.V - 1) < 1e-3
 
 
 def test_a_fold_curve_no_section_crosses_is_started_from_its_degenerate_hopf_point(damped, traced, damped_window_hopf_curves):

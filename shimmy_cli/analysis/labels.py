@@ -28,7 +28,7 @@ from ..config import LabelSettings
 from ..executor import Executor
 from ..model import linear
 from ..model import simulate as sim
-from ..model.domains import domain_of
+from ..model.arrangement import domain_of
 from ..model.parameters import ModelParameters
 
 COLUMNS = [

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -35,6 +36,35 @@ from .orbit import OrbitProblem
 from .parameters import ModelParameters
 
 FD_REL = 1e-7  # relative step of the central differences in l and of h's gradient
+
+
+class FoldKind(StrEnum):
+    """What a point of a fold curve is (the `kind` column of fold_curves.parquet)."""
+
+    START = "start"  # the section fold it was continued from
+    FOLD = "fold"
+    SWITCH = "switch"  # where a fold at a kink turns smooth
+    WINDOW = "window"  # on the window's edge
+    SMALL = "small"  # the fold cycle below the stop amplitude: next to a degenerate Hopf point
+    END = "end"  # no fold found beyond
+
+
+@dataclass(frozen=True)
+class FoldPoint:
+    """A point of a fold curve: the fold cycle u (Ω [rad/s] and ψ [rad] on the mesh, then T
+    [s]) at V [m/s], l [m]; how it was found (Newton iterations, residual) and whether the
+    fold is smooth there (False: a fold at a kink)."""
+
+    u: np.ndarray
+    V: float
+    l: float
+    kind: FoldKind
+    newton_iterations: int
+    residual: float
+    smooth: bool = False
+
+    def moved(self, **changes) -> FoldPoint:
+        return FoldPoint(**{**self.__dict__, **changes})
 
 
 @dataclass
@@ -211,8 +241,8 @@ def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0))
     kink condition at l0, then continuation in l both ways until the window ('window'), a
     cycle below stop_amplitude ('small'), the switch to a smooth fold ('switch', its place
     interpolated where the side tangent's V-part vanishes) or a failure ('end'). Returns
-    (points [(u, V, l, kind, newton_iterations, residual)], message), or (None, why) where x0
-    is no fold at a kink. problem_args: the `TurningKink` fields."""
+    (points [`FoldPoint`], message), or (None, why) where x0 is no fold at a kink.
+    problem_args: the `TurningKink` fields."""
     from ..numerics.newton import NewtonOptions, newton
 
     first = TurningKink(**problem_args)
@@ -228,21 +258,25 @@ def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0))
         direction = np.zeros(start.x.size + 1)
         direction[-1] = d
         branch = continue_branch(problem, start.x, l0, direction, options)
-        pts = [(pt.x[:-1], pt.x[-1], pt.p, "fold", pt.newton_iterations, pt.residual) for pt in branch.points]
-        pts[0] = (*pts[0][:3], "start", *pts[0][4:])
+        pts = [FoldPoint(pt.x[:-1], pt.x[-1], pt.p, FoldKind.FOLD, pt.newton_iterations, pt.residual) for pt in branch.points]
+        pts[0] = pts[0].moved(kind=FoldKind.START)
         if problem.ended in ("behind", "ahead") and len(problem.sides) >= 2:
             k = 0 if problem.ended == "behind" else 1
             a, b = problem.sides[-2][k], problem.sides[-1][k]
             f = a / (a - b)
-            (u1, V1, l1, *_), (u2, V2, l2, *_) = pts[-2], pts[-1]
-            pts[-1] = (u1 + f * (u2 - u1), V1 + f * (V2 - V1), l1 + f * (l2 - l1), "switch", pts[-1][4], np.nan)
+            p1, p2 = pts[-2], pts[-1]
+            between = dict(u=p1.u + f * (p2.u - p1.u), V=p1.V + f * (p2.V - p1.V), l=p1.l + f * (p2.l - p1.l))
+            pts[-1] = p2.moved(**between, kind=FoldKind.SWITCH, residual=np.nan)
         elif branch.points[-1].kind == "boundary" and len(pts) >= 2:  # clipped to the window's edge in l
-            (u1, V1, l1, *_), (u2, V2, l2, _, its, _) = pts[-2], pts[-1]
-            edge = options.p_max if l2 > options.p_max else options.p_min
-            f = (edge - l1) / (l2 - l1)
-            pts[-1] = (u1 + f * (u2 - u1), V1 + f * (V2 - V1), edge, "window", its, np.nan)
+            p1, p2 = pts[-2], pts[-1]
+            edge = options.p_max if p2.l > options.p_max else options.p_min
+            f = (edge - p1.l) / (p2.l - p1.l)
+            pts[-1] = p2.moved(
+                u=p1.u + f * (p2.u - p1.u), V=p1.V + f * (p2.V - p1.V), l=edge, kind=FoldKind.WINDOW, residual=np.nan
+            )
         else:
-            pts[-1] = (*pts[-1][:3], problem.ended or "end", *pts[-1][4:])
+            ended = problem.ended if problem.ended in (FoldKind.SMALL, FoldKind.WINDOW) else FoldKind.END
+            pts[-1] = pts[-1].moved(kind=FoldKind(ended))
         pieces.append(pts)
     back, fwd = pieces if len(pieces) == 2 else (pieces[0][:1], pieces[0])
     return back[::-1] + fwd[1:], "ok"
@@ -409,7 +443,7 @@ def trace_smooth_fold(
     10 stop_amplitude, step / 4); it is halved, down to step / 16, where no fold is found. Ends where the
     fold cycle is below stop_amplitude [rad] ('small': next to a degenerate Hopf point), at the
     window (V, l) ∈ [v_min, v_max] × [l_min, l_max] or where no fold is found ('end').
-    Returns [(u, V, l, kind, newton iterations, residual, smooth)]."""
+    Returns [`FoldPoint`]."""
     unit = np.array([0.05, 0.01])
     # the side of the fold curve with cycles: probe at fixed l, slightly above and below V
     from ..numerics.newton import NewtonOptions, newton
@@ -440,15 +474,15 @@ def trace_smooth_fold(
             if h > step / 16:
                 h /= 2
                 continue
-            out.append((u, V, l, "end", 0, np.nan, True))
+            out.append(FoldPoint(u, V, l, FoldKind.END, 0, np.nan, True))
             return out
         u_new, V_new, l_new, its, res, smooth = found
         bend = abs(float(np.dot((np.array([V_new, l_new]) / unit - centre), n)))
         amp = orbits.at(l_new).amplitude(u_new)
         inside = window[0] <= V_new <= window[1] and window[2] <= l_new <= window[3]
-        kind = "small" if amp < stop_amplitude else ("fold" if inside else "window")
-        out.append((u_new, V_new, l_new, kind, its, res, smooth))
-        if kind != "fold":
+        kind = FoldKind.SMALL if amp < stop_amplitude else (FoldKind.FOLD if inside else FoldKind.WINDOW)
+        out.append(FoldPoint(u_new, V_new, l_new, kind, its, res, smooth))
+        if kind != FoldKind.FOLD:
             return out
         d = (np.array([V_new, l_new]) - np.array([V, l])) / unit
         if not smooth and on_corner is not None:
@@ -460,7 +494,7 @@ def trace_smooth_fold(
         u, V, l = u_new, V_new, l_new
         # the corrector's offset grows like h² × curvature: aim at BEND (the curve bends onto
         # the Hopf curve next to the degenerate Hopf point, and the steps shrink there)
-        if smooth and len(out) >= 2 and out[-2][6]:  # this fold and the one before it smooth
+        if smooth and len(out) >= 2 and out[-2].smooth:  # this fold and the one before it smooth
             h = min(step_max, h * float(np.clip(np.sqrt(BEND / max(bend, 1e-12)), 0.5, 2.0)))
         else:  # the start, and corners (a corner's minimum is where the cycles beyond it stop)
             h = min(step if amp > 10 * stop_amplitude or not smooth else step / 4, 1.5 * h)
