@@ -11,6 +11,9 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch, PathPatch  # noqa: E402
 from matplotlib.path import Path as MPath  # noqa: E402
 
+from .analysis.branches import BranchKind  # noqa: E402
+from .model.kink_folds import FoldKind  # noqa: E402
+
 STABLE_COLOUR, UNSTABLE_COLOUR = "#ffffff", "#e8908a"
 
 
@@ -158,7 +161,7 @@ def _draw_curves(ax, curves, codim2, folds):
     if folds is not None and len(folds):
         for _, fold in folds.groupby("curve_id"):
             ax.plot(fold["V"], fold["l"], **FOLD_STYLE)
-        switch = folds[folds["kind"] == "switch"]
+        switch = folds[folds["kind"] == FoldKind.SWITCH]
         ax.plot(switch["V"], switch["l"], "x", color=FOLD_STYLE["color"], ms=7, mew=1.5, ls="none")
         handles.append(Line2D([], [], **FOLD_STYLE, label="fold of cycles: bistable side begins"))
         if len(switch):
@@ -239,7 +242,7 @@ def surface_figure(branches, title=""):
     ax = fig.add_subplot(projection="3d")
     for (l, _), b in branches.groupby(["l", "branch_id"]):
         ax.plot(b["V"], np.full(len(b), l), b["psi_max"], color="k", lw=0.8)
-        folds = b[b["kind"] == "fold"]
+        folds = b[b["kind"] == BranchKind.FOLD]
         ax.plot(folds["V"], folds["l"], folds["psi_max"], "o", color="#d73027", ms=3)
     ax.set_xlabel("towing speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
@@ -265,7 +268,7 @@ def bifurcation_figure(branches, hopf, title=""):
     for ax, l in zip(axes, ls, strict=False):
         for _, b in branches[branches["l"] == l].groupby("branch_id"):
             ax.plot(b["V"], b["psi_max"], color="k", lw=1)
-            folds = b[b["kind"] == "fold"]
+            folds = b[b["kind"] == BranchKind.FOLD]
             ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4, label="fold")
         h = hopf[np.isclose(hopf["l"], l, rtol=0, atol=1e-12)]
         sec = branches.loc[branches["l"] == l, "V"]
@@ -297,7 +300,7 @@ def _draw_labelled_section(ax, data):
                 ls, lw = ("-", 1.2) if solid[start] else ("--", 0.9)
                 ax.plot(V[stretch], psi[stretch], color="k", lw=lw, ls=ls)
                 start = i
-        folds = b[b["kind"] == "fold"]
+        folds = b[b["kind"] == BranchKind.FOLD]
         ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4)
     ax.set_xlabel("V [m/s]")
     ax.set_ylabel("ψ_max [rad]")
@@ -330,7 +333,7 @@ def labelled_sections_figure(branches, labels, title="", max_sections=9, bifurca
     for ax, l in zip(axes, ls, strict=False):
         sec = data[data["l"] == l]
         _draw_labelled_section(ax, sec)
-        kinks = sec[sec["kind"] == "kink"]
+        kinks = sec[sec["kind"] == BranchKind.KINK]
         ax.plot(kinks["V"], kinks["psi_max"], "v", color="#4d4d4d", ms=4)
         if bifurcations is not None:
             at = bifurcations[np.isclose(bifurcations["l"], l)]

@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import typer
 
+from .model.kink_folds import FoldKind
+
 
 def floquet_notes(out):
     """What a user should know of the Floquet stage's accuracy: points whose trivial
@@ -53,7 +55,7 @@ def domains(name, run):
     if len(voted):
         typer.echo(f"  section samples inside a face that agree with its label: at least {100 * voted['agreement'].min():.1f} %")
     for j in joins.itertuples():
-        if j.end != "small":  # the corrector stopped short: the chord is a guess
+        if j.end != FoldKind.SMALL:  # the corrector stopped short: the chord is a guess
             typer.echo(
                 f"  warning: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, l = {j.l:.4g} m (no fold found beyond); "
                 f"the bistable region is closed there by a straight chord onto the Hopf curve at "

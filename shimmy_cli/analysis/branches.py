@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 import pandas as pd
@@ -24,14 +25,26 @@ from ..numerics.collocation import PeriodicMesh
 from ..numerics.linking import link_nearest
 from ..numerics.newton import NewtonOptions
 
+
+class BranchKind(StrEnum):
+    """What a point of a section's branch is (the `kind` column of branches.parquet)."""
+
+    HOPF = "hopf"  # where it starts, or where it returns to a Hopf point
+    REGULAR = "regular"
+    FOLD = "fold"  # V turns (smooth, or at a kink: `smooth` False)
+    KINK = "kink"  # a corner of the branch, V goes on
+    WINDOW = "window"  # it left the speed window there
+    END = "end"  # Newton failed
+
+
 KIND = {
-    "start": "hopf",
-    "regular": "regular",
-    "fold": "fold",
-    "kink": "kink",
-    "stop": "hopf",
-    "boundary": "window",
-    "end": "end",
+    cont.PointKind.START: BranchKind.HOPF,
+    cont.PointKind.REGULAR: BranchKind.REGULAR,
+    cont.PointKind.FOLD: BranchKind.FOLD,
+    cont.PointKind.KINK: BranchKind.KINK,
+    cont.PointKind.STOP: BranchKind.HOPF,
+    cont.PointKind.BOUNDARY: BranchKind.WINDOW,
+    cont.PointKind.END: BranchKind.END,
 }
 BRANCH_COLUMNS = [
     "l",
@@ -187,7 +200,7 @@ def _traced(task: SectionTask, problem: OrbitProblem, h: int) -> TracedBranch | 
                 V=pt.p,
                 T=T,
                 psi_max=float(np.max(np.abs(psi))),
-                kind=KIND[pt.kind],
+                kind=str(KIND[pt.kind]),
                 smooth=bool(pt.smooth),
                 newton_iterations=pt.newton_iterations,
                 residual=pt.residual,
@@ -325,6 +338,6 @@ def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSetting
         if orbit_frames
         else pd.DataFrame(columns=["l", "branch_id", "point", "t", "psi", "Omega"])
     )
-    folds = branches[branches["kind"] == "fold"][["l", "V", "psi_max", "smooth"]].reset_index(drop=True)
+    folds = branches[branches["kind"] == BranchKind.FOLD][["l", "V", "psi_max", "smooth"]].reset_index(drop=True)
     folds["fold_id"] = link_folds(folds, [t.l for t in tasks])
     return branches, orbits, folds

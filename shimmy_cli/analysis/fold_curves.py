@@ -26,7 +26,7 @@ from ..model.parameters import ModelParameters
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import NewtonOptions
-from .branches import compute_continuation
+from .branches import BranchKind, compute_continuation
 
 DH_OFFSET = 0.01  # m in l from a degenerate Hopf point into its subcritical side: a section to start its fold curve
 REACHED = 0.5  # scaled plane (V / 0.05 m/s, l / 0.01 m): a fold curve this close to a degenerate Hopf point reaches it
@@ -37,7 +37,7 @@ MAX_SWITCHES = 6  # from a smooth stretch's corner to the kink condition, along 
 
 def _section_folds(branches: pd.DataFrame, orbits: pd.DataFrame):
     """(l, V, u) of every fold point of the sections, u the orbit (Ω, ψ, T) on the mesh."""
-    for row in branches[branches["kind"] == "fold"].itertuples():
+    for row in branches[branches["kind"] == BranchKind.FOLD].itertuples():
         o = orbits[(orbits["l"] == row.l) & (orbits["branch_id"] == row.branch_id) & (orbits["point"] == row.point)]
         yield row.l, row.V, np.concatenate([o["Omega"].to_numpy(), o["psi"].to_numpy(), [row.T]])
 

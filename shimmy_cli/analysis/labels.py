@@ -30,6 +30,7 @@ from ..model import linear
 from ..model import simulate as sim
 from ..model.arrangement import domain_of
 from ..model.parameters import ModelParameters
+from .branches import BranchKind
 
 COLUMNS = [
     "l",
@@ -50,7 +51,7 @@ def topology_labels(kinds, hopf_start: str, other_unstable: int) -> np.ndarray:
     a flip after every fold point."""
     kinds = np.asarray(kinds)
     start = hopf_start == "super" and other_unstable == 0
-    folds_before = np.concatenate([[0], np.cumsum(kinds[:-1] == "fold")])
+    folds_before = np.concatenate([[0], np.cumsum(kinds[:-1] == BranchKind.FOLD)])
     return np.where(folds_before % 2 == 1, not start, start)
 
 
@@ -89,7 +90,7 @@ def sample_points(labels: np.ndarray, per_stretch: int) -> list[int]:
 def _stable_steps(b: pd.DataFrame, stable: np.ndarray) -> list[int]:
     """Indices i of the segments (i, i + 1) of one branch that are stable: both ends stable, or
     one stable and the other a fold (the end of the stable stretch)."""
-    fold = b["kind"].to_numpy() == "fold"
+    fold = b["kind"].to_numpy() == BranchKind.FOLD
     return [
         i
         for i in range(len(b) - 1)
@@ -199,9 +200,9 @@ def _branch_indicators(task: LabelTask, branches: pd.DataFrame, pairs_start: dic
         # A fold point carries a neutral cycle (a multiplier at 1, with μ - 1 ~ √(V - V_fold)
         # nearby): neither Floquet nor a simulated growth factor can decide it; topology labels it.
         kinds = b["kind"].to_numpy()
-        at_fold = kinds == "fold"
+        at_fold = kinds == BranchKind.FOLD
         # both sides of every corner: stability may change there without a fold
-        kink_sides = {j for k in np.flatnonzero(kinds == "kink") for j in (k - 1, k + 1) if 0 < j < len(b) - 1}
+        kink_sides = {j for k in np.flatnonzero(kinds == BranchKind.KINK) for j in (k - 1, k + 1) if 0 < j < len(b) - 1}
         judged = (set(np.flatnonzero(disagree)) | set(sample_points(topo, s.sample)) | kink_sides) - set(np.flatnonzero(at_fold))
         out.append((bid, b, topo, mu, floq, judged))
     return out
@@ -356,7 +357,7 @@ def summary(labels: pd.DataFrame, checks: pd.DataFrame, branches: pd.DataFrame) 
         floquet=int(both.sum()),
         simulated_decided=int(simulated.sum()),
         disagreements=len(dis),
-        disagreements_at_folds=int((where["kind"] == "fold").sum()),
+        disagreements_at_folds=int((where["kind"] == BranchKind.FOLD).sum()),
         disagreement_places=[(float(r.l), float(r.V), r.kind) for r in where.itertuples()],
         simulation_vs_topology=int((labels["stable_simulation"][simulated] == labels["stable_topology"][simulated]).sum()),
         simulation_vs_verdict=int((labels["stable_simulation"][simulated] == labels["stable"][simulated]).sum()),

@@ -18,6 +18,7 @@ from shapely.geometry import LineString, Point, Polygon, box
 from shapely.ops import nearest_points, polygonize, unary_union
 
 from .hopf_curves import Window
+from .kink_folds import FoldKind
 
 EXTEND = 1e-3  # window units: open curve ends are pushed this far on, so that they cross the edge
 CLOSED = 1e-9  # window units: a curve whose ends are this close is a loop
@@ -127,7 +128,7 @@ def fold_lines(scale: Scale, fold_curves, codim2, hopf: list[np.ndarray]):
         for at_start in (True, False):
             p = xy[0] if at_start else xy[-1]
             kind = kinds[0] if at_start else kinds[-1]
-            if kind == "window" or not len(dh_xy) or not hopf:
+            if kind == FoldKind.WINDOW or not len(dh_xy) or not hopf:
                 ends.append((at_start, None))
                 continue
             d = np.linalg.norm(dh_xy - p, axis=1)

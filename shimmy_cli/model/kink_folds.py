@@ -30,7 +30,7 @@ from enum import StrEnum
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.continuation import continue_branch, tangent_at
+from ..numerics.continuation import PointKind, continue_branch, tangent_at
 from .contact import periodic_contact
 from .orbit import OrbitProblem
 from .parameters import ModelParameters
@@ -223,10 +223,10 @@ class TurningKink(KinkFoldProblem):
     def stop(self, x, l):
         u, V = x[:-1], x[-1]
         if self.orbits.at(l).amplitude(u) < self.stop_amplitude:
-            self.ended = "small"
+            self.ended = FoldKind.SMALL
             return True
         if not self.v_min <= V <= self.v_max:
-            self.ended = "window"
+            self.ended = FoldKind.WINDOW
             return True
         behind, ahead = side_tangents(self, x, l)
         self.sides.append((behind, ahead))
@@ -267,7 +267,7 @@ def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0))
             p1, p2 = pts[-2], pts[-1]
             between = dict(u=p1.u + f * (p2.u - p1.u), V=p1.V + f * (p2.V - p1.V), l=p1.l + f * (p2.l - p1.l))
             pts[-1] = p2.moved(**between, kind=FoldKind.SWITCH, residual=np.nan)
-        elif branch.points[-1].kind == "boundary" and len(pts) >= 2:  # clipped to the window's edge in l
+        elif branch.points[-1].kind == PointKind.BOUNDARY and len(pts) >= 2:  # clipped to the window's edge in l
             p1, p2 = pts[-2], pts[-1]
             edge = options.p_max if p2.l > options.p_max else options.p_min
             f = (edge - p1.l) / (p2.l - p1.l)

@@ -113,6 +113,18 @@ class ContinuationOptions:
             raise ValueError(f"ContinuationOptions: grow = {self.grow} must be at least 1")
 
 
+class PointKind(StrEnum):
+    """What a point of a branch is."""
+
+    START = "start"
+    REGULAR = "regular"
+    FOLD = "fold"  # p turns (located between two points, or the point before a corner where p turns)
+    KINK = "kink"  # the point before a corner of the branch where p goes on
+    STOP = "stop"  # the problem's stop condition holds
+    BOUNDARY = "boundary"  # the first point beyond [p_min, p_max]
+    END = "end"  # Newton failed at every step down to step_min
+
+
 class Status(StrEnum):
     """Why a branch ended."""
 
@@ -126,7 +138,7 @@ class Status(StrEnum):
 @dataclass
 class BranchPoint:
     u: np.ndarray  # (x, p)
-    kind: str  # start, regular, fold, kink, stop, boundary, end
+    kind: PointKind
     newton_iterations: int
     residual: float
     data: dict = field(default_factory=dict)  # the problem's record(x, p)
@@ -325,11 +337,10 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
 
     start = newton(curve.F, curve.jac, u0 / scale, o.newton)
     if not start.converged:
-        return Branch(
-            [point(start.x, "end", start.iterations, start.residual)], Status.START_FAILED, "the start point did not converge"
-        )
+        failed = point(start.x, PointKind.END, start.iterations, start.residual)
+        return Branch([failed], Status.START_FAILED, "the start point did not converge")
     v = start.x
-    branch = Branch([point(v, "start", start.iterations, start.residual)])
+    branch = Branch([point(v, PointKind.START, start.iterations, start.residual)])
     t = tangent_at(curve.jac(v), np.asarray(direction, float) / scale)
     h = o.step
     for _ in range(o.max_points - 1):
@@ -345,7 +356,7 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
                 past = branch.u / scale
                 passed = _pass_corner(curve, past, t, o) if o.corners and len(past) > 1 else None
                 if passed is None:
-                    branch.points[-1].kind = "end"
+                    branch.points[-1].kind = PointKind.END
                     branch.status = Status.STEP_TOO_SMALL
                     branch.message = f"Newton failed below the smallest step at p = {v[-1] * scale[-1]:.6g}"
                     return branch
@@ -355,23 +366,23 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
                 break
         if corner:  # the last point is (within step_min of) the corner: p may turn there
             last = branch.points[-1]
-            if last.kind == "regular":
-                last.kind = "fold" if (v_new[-1] - v[-1]) * t[-1] < 0 else "kink"
+            if last.kind == PointKind.REGULAR:
+                last.kind = PointKind.FOLD if (v_new[-1] - v[-1]) * t[-1] < 0 else PointKind.KINK
                 last.smooth = False
         elif t_new[-1] * t[-1] < 0:  # p turned: locate the fold between v and v_new
             fold = _locate_fold(curve, v, t, h, t_new, o)
             if fold is not None:
-                branch.points.append(point(fold[0], "fold", fold[1], fold[2], smooth=fold[3]))
+                branch.points.append(point(fold[0], PointKind.FOLD, fold[1], fold[2], smooth=fold[3]))
         if not (p_lo <= v_new[-1] <= p_hi):
-            branch.points.append(point(v_new, "boundary", its, res))
+            branch.points.append(point(v_new, PointKind.BOUNDARY, its, res))
             branch.status, branch.message = Status.WINDOW, f"left the window at p = {v_new[-1] * scale[-1]:.6g}"
             return branch
         u_new = v_new * scale
         if stop is not None and stop(u_new[:-1], u_new[-1]):
-            branch.points.append(point(v_new, "stop", its, res))
+            branch.points.append(point(v_new, PointKind.STOP, its, res))
             branch.status, branch.message = Status.STOPPED, "stop condition met"
             return branch
-        branch.points.append(point(v_new, "regular", its, res))
+        branch.points.append(point(v_new, PointKind.REGULAR, its, res))
         v, t = v_new, t_new
         if its <= o.easy_iterations:
             h = min(h * o.grow, o.step_max)
