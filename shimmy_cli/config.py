@@ -551,8 +551,9 @@ class ContinuationSettings(_Settings):
     Sections: n_sections caster lengths evenly in [l_min, l_max] [m], or the explicit list
     caster_lengths [m]. Speed window [v_min, v_max] m/s. Collocation: `intervals` Lagrange
     pieces of `degree`. Each branch starts at a Hopf point on its cone with amplitude
-    start_amplitude [rad]; step, step_max: arclength steps in the scaled metric; jacobian:
-    analytic or dense-fd.
+    start_amplitude [rad]; step, step_max, step_min: arclength steps in the scaled metric
+    (a branch ends where Newton fails down to step_min); newton_tol, newton_max_iter: a
+    point's Newton; jacobian: analytic or dense-fd.
     """
 
     n_sections: int = setting(5, help="Number of sections in [l-min, l-max] (without --caster-length).", minimum=1, below=1001)
@@ -573,6 +574,9 @@ class ContinuationSettings(_Settings):
     )
     step: float = setting(0.5, help="First arclength step (scaled).", minimum=0, exclusive=True)
     step_max: float = setting(3.0, help="Largest arclength step (scaled).", minimum=0, exclusive=True)
+    step_min: float = setting(1e-3, help="Smallest arclength step (scaled) before a branch ends.", minimum=0, exclusive=True)
+    newton_tol: float = setting(1e-9, help="Newton tolerance of a branch point.", minimum=0, exclusive=True, below=1)
+    newton_max_iter: int = setting(8, help="Most Newton iterations a branch point.", minimum=1, below=101)
     max_points: int = setting(200, help="Most points of a branch.", minimum=2, below=100_001)
     jacobian: str = setting(
         "analytic", help="The contact's Jacobian: analytic, or dense-fd (the reference).", choices=("analytic", "dense-fd")
@@ -591,6 +595,7 @@ def continuation_settings(config: Config | None = None, **overrides) -> Continua
     _require(s.v_max > s.v_min, f"{name('v_max', s.v_max)} must be greater than {name('v_min', s.v_min)}")
     _require(s.l_max >= s.l_min, f"{name('l_max', s.l_max)} must not be below {name('l_min', s.l_min)}")
     _require(s.step <= s.step_max, f"{name('step', s.step)} must not exceed {name('step_max', s.step_max)}")
+    _require(s.step_min <= s.step, f"{name('step_min', s.step_min)} must not exceed {name('step', s.step)}")
     check_caster_lengths(s.caster_lengths, name.label("caster_lengths"))
     _require(len(s.caster_lengths or ()) <= 1000, f"{name.label('caster_lengths')}: at most 1000 sections")
     return s

@@ -134,13 +134,13 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
     opts = cont.ContinuationOptions(
         step=s.step,
         step_max=s.step_max,
-        step_min=1e-3,
+        step_min=s.step_min,
         max_points=s.max_points,
         p_min=s.v_min,
         p_max=s.v_max,
         max_dp=max_dV,
         scale=scale,
-        newton=NewtonOptions(tol=1e-9, max_iter=8, stall=2),
+        newton=NewtonOptions(tol=s.newton_tol, max_iter=s.newton_max_iter, stall=2),
     )
     # the branch starts at r0 and moves to larger amplitudes first
     return cont.continue_branch(HopfBranchProblem(problem, 0.5 * r0), u0, V0, ahead - np.append(u0, V0), opts)
