@@ -7,7 +7,7 @@ from oracles import axis_crossings, count_roots_right_of
 
 from shimmy_cli.config import chart_settings, curve_settings, hopf_settings
 from shimmy_cli.executor import Executor
-from shimmy_cli.model import hopf, linear
+from shimmy_cli.model import brush_linear, hopf
 from shimmy_cli.model import hopf_curves as hc
 from shimmy_cli.model.linear import characteristic_function
 from shimmy_cli.stages import chart as chart_stage
@@ -82,7 +82,7 @@ def test_codimension_two_points(undamped, damped, traced):
     for pt in hh:
         for w in (pt["omega"], pt["omega_2"]):
             d = characteristic_function(p, 1j * w, pt["V"], pt["l"])
-            assert abs(d) < 1e-8 * p.k * linear.second_moment(p, pt["l"])
+            assert abs(d) < 1e-8 * p.k * brush_linear.second_moment(p, pt["l"])
         assert abs(pt["omega"] - pt["omega_2"]) > 0.1
     neutral = hc.neutral_line_points(p, curves)
     assert len(neutral) >= 5 and all(pt["l"] == p.a for pt in neutral)

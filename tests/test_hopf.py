@@ -7,7 +7,7 @@ from typer.testing import CliRunner
 from shimmy_cli import store
 from shimmy_cli.cli import app
 from shimmy_cli.config import hopf_settings
-from shimmy_cli.model import hopf, linear
+from shimmy_cli.model import brush_linear, hopf, linear
 from shimmy_cli.model import simulate as sim
 from shimmy_cli.stages import hopf as hopf_stage
 
@@ -36,7 +36,7 @@ def test_delta_vanishes_at_the_neutral_line_l_equals_a(undamped):
     assert np.all(np.diff(deltas) < 0)
     assert deltas[-1] < 0.25 * deltas[0]  # roughly linear in l - a
     # on the line itself (every V is neutral there) δ is zero
-    w_a = np.sqrt(p.k * linear.second_moment(p, p.a) / p.inertia(p.a))
+    w_a = np.sqrt(p.k * brush_linear.second_moment(p, p.a) / p.inertia(p.a))
     assert abs(hopf.hopf_coefficient(p, 0.7, p.a, w_a)) < 1e-3 * deltas[0]
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from oracles import count_roots_right_of
 
-from shimmy_cli.model import linear
+from shimmy_cli.model import brush_linear, linear
 from shimmy_cli.numerics import semidiscretisation as sd
 
 
@@ -46,7 +46,7 @@ def test_exact_boundaries_are_roots_on_the_imaginary_axis(cfg, request):
     points = linear.exact_boundaries(p, 0.2, 0.1, 3.0)
     assert points
     for V, w in points:
-        scale = p.k * linear.second_moment(p, 0.2)
+        scale = p.k * brush_linear.second_moment(p, 0.2)
         assert abs(linear.characteristic_function(p, 1j * w, V, 0.2)) < 1e-9 * scale
 
 
@@ -102,7 +102,7 @@ def test_line_l_equals_a_is_neutral_without_damping(undamped):
         Phi, h = linear.semi_discretised_map(p, V, p.a, 40)
         _, lam = sd.rightmost_exponent(Phi, h)
         assert abs(lam.real) < 1e-9
-        assert lam.imag == pytest.approx(np.sqrt(p.k * linear.second_moment(p, p.a) / p.inertia(p.a)), rel=1e-9)
+        assert lam.imag == pytest.approx(np.sqrt(p.k * brush_linear.second_moment(p, p.a) / p.inertia(p.a)), rel=1e-9)
         # off the line the motion is not neutral: the check above can fail
         Phi, h = linear.semi_discretised_map(p, V, p.a + 0.01, 40)
         assert abs(sd.rightmost_exponent(Phi, h)[1].real) > 1e-3

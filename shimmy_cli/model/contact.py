@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import contact_kernels as kernels
-from .parameters import ModelParameters
 
 
 def roll(caster_length, x0, q0, psi0, s, psi):
@@ -36,12 +35,12 @@ def roll(caster_length, x0, q0, psi0, s, psi):
     return x, q
 
 
-def sliding_limit(p: ModelParameters, x):
+def sliding_limit(p, x):
     """s+(x) = N (a² - x²) inside the patch, 0 outside [m]."""
     return p.sliding_coefficient * np.maximum(p.a**2 - x**2, 0.0)
 
 
-def clamp(p: ModelParameters, x, q):
+def clamp(p, x, q):
     """(q clamped to the sliding limits, mask of sliding tips)."""
     lim = sliding_limit(p, x)
     qc = np.minimum(np.maximum(q, -lim), lim)
@@ -56,7 +55,7 @@ def as_kernel_array(a, dtype=float) -> np.ndarray:
     return a if a.flags.writeable else a.copy()
 
 
-def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_rear=None, gradients=False):
+def segment_integrals(p, l, xa, ga, xb, gb, sliding=True, clip_rear=None, gradients=False):
     """Exact ∫ (x - l) q dx and ∫ q dx over segments [xa, xb] ∩ [-a, a] (arrays, one shape)
     where q is the line g through (xa, ga), (xb, gb) clamped to the sliding limits ±L(x)
     (sliding=False: the line itself). clip_rear: where False the segment is extended back to
@@ -82,7 +81,7 @@ def segment_integrals(p: ModelParameters, l, xa, ga, xb, gb, sliding=True, clip_
 REAR_RAMP = 0.1  # the rear blend reaches the extrapolated line once r is 10 % of a spacing out
 
 
-def rear_values(p: ModelParameters, x, qt):
+def rear_values(p, x, qt):
     """The trial deformations with the rear tip's replaced for the integrals, and the indices.
 
     x, qt: (rows, columns), oldest first, the leading edge last. In the rear segment, from the
@@ -110,7 +109,7 @@ def rear_values(p: ModelParameters, x, qt):
     return values, r, f, has, beta, lam
 
 
-def patch_integrals(p: ModelParameters, caster_length, x, q_trial, sliding=True):
+def patch_integrals(p, caster_length, x, q_trial, sliding=True):
     """(torque k ∫ (x - l) q dx [N m], lateral force k ∫ q dx [N]) over the patch.
 
     x, q_trial: tips (trial deformations, before the clamp) ordered oldest first along axis 0,
@@ -132,7 +131,7 @@ def patch_integrals(p: ModelParameters, caster_length, x, q_trial, sliding=True)
     return p.k * np.sum(moment, axis=0).reshape(shape), p.k * np.sum(force, axis=0).reshape(shape)
 
 
-def _patch_integrals_1d(p: ModelParameters, l, x, q_trial, sliding):
+def _patch_integrals_1d(p, l, x, q_trial, sliding):
     """`patch_integrals` at one instant (the simulator's hot path), compiled."""
     x, g = as_kernel_array(x), as_kernel_array(q_trial)
     moment, force = kernels.instant_integrals(p.a, p.sliding_coefficient, float(l), x, g, bool(sliding), REAR_RAMP)
@@ -150,7 +149,7 @@ class TipState:
     s: np.ndarray
 
     @classmethod
-    def straight_rolling(cls, p: ModelParameters, spacing: float) -> TipState:
+    def straight_rolling(cls, p, spacing: float) -> TipState:
         """Tips of straight rolling (ψ ≡ 0, q ≡ 0) every `spacing` metres across the patch."""
         n = int(np.ceil(2 * p.a / spacing)) + 1
         x = p.a - spacing * np.arange(n)[::-1]
@@ -161,7 +160,7 @@ class TipState:
         """(x, trial q) after a further travel ds at yaw ψ, rolling from the anchors."""
         return roll(caster_length, self.x0, self.q0, self.psi0, self.s + ds, psi)
 
-    def advance(self, p: ModelParameters, caster_length, psi, ds):
+    def advance(self, p, caster_length, psi, ds):
         """Move on by ds at yaw ψ: re-anchor sliding tips, add a tip at the leading edge and
         drop the tips that have left the patch but the last of them. Returns (x, q clamped,
         sliding)."""
@@ -170,7 +169,7 @@ class TipState:
         )
         return x, q, sliding
 
-    def torque(self, p: ModelParameters, caster_length, psi, ds=0.0) -> float:
+    def torque(self, p, caster_length, psi, ds=0.0) -> float:
         """Contact torque about the joint [N m] after a further travel ds at yaw ψ."""
         l, travel = float(caster_length), self.s + ds
         moment = kernels.tips_torque(
@@ -191,12 +190,12 @@ class PeriodicContact:
 
     sliding_allowed: bool = True
 
-    def integrals(self, p: ModelParameters, caster_length):
+    def integrals(self, p, caster_length):
         """(torque [N m], lateral force [N]) at each mesh time."""
         return patch_integrals(p, caster_length, self.x, self.q_trial, self.sliding_allowed)
 
 
-def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, period, sliding=True, odd=False):
+def periodic_integrals(p, towing_speed, caster_length, psi, period, sliding=True, odd=False):
     """(torque [N m], lateral force [N]) at each mesh time of a periodic yaw history: the
     integrals of `periodic_contact` (`PeriodicContact.integrals`) in one compiled pass.
     odd=True: ψ is odd over half a period (an even number of points, ψ[k + n/2] = -ψ[k]
@@ -225,7 +224,7 @@ def periodic_integrals(p: ModelParameters, towing_speed, caster_length, psi, per
 _LAST: list = [None, None]  # (key, (moment, force, xs, qts)) of the last `_followed`
 
 
-def _followed(p: ModelParameters, caster_length, psi, ds):
+def _followed(p, caster_length, psi, ds):
     """(moment, force, xs, qts) of a periodic yaw history with sliding (`kernels.followed_integrals`),
     psi contiguous, ds the travel per mesh step [m]. The last result is kept: Newton evaluates
     the residual and then the Jacobian at the same orbit, and both follow the same tips (a
@@ -239,19 +238,19 @@ def _followed(p: ModelParameters, caster_length, psi, ds):
     return _LAST[1]
 
 
-def followed_tips(p: ModelParameters, caster_length, psi, ds):
+def followed_tips(p, caster_length, psi, ds):
     """(x, trial q) of the tips of a periodic yaw history with sliding (row = age, column =
     entry time, as `follow_tips`), from the last residual's pass where it was at this history."""
     return _followed(p, caster_length, psi, ds)[2:]
 
 
-def _max_steps(p: ModelParameters, ds) -> int:
+def _max_steps(p, ds) -> int:
     # Follow until every tip has left. Yawing about the joint moves tips along x too, so the
     # number of steps is not simply 2a/ds.
     return 10 * int(np.ceil(2 * p.a / ds)) + 10
 
 
-def periodic_contact(p: ModelParameters, towing_speed, caster_length, psi, period, sliding=True) -> PeriodicContact:
+def periodic_contact(p, towing_speed, caster_length, psi, period, sliding=True) -> PeriodicContact:
     """Deformation over one period of a periodic yaw history on a uniform mesh.
 
     psi: ψ at t_i = i T / n, i = 0..n-1 (periodic, ψ_n = ψ_0). A tip enters at every mesh time

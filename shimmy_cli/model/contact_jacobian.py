@@ -14,10 +14,9 @@ from __future__ import annotations
 
 from .contact import REAR_RAMP, as_kernel_array, followed_tips
 from .contact_kernels import forward_derivatives, tip_gradients
-from .parameters import ModelParameters
 
 
-def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period):
+def torque_jacobian(p, towing_speed, caster_length, psi, period):
     """(M [N m], ∂M/∂ψ [N m/rad], ∂M/∂ds [N]) for the periodic history ψ on N mesh points:
     the delays of `torque_delay_jacobian` wrapped around the period.
 
@@ -27,13 +26,13 @@ def torque_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period
     return _forward_derivatives(p, towing_speed, caster_length, psi, period, wrap=True)
 
 
-def torque_delay_jacobian(p: ModelParameters, towing_speed, caster_length, psi, period):
+def torque_delay_jacobian(p, towing_speed, caster_length, psi, period):
     """(M [N m], G [N m/rad], ∂M/∂ds [N]) with G[i, d] = ∂M_i/∂ψ(t_i - d T/N), d = 0..ages-1:
     the derivative by delay, not wrapped (what the monodromy matrix needs)."""
     return _forward_derivatives(p, towing_speed, caster_length, psi, period, wrap=False)
 
 
-def _forward_derivatives(p: ModelParameters, towing_speed, caster_length, psi, period, wrap):
+def _forward_derivatives(p, towing_speed, caster_length, psi, period, wrap):
     """The forward-mode pass. Each tip's derivatives are stored by offset from its entry
     (columns 0..ages-1) or, with wrap, by mesh index of the yaw angle (column (entry + offset)
     mod N); returns (torque, G by delay or the wrapped N × N Jacobian, ∂M/∂ds)."""

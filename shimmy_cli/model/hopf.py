@@ -18,10 +18,9 @@ import numpy as np
 
 from .contact import periodic_integrals
 from .linear import characteristic_derivatives, speed_sensitivity
-from .parameters import ModelParameters
 
 
-def harmonic_mesh(p: ModelParameters, towing_speed, omega, tips_per_patch=200, min_points=128):
+def harmonic_mesh(p, towing_speed, omega, tips_per_patch=200, min_points=128):
     """Mesh points per period: at least min_points and tips_per_patch tips in the patch, an
     even number (ψ = r cos ωt is then odd over half a period on the mesh)."""
     period = 2 * np.pi / omega
@@ -29,7 +28,7 @@ def harmonic_mesh(p: ModelParameters, towing_speed, omega, tips_per_patch=200, m
     return n + n % 2
 
 
-def torque_first_harmonic(p: ModelParameters, towing_speed, caster_length, omega, amplitude, n=None, sliding=True):
+def torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, n=None, sliding=True):
     """First harmonic M̂ = (2/T) ∫ M(t) e^{-iωt} dt of the contact torque for ψ = r cos ωt.
     On an even mesh the second half period is the mirror image of the first (ψ set to exactly
     minus the first half's values): the contact is computed over half a period."""
@@ -51,25 +50,22 @@ def criticality(delta: float, neutral_tol: float) -> str:
     return "sub" if delta > 0 else "super"
 
 
-def hopf_coefficient(p: ModelParameters, towing_speed, caster_length, omega, amplitude=1e-4, n=None):
+def hopf_coefficient(p, towing_speed, caster_length, omega, amplitude=1e-4, n=None, tips_per_patch=200):
     """δ [1/(s rad)] at the Hopf point (V_cr, ω) from an evaluation amplitude r [rad].
 
-    ΔM̂ is the torque harmonic with sliding minus the same without sliding, on the same mesh:
-    the O(r²) sliding correction is far smaller than the O(r) torque, and this difference
-    cancels the discretisation error of the O(r) part.
+    ΔM̂ is the model's first harmonic of the torque beyond its linear part (`harmonic_excess`;
+    for the brush the torque harmonic with sliding minus the same without sliding, on the same
+    mesh: the O(r²) sliding correction is far smaller than the O(r) torque, and this difference
+    cancels the discretisation error of the O(r) part).
     """
-    n = n or harmonic_mesh(p, towing_speed, omega)
-    m_hat = torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, n)
-    m_lin = torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, n, sliding=False)
-    delta_m = m_hat - m_lin
+    delta_m = p.harmonic_excess(towing_speed, caster_length, omega, amplitude, tips_per_patch=tips_per_patch, n=n)
     d_lam, _ = characteristic_derivatives(p, 1j * omega, towing_speed, caster_length)
     return float((delta_m / (amplitude**2 * complex(d_lam))).real)
 
 
-def hopf_quantities(p: ModelParameters, towing_speed, caster_length, omega, amplitude=1e-4, tips_per_patch=200):
+def hopf_quantities(p, towing_speed, caster_length, omega, amplitude=1e-4, tips_per_patch=200):
     """(μ'(V_cr) = d Re λ/dV [1/m], δ [1/(s rad)], cone slope -μ'/δ [rad per m/s]) at a Hopf point."""
     V, l = towing_speed, caster_length
     dmu = float(speed_sensitivity(p, 1j * omega, V, l).real)
-    n = harmonic_mesh(p, V, omega, tips_per_patch=tips_per_patch)
-    delta = hopf_coefficient(p, V, l, omega, amplitude=amplitude, n=n)
+    delta = hopf_coefficient(p, V, l, omega, amplitude=amplitude, tips_per_patch=tips_per_patch)
     return dmu, delta, (-dmu / delta if delta != 0 else np.nan)

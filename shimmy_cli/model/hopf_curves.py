@@ -61,7 +61,7 @@ def speed_and_frequency(p: ModelParameters, phi, l):
     (nan where ω² < 0 or ω ≤ 0: no root on the axis there)."""
     omega, _ = linear.imaginary_axis_residual(p, phi, l)
     omega = np.where(omega > 0, omega, np.nan)
-    return 2.0 * p.a * omega / phi, omega
+    return p.phase_length * omega / phi, omega
 
 
 def _residuals(p, phi, l):
@@ -164,7 +164,7 @@ def _trace_one_way(p, seed, direction, window, options, scale, closure):
 def phase_range(p: ModelParameters, window: Window) -> float:
     """The largest delay phase φ [rad] a root on the axis can have in the window (at v_min)."""
     top = max(linear.frequency_bound(p, l) for l in np.linspace(window.l_min, window.l_max, 7))
-    return top * 2 * p.a / window.v_min
+    return top * p.phase_length / window.v_min
 
 
 def scan_starts(p: ModelParameters, window: Window, n_l_levels=25, n_phi_levels=400, phi_step=2e-3):

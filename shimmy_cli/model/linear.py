@@ -1,24 +1,16 @@
-"""Linearised caster dynamics: the distributed-delay DDE and its exact characteristic function.
+"""The linear stability of rectilinear rolling for any caster model: the algorithms the chart,
+the Hopf stage and the curves run on a model's linear part.
 
-Around rectilinear rolling (ψ ≡ 0) sliding drops out and the contact deformation is
-q(x, t) = (l - x) ψ(t) + (a - l) ψ(t - (a - x)/V), so (see docs/theory.md)
-
-    J_A ψ'' + b_t ψ' = -k I2 ψ(t) + ∫_0^{2a/V} w(θ) ψ(t - θ) dθ,
-    I2 = 2 a l² + 2 a³ / 3,   w(θ) = k (a - l) V (a - l - V θ).
-
-Its characteristic function, with z = λ L / V and L = 2a, is
-
-    D(λ) = J_A λ² + b_t λ + k I2 - k (a - l) [(a - l) L g1(z) - L² g2(z)],
-    g1(z) = (1 - e^{-z}) / z,   g2(z) = (1 - e^{-z} (1 + z)) / z².
-
-Units: V [m/s], l [m], λ [1/s], ω [rad/s].
+A model (the brush tyre's `ModelParameters`, or any object with the same methods; see
+`model.interface.LinearCaster`) gives its characteristic function D(λ; V, l) and derivatives,
+its imaginary-axis residual in the delay phase φ = ωL/V, a frequency bound, its reference
+frequency, its memory (delay) and its linearised state space y' = A y + b ∫ w(θ) c·y(t - θ) dθ
+for the semi-discretisation. Everything here is built from those: roots and their polish, the
+exact crossings, pair counts, onset speeds, the semi-discretised maps and their dominant
+eigenvalues. Units: V [m/s], l [m], λ [1/s], ω [rad/s].
 """
 
 from __future__ import annotations
-
-import cmath
-import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,107 +24,46 @@ from ..numerics.semidiscretisation import (
     reduced_characteristics,
     rightmost_exponent,
 )
-from .parameters import ModelParameters
-
-_SERIES_BELOW = 1e-4  # |z| below which g1, g2 and their derivatives use Taylor series
 
 
-def _g(z):
-    """g1, g2 and their derivatives g1', g2' for complex z (array-friendly; one z by cmath, as
-    the curve tracers and root finders call it point by point, where numpy's per-call overhead
-    would be most of the cost)."""
-    if np.ndim(z) == 0:
-        z = complex(z)
-        return _g_series(z) if abs(z) < _SERIES_BELOW else _g_closed(z, cmath.exp(-z))
-    z = np.asarray(z, dtype=complex)
-    small = np.abs(z) < _SERIES_BELOW
-    if not small.any():
-        return _g_closed(z, np.exp(-z))
-    zs = np.where(small, 1.0, z)  # avoid 0/0 on the series branch
-    out = [np.asarray(v) for v in _g_closed(zs, np.exp(-zs))]
-    for v, series in zip(out, _g_series(z[small]), strict=True):
-        v[small] = series
-    return tuple(out)
+def characteristic_function(p, lam, towing_speed, caster_length):
+    """D(λ) [N m]: the rectilinear motion has a mode e^{λt} where D(λ) = 0 (the model's own)."""
+    return p.characteristic(lam, towing_speed, caster_length)
 
 
-def _g_series(z):
-    """(g1, g2, g1', g2') by their Taylor series at 0 (for |z| < _SERIES_BELOW)."""
-    return (
-        1 - z / 2 + z**2 / 6 - z**3 / 24,
-        0.5 - z / 3 + z**2 / 8 - z**3 / 30,
-        -0.5 + z / 3 - z**2 / 8,
-        -1 / 3 + z / 4 - z**2 / 10,
-    )
+def characteristic_derivatives(p, lam, towing_speed, caster_length):
+    """(∂D/∂λ [N m s], ∂D/∂V [N s]) at fixed l (the model's own)."""
+    return p.characteristic_derivatives(lam, towing_speed, caster_length)
 
 
-def _g_closed(z, e):
-    """(g1, g2, g1', g2') in closed form, e = exp(-z) (z ≠ 0)."""
-    num2 = 1.0 - e * (1.0 + z)
-    return (1.0 - e) / z, num2 / z**2, (z * e - (1.0 - e)) / z**2, (z**2 * e - 2.0 * num2) / z**3
+def imaginary_axis_residual(p, phi, caster_length):
+    """(ω(φ), R(φ)) on the imaginary axis as a function of the delay phase φ = ω L / V (L the
+    model's phase length): D(iω; V = ωL/φ) = 0 exactly where R = 0 and ω > 0 (the model's own)."""
+    return p.axis_residual(phi, caster_length)
 
 
-def second_moment(p: ModelParameters, caster_length):
-    """I2 = ∫_{-a}^{a} (x - l)² dx [m^3]."""
-    return 2.0 * p.a * caster_length**2 + 2.0 * p.a**3 / 3.0
+def reference_frequency(p, caster_length):
+    """The undelayed natural frequency [rad/s], used to size time steps (the model's own)."""
+    return p.reference_frequency(caster_length)
 
 
-@dataclass(frozen=True)
-class LinearDDE:
-    """ψ'' = -damping ψ' - stiffness ψ + ∫_0^delay (w0 + w1 θ) ψ(t - θ) dθ (per unit J_A)."""
-
-    damping: float  # b_t / J_A [1/s]
-    stiffness: float  # k I2 / J_A [1/s²]
-    delay: float  # 2a / V [s]
-    w0: float  # kernel at θ = 0 [1/s³]
-    w1: float  # kernel slope [1/s⁴]
-
-    def kernel(self, theta):
-        return self.w0 + self.w1 * np.asarray(theta)
+def frequency_bound(p, caster_length) -> float:
+    """An upper bound [rad/s] on the frequency ω of any root of D on the imaginary axis."""
+    return p.frequency_bound(caster_length)
 
 
-def linear_dde(p: ModelParameters, towing_speed: float, caster_length: float) -> LinearDDE:
-    """Coefficients of the linearised equation of motion at (V, l), divided by J_A."""
-    V, l = towing_speed, caster_length
-    J = p.inertia(l)
-    gain = p.k * (p.a - l) * V / J
-    return LinearDDE(
-        damping=p.b_t / J,
-        stiffness=p.k * second_moment(p, l) / J,
-        delay=2.0 * p.a / V,
-        w0=gain * (p.a - l),
-        w1=-gain * V,
-    )
+def _state_space(p, towing_speed, caster_length):
+    """(A, b, c, kernel, delay) of y = (ψ, Ω): y' = A y + b ∫ w(θ) c·y(t - θ) dθ (the model's own)."""
+    return p.linear_system(towing_speed, caster_length)
 
 
-def characteristic_function(p: ModelParameters, lam, towing_speed, caster_length):
-    """D(λ) [N m]: the rectilinear motion has a mode e^{λt} where D(λ) = 0."""
-    V, l, L = towing_speed, caster_length, 2.0 * p.a
-    lam = np.asarray(lam, dtype=complex)
-    g1, g2, _, _ = _g(lam * L / V)
-    delayed = (p.a - l) * L * g1 - L**2 * g2
-    return p.inertia(l) * lam**2 + p.b_t * lam + p.k * second_moment(p, l) - p.k * (p.a - l) * delayed
-
-
-def characteristic_derivatives(p: ModelParameters, lam, towing_speed, caster_length):
-    """(∂D/∂λ [N m s], ∂D/∂V [N s]) at fixed l."""
-    V, l, L = towing_speed, caster_length, 2.0 * p.a
-    lam = np.asarray(lam, dtype=complex)
-    z = lam * L / V
-    _, _, dg1, dg2 = _g(z)
-    d_delayed_dz = (p.a - l) * L * dg1 - L**2 * dg2
-    dD_dz = -p.k * (p.a - l) * d_delayed_dz
-    dD_dlam = 2.0 * p.inertia(l) * lam + p.b_t + dD_dz * L / V
-    dD_dV = dD_dz * (-z / V)
-    return dD_dlam, dD_dV
-
-
-def speed_sensitivity(p: ModelParameters, lam, towing_speed, caster_length):
+def speed_sensitivity(p, lam, towing_speed, caster_length):
     """dλ/dV [1/m] of a root λ of D, by implicit differentiation."""
     dD_dlam, dD_dV = characteristic_derivatives(p, lam, towing_speed, caster_length)
     return -dD_dV / dD_dlam
 
 
-def polish_roots(p: ModelParameters, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50) -> np.ndarray:
+def polish_roots(p, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50) -> np.ndarray:
     """Newton's method λ ← λ - D/D_λ for D(λ) = 0 from every start in lam0 at once; each root,
     nan where Newton does not settle (step below tol · max(1, |λ|)) within max_iter steps."""
     lam = np.array(lam0, dtype=complex).ravel()
@@ -170,7 +101,7 @@ def characteristic_roots(p, towing_speed, caster_length, re_range=(-30.0, 10.0),
     return sorted(roots, key=lambda r: -r.real)
 
 
-def polish_boundary(p: ModelParameters, towing_speed, omega, caster_length):
+def polish_boundary(p, towing_speed, omega, caster_length):
     """Newton on D(iω; V) = 0 in the unknowns (V, ω) at fixed l. Returns (V, ω) or None."""
 
     def residual(x):
@@ -183,50 +114,15 @@ def polish_boundary(p: ModelParameters, towing_speed, omega, caster_length):
     return solve_complex(residual, (towing_speed, omega), jacobian)
 
 
-def imaginary_axis_residual(p: ModelParameters, phi, caster_length):
-    """On the imaginary axis λ = iω, D depends on ω and on the delay phase φ = ω 2a/V only.
-
-    Returns (ω(φ), R(φ)): D(iω; V = 2aω/φ) = 0 exactly where R = 0 (and ω > 0). With joint
-    damping (b_t > 0) Im D = 0 fixes ω = Im(bracket)/b_t and R = Re D / (k I2); without, Re D = 0
-    fixes ω² and R = Im D / (k (a - l) L²), the factor a - l divided out (at l = a every V is
-    neutral: D = J λ² + k I2). ω is nan where ω² < 0.
-    """
-    # one (φ, l) in Python scalars: the curve tracers and root finders call it point by point,
-    # and numpy's 0-d arithmetic cost ten times the work
-    scalar = np.ndim(phi) == 0 and np.ndim(caster_length) == 0
-    l, L = (float(caster_length) if scalar else caster_length), 2.0 * p.a
-    g1, g2, _, _ = _g(1j * float(phi) if scalar else 1j * np.asarray(phi))
-    delayed = (p.a - l) * L * g1 - L**2 * g2
-    bracket = p.k * (p.a - l) * delayed
-    J = p.inertia(l)
-    stiffness = p.k * second_moment(p, l)
-    if p.b_t > 0:
-        omega = bracket.imag / p.b_t
-        return omega, (-J * omega**2 + stiffness - bracket.real) / stiffness
-    omega2 = (stiffness - bracket.real) / J
-    if scalar:
-        omega = math.sqrt(omega2) if omega2 >= 0 else math.nan
-    else:
-        omega = np.where(omega2 >= 0, np.sqrt(np.abs(omega2)), np.nan)
-    return omega, delayed.imag / L**2
-
-
-def frequency_bound(p: ModelParameters, caster_length) -> float:
-    """An upper bound [rad/s] on the frequency ω of any root of D on the imaginary axis."""
-    l, L = caster_length, 2.0 * p.a
-    bound = p.k * (second_moment(p, l) + abs(p.a - l) * (abs(p.a - l) * L + L**2 / 2))
-    return float(np.sqrt(bound / p.inertia(l)) + (p.b_t / p.inertia(l) if p.b_t > 0 else 0.0) + 1.0)
-
-
-def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2e-3):
+def exact_boundaries(p, caster_length, v_min, v_max, phi_step=2e-3):
     """All (V, ω) with D(iω; V) = 0, v_min ≤ V ≤ v_max, ω > 0, at one caster length.
 
     Scans the phase φ = 2aω/V, brackets sign changes of the residual and refines them all at
     once (`roots.bracketed_roots`, to 1e-14). Sorted by V. Does not use any discretisation: an oracle for the chart.
     """
-    l, L = caster_length, 2.0 * p.a
+    l, L = caster_length, p.phase_length
     phi_max = frequency_bound(p, l) * L / v_min
-    if abs(p.a - l) < 1e-15:
+    if p.is_neutral(l):
         return []
     phi = np.arange(phi_step, phi_max + phi_step, phi_step)
     _, res = imaginary_axis_residual(p, phi, l)
@@ -243,7 +139,7 @@ def exact_boundaries(p: ModelParameters, caster_length, v_min, v_max, phi_step=2
     return sorted(out)
 
 
-def _pair_count_changes(p: ModelParameters, caster_length, v_min, v_max):
+def _pair_count_changes(p, caster_length, v_min, v_max):
     """(unstable root pairs of D at v_min, [(V, ±1) at every exact boundary crossing above it,
     by the sign of d Re λ / dV there])."""
     l = caster_length
@@ -252,7 +148,7 @@ def _pair_count_changes(p: ModelParameters, caster_length, v_min, v_max):
     return start, [(V, int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))) for V, omega in crossings]
 
 
-def unstable_pair_counts(p: ModelParameters, caster_length, speeds) -> np.ndarray:
+def unstable_pair_counts(p, caster_length, speeds) -> np.ndarray:
     """Number of roots of D with Re λ > 0 and Im λ ≥ 0 (pairs) at each towing speed [m/s]:
     counted at the lowest speed by `characteristic_roots`, then changed by ±1 at every exact
     boundary crossing above it. 0 = rectilinear motion stable."""
@@ -264,7 +160,7 @@ def unstable_pair_counts(p: ModelParameters, caster_length, speeds) -> np.ndarra
     return counts
 
 
-def onset_speed(p: ModelParameters, caster_length, v_min, v_max) -> float:
+def onset_speed(p, caster_length, v_min, v_max) -> float:
     """The lowest speed in [v_min, v_max] at which the rectilinear motion loses stability as V
     increases [m/s]; nan if it is already unstable at v_min or never loses it."""
     count, changes = _pair_count_changes(p, caster_length, v_min, v_max)
@@ -277,34 +173,21 @@ def onset_speed(p: ModelParameters, caster_length, v_min, v_max) -> float:
     return float("nan")
 
 
-def reference_frequency(p: ModelParameters, caster_length):
-    """√(k I2 / J_A) [rad/s]: the undelayed natural frequency, used to size time steps."""
-    return np.sqrt(p.k * second_moment(p, caster_length) / p.inertia(caster_length))
-
-
-def semi_discretisation_steps(p: ModelParameters, towing_speed, caster_length, steps_per_period, min_steps_per_delay):
+def semi_discretisation_steps(p, towing_speed, caster_length, steps_per_period, min_steps_per_delay):
     """Steps r per delay 2a/V: at least min_steps_per_delay, and steps_per_period per
     reference period 2π/ω_ref (a long delay at low speed needs many steps)."""
-    delay = 2.0 * p.a / np.asarray(towing_speed, dtype=float)
+    delay = p.delay(np.asarray(towing_speed, dtype=float))
     per_period = np.ceil(delay * reference_frequency(p, caster_length) * steps_per_period / (2 * np.pi))
     return np.maximum(min_steps_per_delay, per_period).astype(int)
 
 
-def _state_space(p: ModelParameters, towing_speed, caster_length):
-    """(A, b, c, kernel, delay) of y = (ψ, Ω): y' = A y + b ∫ w(θ) c·y(t - θ) dθ, the kernel
-    w = w0 + w1 θ as its coefficients (w0, w1) (closed-form hat weights)."""
-    m = linear_dde(p, towing_speed, caster_length)
-    A = np.array([[0.0, 1.0], [-m.stiffness, -m.damping]])
-    return A, (0.0, 1.0), (1.0, 0.0), (m.w0, m.w1), m.delay
-
-
-def semi_discretised_map(p: ModelParameters, towing_speed, caster_length, steps: int):
+def semi_discretised_map(p, towing_speed, caster_length, steps: int):
     """(Φ, h): one-step map of the semi-discretised linear DDE on (ψ, Ω, ψ-history), step h [s]."""
     system = _state_space(p, towing_speed, caster_length)
     return one_step_map(*system, steps), system[-1] / steps
 
 
-def semi_discretised_maps(p: ModelParameters, towing_speed, caster_lengths, steps: int) -> np.ndarray:
+def semi_discretised_maps(p, towing_speed, caster_lengths, steps: int) -> np.ndarray:
     """The one-step maps Φ at one V and several l (equal r steps per delay), stacked: each equal
     to `semi_discretised_map`'s (one batched build)."""
     systems = [_state_space(p, towing_speed, l) for l in caster_lengths]
@@ -312,7 +195,7 @@ def semi_discretised_maps(p: ModelParameters, towing_speed, caster_lengths, step
     return one_step_maps(np.stack([sy[0] for sy in systems]), b, c, [sy[3] for sy in systems], delay, steps)
 
 
-def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_length, steps: int, max_iter=40):
+def semi_discretised_boundary(p, towing_speed, omega, caster_length, steps: int, max_iter=40):
     """(V, ω) where the semi-discretised map (r = steps per delay) has an eigenvalue e^{iωh}.
 
     Newton from (towing_speed, omega) on the map's O(r) characteristic value f(V, ω): ∂f/∂ω
@@ -354,9 +237,9 @@ def semi_discretised_boundary(p: ModelParameters, towing_speed, omega, caster_le
 LEADING_SEEDS = 4  # leading roots followed from one caster length to the next by the fast chart
 
 
-def _step(p: ModelParameters, towing_speed, steps) -> float:
+def _step(p, towing_speed, steps) -> float:
     """The semi-discretisation step h = (2a/V) / r [s]."""
-    return 2.0 * p.a / towing_speed / steps
+    return p.delay(towing_speed) / steps
 
 
 def _exponent(z: complex, h: float) -> complex:
@@ -364,14 +247,14 @@ def _exponent(z: complex, h: float) -> complex:
     return complex(np.log(abs(z)) / h, abs(np.angle(z)) / h)
 
 
-def _fast_dominant(p: ModelParameters, towing_speed, caster_length, steps: int, seeds):
+def _fast_dominant(p, towing_speed, caster_length, steps: int, seeds):
     """(dominant eigenvalue z or None, the roots found) of the map by the verified Newton
     (`semidiscretisation.dominant_root`) from the exponents `seeds` [1/s]."""
     chi = ReducedCharacteristic(*_state_space(p, towing_speed, caster_length), int(steps))
     return dominant_root(chi, np.exp(np.atleast_1d(seeds) * _step(p, towing_speed, steps)))
 
 
-def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps, method: str = "dense") -> np.ndarray:
+def spectral_data(p, towing_speed: float, caster_lengths, steps, method: str = "dense") -> np.ndarray:
     """Rows (spectral radius, growth rate [1/s], frequency [rad/s]) of the semi-discretised map
     at one V and many l (steps: r per delay for each l).
 
@@ -408,7 +291,7 @@ def spectral_data(p: ModelParameters, towing_speed: float, caster_lengths, steps
     return out
 
 
-def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, steps: int, guess=None):
+def growth_rate(p, towing_speed: float, caster_length: float, steps: int, guess=None):
     """Rightmost semi-discretised exponent λ (Im λ ≥ 0) at one (V, l) with r steps per delay.
     With a guess of λ [1/s]: the fast verified Newton from it (the dense eigenvalues if that fails)."""
     if guess is not None:
@@ -419,7 +302,7 @@ def growth_rate(p: ModelParameters, towing_speed: float, caster_length: float, s
     return complex(row[1], row[2])
 
 
-def crossing_is_dominant(p: ModelParameters, towing_speed, omega, caster_length, steps: int) -> bool:
+def crossing_is_dominant(p, towing_speed, omega, caster_length, steps: int) -> bool:
     """Is the root near iω [rad/s] the dominant one of the semi-discretised map at (V, l) with
     r = steps per delay (the verified Newton from it; its frequency within 5 % of ω)? Where
     it is on both sides of a crossing, the crossing changes the stability of rectilinear rolling."""
@@ -427,7 +310,7 @@ def crossing_is_dominant(p: ModelParameters, towing_speed, omega, caster_length,
     return z is not None and abs(_exponent(z, _step(p, towing_speed, steps)).imag - omega) <= 0.05 * omega
 
 
-def solve_crossing(p: ModelParameters, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast=False, guess=None):
+def solve_crossing(p, l, lo, hi, lam_lo, lam_hi, r, r_ref, fast=False, guess=None):
     """(V, ω, steps) of the stability crossing in [lo, hi] at caster length l, where the
     semi-discretised exponents at the ends are lam_lo, lam_hi (r steps per delay): Newton on
     the map at r_ref steps per delay from guess (V, ω), e.g. the exact crossing, else from the

@@ -8,8 +8,9 @@ continuation parameter. Equations:
     (1/T) D ψ - Ω = 0                                   (N, seed eq. 26)
     ψ_0 = 0                                              (phase, seed eq. 29)
 
-M is the contact torque on the periodic history (`contact.periodic_integrals`): a tip enters at
-every mesh time, so tips move one mesh step ds = V T / N per step. Units: rad, rad/s, s, m/s.
+M is the model's torque on the periodic history (`model.interface.NonlinearCaster`; for the
+brush tyre the contact's, `contact.periodic_integrals`: a tip enters at every mesh time, so
+tips move one mesh step ds = V T / N per step). Units: rad, rad/s, s, m/s.
 """
 
 from __future__ import annotations
@@ -20,8 +21,6 @@ import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import Inadmissible, NewtonOptions, newton
-from .contact import periodic_integrals
-from .contact_jacobian import torque_delay_jacobian, torque_jacobian
 from .parameters import ModelParameters
 
 MAX_PSI = 1.2  # rad: beyond ~70° of yaw the brush model means nothing (and tips barely move)
@@ -57,7 +56,7 @@ class OrbitProblem:
 
     def torque(self, psi, period, towing_speed):
         self.admissible(psi, period, towing_speed)
-        return periodic_integrals(self.params, towing_speed, self.caster_length, psi, period)[0]
+        return self.params.periodic_torque(towing_speed, self.caster_length, psi, period)
 
     def residual(self, u, towing_speed):
         """F(u; V), length 2N + 1."""
@@ -72,8 +71,7 @@ class OrbitProblem:
         """(∂M/∂ψ, ∂M/∂T, ∂M/∂V) by the chosen method."""
         self.admissible(psi, T, towing_speed)
         if self.jacobian_method == "analytic":
-            _, dM_dpsi, dM_dds = torque_jacobian(self.params, towing_speed, self.caster_length, psi, T)
-            return dM_dpsi, dM_dds * towing_speed / self.N, dM_dds * T / self.N
+            return self.params.periodic_torque_derivatives(towing_speed, self.caster_length, psi, T)
         M0 = self.torque(psi, T, towing_speed)
         N = self.N
         dM_dpsi = np.empty((N, N))
@@ -114,7 +112,7 @@ class OrbitProblem:
         v = (δΩ, δψ), for `numerics.floquet.monodromy` (analytic contact derivative, by delay)."""
         _, psi, T = self.split(u)
         self.admissible(psi, T, towing_speed)
-        _, G, _ = torque_delay_jacobian(self.params, towing_speed, self.caster_length, psi, T)
+        G = self.params.torque_delay_jacobian(towing_speed, self.caster_length, psi, T)
         B = np.zeros((self.N, G.shape[1], 2, 2))
         B[:, :, 0, 1] = G / self.J
         B[:, 0, 0, 0] = -self.params.b_t / self.J

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from . import brush_linear
+
 
 @dataclass(frozen=True)
 class ModelParameters:
@@ -35,3 +37,69 @@ class ModelParameters:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    # The linear part (`model.interface.LinearCaster`), in closed form (`brush_linear`).
+    tyre = "brush"
+
+    def delay(self, towing_speed):
+        """The contact memory 2a/V [s]."""
+        return 2.0 * self.a / towing_speed
+
+    @property
+    def phase_length(self) -> float:
+        """L = 2a [m]: the delay phase is φ = 2aω/V."""
+        return 2.0 * self.a
+
+    def is_neutral(self, caster_length) -> bool:
+        """At l = a the delayed term vanishes (without damping every V is neutral there)."""
+        return abs(self.a - caster_length) < 1e-15
+
+    def characteristic(self, lam, towing_speed, caster_length):
+        return brush_linear.characteristic(self, lam, towing_speed, caster_length)
+
+    def characteristic_derivatives(self, lam, towing_speed, caster_length):
+        return brush_linear.characteristic_derivatives(self, lam, towing_speed, caster_length)
+
+    def axis_residual(self, phi, caster_length):
+        return brush_linear.axis_residual(self, phi, caster_length)
+
+    def frequency_bound(self, caster_length) -> float:
+        return brush_linear.frequency_bound(self, caster_length)
+
+    def reference_frequency(self, caster_length):
+        return brush_linear.reference_frequency(self, caster_length)
+
+    def linear_system(self, towing_speed, caster_length):
+        return brush_linear.state_space(self, towing_speed, caster_length)
+
+    # The nonlinear part (`model.interface.NonlinearCaster`): the brush's contact model.
+
+    def harmonic_excess(self, towing_speed, caster_length, omega, amplitude, tips_per_patch=200, n=None):
+        """ΔM̂ [N m]: the first harmonic of the contact torque for ψ = r cos ωt minus that of the
+        same tips without sliding, on one mesh (its discretisation error cancels)."""
+        from .hopf import harmonic_mesh, torque_first_harmonic
+
+        n = n or harmonic_mesh(self, towing_speed, omega, tips_per_patch=tips_per_patch)
+        args = (self, towing_speed, caster_length, omega, amplitude, n)
+        return torque_first_harmonic(*args) - torque_first_harmonic(*args, sliding=False)
+
+    def periodic_torque(self, towing_speed, caster_length, psi, period):
+        """The contact torque M [N m] on the mesh of the periodic history ψ."""
+        from .contact import periodic_integrals
+
+        return periodic_integrals(self, towing_speed, caster_length, psi, period)[0]
+
+    def periodic_torque_derivatives(self, towing_speed, caster_length, psi, period):
+        """(∂M/∂ψ [N m/rad] (N × N), ∂M/∂T [N m/s], ∂M/∂V [N s]) on the periodic history."""
+        from .contact_jacobian import torque_jacobian
+
+        _, dM_dpsi, dM_dds = torque_jacobian(self, towing_speed, caster_length, psi, period)
+        N = len(psi)
+        return dM_dpsi, dM_dds * towing_speed / N, dM_dds * period / N
+
+    def torque_delay_jacobian(self, towing_speed, caster_length, psi, period):
+        """G [N m/rad], G[i, k] = ∂M_i/∂ψ(t_i - k T/N), k = 0..R: the torque's derivative by
+        delay on the orbit, not wrapped round the period (the variational equation's)."""
+        from .contact_jacobian import torque_delay_jacobian
+
+        return torque_delay_jacobian(self, towing_speed, caster_length, psi, period)[1]

@@ -1,0 +1,77 @@
+"""What a caster model gives the linear algorithms (`model.linear`), whatever its tyre.
+
+The brush tyre's `ModelParameters` is one such model; a model with another tyre (a
+relaxation or stretched-string tyre) implements the same methods over its own parameters.
+The caster's mechanics (inertia, joint damping) stay the model's fields `mass`, `J_C`,
+`lC_over_l`, `b_t`; the contact half-length `a` sets the caster's geometry (l = a is the
+contact patch's leading edge).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+
+class LinearCaster(Protocol):
+    """The linear part of a caster model around rectilinear rolling. Units: V [m/s], l [m],
+    λ [1/s], ω [rad/s], D [N m]."""
+
+    tyre: str  # the tyre model's name ("brush", ...)
+    a: float  # contact half-length [m]
+    b_t: float  # joint damping [N m s]
+
+    def as_dict(self) -> dict: ...
+
+    def inertia(self, caster_length):
+        """Yaw inertia about the joint J_A [kg m²]."""
+
+    def delay(self, towing_speed):
+        """The length [s] of the memory the linear equation has at speed V (its distributed
+        delay; the semi-discretisation resolves it with its steps per delay)."""
+
+    @property
+    def phase_length(self) -> float:
+        """L [m] of the delay phase φ = ω L / V that parametrises the imaginary axis."""
+
+    def is_neutral(self, caster_length) -> bool:
+        """Whether every V is neutral at this l (no crossings to look for)."""
+
+    def characteristic(self, lam, towing_speed, caster_length):
+        """D(λ): a mode e^{λt} exists where D(λ) = 0 (arrays of λ allowed)."""
+
+    def characteristic_derivatives(self, lam, towing_speed, caster_length):
+        """(∂D/∂λ, ∂D/∂V) at fixed l."""
+
+    def axis_residual(self, phi, caster_length):
+        """(ω(φ), R(φ)): D(iω; V = ωL/φ) = 0 exactly where R = 0 and ω > 0 (nan ω: none)."""
+
+    def frequency_bound(self, caster_length) -> float:
+        """An upper bound on the frequency of any root of D on the imaginary axis."""
+
+    def reference_frequency(self, caster_length):
+        """A natural frequency to size time steps by."""
+
+    def linear_system(self, towing_speed, caster_length):
+        """(A, b, c, kernel, delay): y' = A y + b ∫_0^delay w(θ) c·y(t - θ) dθ, kernel w a
+        callable or the coefficients (w0, w1) of w0 + w1 θ (`numerics.semidiscretisation`)."""
+
+
+class NonlinearCaster(LinearCaster, Protocol):
+    """What the Hopf stage (δ), the continuation (the orbit's zero problem) and the Floquet
+    stage (the variational equation) ask of a model beyond its linear part. The torque M
+    [N m] about the joint is a functional of the yaw history ψ: a tyre with states of its own
+    (the relaxation toy of the tests, a string) gives them as functionals of ψ on the orbit."""
+
+    def harmonic_excess(self, towing_speed, caster_length, omega, amplitude, tips_per_patch=200, n=None):
+        """ΔM̂: the first harmonic of M for ψ = r cos ωt beyond its linear part (O(r²) where
+        the model is non-smooth at rest), for δ = Re(ΔM̂ / (r² D_λ))."""
+
+    def periodic_torque(self, towing_speed, caster_length, psi, period):
+        """M on the equidistant mesh of one period of the periodic history ψ (N values)."""
+
+    def periodic_torque_derivatives(self, towing_speed, caster_length, psi, period):
+        """(∂M/∂ψ (N × N), ∂M/∂T (N), ∂M/∂V (N)) of `periodic_torque`."""
+
+    def torque_delay_jacobian(self, towing_speed, caster_length, psi, period):
+        """G (N, R + 1): G[i, k] = ∂M(t_i)/∂ψ(t_i - k T/N) for perturbations that need not be
+        periodic (the variational equation's delayed terms), R steps of memory."""
