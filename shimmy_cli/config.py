@@ -16,23 +16,12 @@ from pathlib import Path
 
 from .errors import ShimmyInputError, no_file, plain
 from .model.parameters import ModelParameters
-from .provenance import stable_hash
+from .provenance import model_record, stable_hash
 
-MODEL_KEYS = tuple(f.name for f in fields(ModelParameters))
-_POSITIVE = ("mass", "J_C", "k", "Fz", "mu", "a")
-_NON_NEGATIVE = ("lC_over_l", "b_t")
-# Physical ranges [lo, hi] of the model keys, with their units and why: values outside them are
-# typos or unit mistakes, and they overflow the numerics.
-MODEL_RANGES = {
-    "mass": (1e-3, 1e4, "kg: from a gram to ten tonnes"),
-    "J_C": (1e-8, 1e4, "kg m^2"),
-    "lC_over_l": (0.0, 10.0, "the centre of gravity within ten caster lengths of the joint"),
-    "k": (1.0, 1e10, "N/m^2"),
-    "Fz": (1e-3, 1e7, "N"),
-    "mu": (1e-3, 10.0, "a friction coefficient"),
-    "a": (1e-4, 1.0, "m: a contact patch from 0.1 mm to 1 m long"),
-    "b_t": (0.0, 1e5, "N m s"),
-}
+# The tyre models a config's [model] table can name (`tyre = "..."`, the brush by default):
+# each a model class (`model.interface`) declaring its keys' checks (POSITIVE, NON_NEGATIVE,
+# RANGES).
+TYRES = {"brush": ModelParameters}
 # The tables a config may hold: [model] and one per stage's settings.
 TABLES = (
     "model",
@@ -61,7 +50,7 @@ class Config:
     @property
     def hash(self) -> str:
         """Short SHA-256 of the model parameters (canonical JSON)."""
-        return stable_hash(self.model.as_dict())
+        return stable_hash(model_record(self.model))
 
 
 def _number(table: str, key: str, value) -> float:
@@ -70,25 +59,32 @@ def _number(table: str, key: str, value) -> float:
     return float(value)
 
 
-def parse_model(table: dict, source: str = "config") -> ModelParameters:
-    """Validate a `[model]` table and build the parameters."""
-    missing = [k for k in MODEL_KEYS if k not in table]
+def parse_model(table: dict, source: str = "config"):
+    """Validate a `[model]` table and build its model: the tyre it names (`tyre`, the brush by
+    default), its keys checked as that model declares."""
+    table = dict(table)
+    tyre = table.pop("tyre", "brush")
+    if tyre not in TYRES:
+        raise ShimmyInputError(f"{source}: [model] tyre = {tyre!r} is no tyre model (tyres: {', '.join(TYRES)})")
+    cls = TYRES[tyre]
+    keys = tuple(f.name for f in fields(cls))
+    missing = [k for k in keys if k not in table]
     if missing:
         raise ShimmyInputError(f"{source}: missing key [model] {missing[0]}")
-    unknown = sorted(set(table) - set(MODEL_KEYS))
+    unknown = sorted(set(table) - set(keys))
     if unknown:
-        raise ShimmyInputError(f"{source}: unknown key [model] {unknown[0]} (allowed: {', '.join(MODEL_KEYS)})")
-    values = {k: _number("model", k, table[k]) for k in MODEL_KEYS}
-    for k in _POSITIVE:
+        raise ShimmyInputError(f"{source}: unknown key [model] {unknown[0]} (allowed: tyre, {', '.join(keys)})")
+    values = {k: _number("model", k, table[k]) for k in keys}
+    for k in cls.POSITIVE:
         if values[k] <= 0:
             raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} must be positive")
-    for k in _NON_NEGATIVE:
+    for k in cls.NON_NEGATIVE:
         if values[k] < 0:
             raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} must not be negative")
-    for k, (lo, hi, why) in MODEL_RANGES.items():
+    for k, (lo, hi, why) in cls.RANGES.items():
         if not lo <= values[k] <= hi:
             raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} is outside [{lo:g}, {hi:g}] ({why})")
-    return ModelParameters(**values)
+    return cls(**values)
 
 
 def load_config(path) -> Config:

@@ -35,6 +35,11 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+def model_record(model) -> dict:
+    """What identifies a model: its tyre's name and its parameters."""
+    return {"tyre": getattr(model, "tyre", "brush"), **model.as_dict()}
+
+
 def metadata(
     stage: str,
     config,
@@ -48,7 +53,7 @@ def metadata(
     that decides the result (default: all of it); inputs: {input: its input_hash}."""
     hashed = settings if hashed is None else hashed
     inputs = inputs or {}
-    model = config.model.as_dict()
+    model = model_record(config.model)
     input_hash = stable_hash([stage, model, hashed, inputs, content, __version__, code_fingerprint()])
     return {
         "stage": stage,

@@ -142,3 +142,18 @@ def test_a_toy_tyre_runs_chart_hopf_continue_floquet_without_a_stage_change(tmp_
     mus = np.linalg.eigvals(mono.y[3:, -1].reshape(3, 3))
     nontrivial = np.delete(mus, np.argmin(np.abs(mus - 1)))
     assert mu_max == pytest.approx(np.max(np.abs(nontrivial)), abs=2e-3)
+
+
+def test_a_config_names_its_tyre(tmp_path):
+    from shimmy_cli.config import load_config
+    from shimmy_cli.errors import ShimmyInputError
+
+    text = Path("configs/paper-damped.toml").read_text()
+    named = tmp_path / "named.toml"
+    named.write_text(text.replace("[model]\n", '[model]\ntyre = "brush"\n', 1))
+    plain, explicit = load_config("configs/paper-damped.toml"), load_config(named)
+    assert explicit.model == plain.model and explicit.model.tyre == "brush" and explicit.hash == plain.hash
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(text.replace("[model]\n", '[model]\ntyre = "string"\n', 1))
+    with pytest.raises(ShimmyInputError, match=r"\[model\] tyre = 'string' is no tyre model \(tyres: brush\)"):
+        load_config(wrong)

@@ -40,6 +40,21 @@ class ModelParameters:
 
     # The linear part (`model.interface.LinearCaster`), in closed form (`brush_linear`).
     tyre = "brush"
+    # What a [model] table must hold: positive and non-negative keys, and physical ranges
+    # [lo, hi] with their units and why (values outside them are typos or unit mistakes, and
+    # they overflow the numerics).
+    POSITIVE = ("mass", "J_C", "k", "Fz", "mu", "a")
+    NON_NEGATIVE = ("lC_over_l", "b_t")
+    RANGES = {
+        "mass": (1e-3, 1e4, "kg: from a gram to ten tonnes"),
+        "J_C": (1e-8, 1e4, "kg m^2"),
+        "lC_over_l": (0.0, 10.0, "the centre of gravity within ten caster lengths of the joint"),
+        "k": (1.0, 1e10, "N/m^2"),
+        "Fz": (1e-3, 1e7, "N"),
+        "mu": (1e-3, 10.0, "a friction coefficient"),
+        "a": (1e-4, 1.0, "m: a contact patch from 0.1 mm to 1 m long"),
+        "b_t": (0.0, 1e5, "N m s"),
+    }
 
     def delay(self, towing_speed):
         """The contact memory 2a/V [s]."""
