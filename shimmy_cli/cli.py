@@ -244,7 +244,7 @@ def simulate(
     _report_written(done.paths)
 
 
-@computing_command(app, tables=("treadmill",), upstream=False, backend=False)
+@computing_command(app, tables=("treadmill",), upstream=False)
 def treadmill(
     run: Run,
     caster_length: list[float] = typer.Option(..., "--caster-length", help="Caster length l [m]; repeat for several."),

@@ -38,8 +38,7 @@ def test_each_command_offers_every_setting_of_its_tables(command, tables):
                 assert f"[{f.metadata['unit']}]" in shown.output, (command, f.name)
     for common in ("--config", "--out", "--jobs", "--no-cache", "--quiet"):
         assert common in shown.output
-    if command != "treadmill":  # the treadmill protocol runs on this machine's processes
-        assert "--backend" in shown.output and "--scheduler" in shown.output
+    assert "--backend" in shown.output and "--scheduler" in shown.output
 
 
 def test_a_refusal_names_what_the_user_typed(tmp_path):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from toy_tyre import RelaxationCaster, SofteningRelaxationCaster, hurwitz_crossings, hurwitz_stable
+from toy_tyre import RelaxationCaster, SimulatedSofteningCaster, hurwitz_crossings, hurwitz_stable
 
 from shimmy_cli.config import Config
 from shimmy_cli.executor import SERIAL
@@ -57,7 +57,7 @@ def test_the_chart_stage_runs_on_the_toy_tyre(tmp_path, monkeypatch):
     assert np.isfinite(boundaries["omega_exact"]).all()
 
 
-SOFT = SofteningRelaxationCaster(mass=5.0, J_C=0.16, lC_over_l=1.0, a=0.05, b_t=0.3, sigma=0.05, k_F=3e4, kappa=300.0)
+SOFT = SimulatedSofteningCaster(mass=5.0, J_C=0.16, lC_over_l=1.0, a=0.05, b_t=0.3, sigma=0.05, k_F=3e4, kappa=300.0)
 L_SECTION = 0.07
 
 
@@ -94,11 +94,12 @@ def _decay_of_amplitude(p, V, l, r0, t_end):
     return -slope
 
 
-def test_a_toy_tyre_runs_chart_hopf_continue_floquet_without_a_stage_change(tmp_path, monkeypatch):
+def test_a_toy_tyre_runs_chart_hopf_continue_floquet_label_without_a_stage_change(tmp_path, monkeypatch):
     """The softening relaxation tyre through the stages as they are: its Hopf point at the
     Hurwitz crossing, δ as its own equations integrated show it, a branch of cycles that are
     periodic solutions of its equations, Floquet multipliers equal to those of its variational
-    equations integrated over the cycle."""
+    equations integrated over the cycle, and labels whose simulated judgements (its own
+    simulator) agree with them."""
     from scipy.integrate import solve_ivp
 
     monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
@@ -142,6 +143,12 @@ def test_a_toy_tyre_runs_chart_hopf_continue_floquet_without_a_stage_change(tmp_
     mus = np.linalg.eigvals(mono.y[3:, -1].reshape(3, 3))
     nontrivial = np.delete(mus, np.argmin(np.abs(mus - 1)))
     assert mu_max == pytest.approx(np.max(np.abs(nontrivial)), abs=2e-3)
+
+    # the labels: topology, Floquet and the toy's own simulator as the judge
+    labels = registry.ensure("label", config, out, SERIAL, overrides=dict(sample=2))["labels"]
+    judged = labels[labels["stable_simulation"].notna()]
+    assert len(judged) >= 2 and labels["stable"].all()  # a supercritical branch: stable cycles
+    assert (judged["stable_simulation"] == judged["stable_floquet"]).all()
 
 
 def test_a_config_names_its_tyre(tmp_path):

@@ -168,3 +168,55 @@ class SofteningRelaxationCaster(RelaxationCaster):
         g = V * (1.0 + d / self.sigma) * w
         g[0] -= d
         return slope[:, None] * g[None, :]
+
+
+@dataclass
+class ToyState:
+    """The simulator's state of the toy: time, yaw, yaw rate and the leading point's deflection."""
+
+    t: float
+    psi: float
+    Omega: float
+    q1: float
+
+
+class SimulatedSofteningCaster(SofteningRelaxationCaster):
+    """The softening toy with a simulator of its own: classical Runge-Kutta on (ψ, Ω, q1)."""
+
+    def default_time_step(self, V, l, steps_per_period=64, min_steps_per_delay=40):
+        period = 2 * math.pi / float(self.reference_frequency(l))
+        return float(min(period / steps_per_period, self.sigma / V / 8))
+
+    def rest_state(self, psi0, omega0, spacing):
+        return ToyState(0.0, float(psi0), float(omega0), 0.0)
+
+    def state_on_orbit(self, V, l, psi, Omega, period):
+        q1 = self._q1(V, l, np.asarray(psi, float), period)
+        return ToyState(0.0, float(psi[0]), float(Omega[0]), float(q1[0]))
+
+    def _rate(self, V, l, x):
+        psi, om, q1 = x
+        d, J = self.a - l, self.inertia(l)
+        force = self.k_F * (q1 - self.kappa * q1 * abs(q1))
+        return np.array([om, (-self.b_t * om + d * force) / J, V * psi - d * om - V / self.sigma * q1])
+
+    def simulate(self, V, l, t_end, dt=None, state=None, psi0=0.0, omega0=0.0, record_every=1, on_step=None):
+        from shimmy_cli.model.simulate import Simulation
+
+        dt = dt or self.default_time_step(V, l)
+        n = max(1, int(round(t_end / dt)))
+        dt = t_end / n
+        st = state or self.rest_state(psi0, omega0, V * dt)
+        x = np.array([st.psi, st.Omega, st.q1])
+        rows = [x]
+        for _ in range(n):
+            k1 = self._rate(V, l, x)
+            k2 = self._rate(V, l, x + 0.5 * dt * k1)
+            k3 = self._rate(V, l, x + 0.5 * dt * k2)
+            k4 = self._rate(V, l, x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            rows.append(x)
+        rows = np.array(rows)[::record_every]
+        t = st.t + dt * record_every * np.arange(len(rows))
+        final = ToyState(st.t + n * dt, float(x[0]), float(x[1]), float(x[2]))
+        return Simulation(t, rows[:, 0], rows[:, 1], np.zeros(len(rows)), final)

@@ -57,8 +57,9 @@ class LinearCaster(Protocol):
 
 
 class NonlinearCaster(LinearCaster, Protocol):
-    """What the Hopf stage (δ), the continuation (the orbit's zero problem) and the Floquet
-    stage (the variational equation) ask of a model beyond its linear part. The torque M
+    """What the Hopf stage (δ), the continuation (the orbit's zero problem), the Floquet stage
+    (the variational equation) and the simulator (the labels' judge, the treadmill) ask of a
+    model beyond its linear part. The torque M
     [N m] about the joint is a functional of the yaw history ψ: a tyre with states of its own
     (the relaxation toy of the tests, a string) gives them as functionals of ψ on the orbit."""
 
@@ -75,3 +76,18 @@ class NonlinearCaster(LinearCaster, Protocol):
     def torque_delay_jacobian(self, towing_speed, caster_length, psi, period):
         """G (N, R + 1): G[i, k] = ∂M(t_i)/∂ψ(t_i - k T/N) for perturbations that need not be
         periodic (the variational equation's delayed terms), R steps of memory."""
+
+    def default_time_step(self, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=40) -> float:
+        """The simulator's time step dt [s] at (V, l)."""
+
+    def rest_state(self, psi0, omega0, spacing):
+        """The simulator's state of straight rolling kicked to ψ(0) = psi0, Ω(0) = omega0
+        (spacing V dt [m]): any object with t, psi, Omega (Omega may be changed before a run)."""
+
+    def state_on_orbit(self, towing_speed, caster_length, psi, Omega, period):
+        """The simulator's state at t = 0 on a periodic orbit given on a uniform mesh."""
+
+    def simulate(
+        self, towing_speed, caster_length, t_end, dt=None, state=None, psi0=0.0, omega0=0.0, record_every=1, on_step=None
+    ):
+        """A `simulate.Simulation` of t_end seconds from `state` (default: rest_state(psi0, omega0))."""

@@ -112,6 +112,28 @@ class ModelParameters:
         N = len(psi)
         return dM_dpsi, dM_dds * towing_speed / N, dM_dds * period / N
 
+    def default_time_step(self, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=40):
+        """The simulator's step: at least min_steps_per_delay per delay 2a/V and steps_per_period per
+        natural period."""
+        from .brush_simulate import default_time_step
+
+        return default_time_step(self, towing_speed, caster_length, steps_per_period, min_steps_per_delay)
+
+    def rest_state(self, psi0, omega0, spacing):
+        from .brush_simulate import initial_state
+
+        return initial_state(self, psi0, omega0, spacing)
+
+    def simulate(self, towing_speed, caster_length, t_end, **options):
+        from .brush_simulate import simulate
+
+        return simulate(self, towing_speed, caster_length, t_end, **options)
+
+    def state_on_orbit(self, towing_speed, caster_length, psi, Omega, period):
+        from .brush_simulate import state_on_orbit
+
+        return state_on_orbit(self, towing_speed, caster_length, psi, Omega, period)
+
     def torque_delay_jacobian(self, towing_speed, caster_length, psi, period):
         """G [N m/rad], G[i, k] = ∂M_i/∂ψ(t_i - k T/N), k = 0..R: the torque's derivative by
         delay on the orbit, not wrapped round the period (the variational equation's)."""
