@@ -116,18 +116,17 @@ def out_dir(out: Path | None, config: Config) -> Path:
     return folder
 
 
-def _common_parameters(upstream: bool, backend: bool) -> list[inspect.Parameter]:
+def _common_parameters(upstream: bool) -> list[inspect.Parameter]:
     opt = inspect.Parameter.KEYWORD_ONLY
     params = [
         ("config", Path, typer.Option(..., "--config", help="Model config (TOML), e.g. configs/paper-damped.toml.")),
         ("out", Optional[Path], typer.Option(None, "--out", help="Output folder [default: data/results/<config name>/].")),
         ("jobs", int, typer.Option(DEFAULT_JOBS, "--jobs", min=1, help="Parallel worker processes.")),
     ]
-    if backend:
-        params += [
-            ("backend", str, typer.Option("loky", help="loky (local processes) or dask (a dask.distributed cluster).")),
-            ("scheduler", Optional[str], typer.Option(None, help="Dask scheduler address, with --backend dask.")),
-        ]
+    params += [
+        ("backend", str, typer.Option("loky", help="loky (local processes) or dask (a dask.distributed cluster).")),
+        ("scheduler", Optional[str], typer.Option(None, help="Dask scheduler address, with --backend dask.")),
+    ]
     params.append(("no_cache", bool, typer.Option(False, "--no-cache", help="Recompute even if a cached result exists.")))
     if upstream:
         help_text = "Refuse to recompute missing or stale upstream stages (exit 2, naming the file)."
@@ -136,7 +135,7 @@ def _common_parameters(upstream: bool, backend: bool) -> list[inspect.Parameter]
     return [inspect.Parameter(n, opt, default=d, annotation=a) for n, a, d in params]
 
 
-def computing_command(app: typer.Typer, name: str | None = None, tables=(), exclude=(), upstream=True, backend=True):
+def computing_command(app: typer.Typer, name: str | None = None, tables=(), exclude=(), upstream=True):
     """Register func(run: Run, **own options) as a command taking the shared options and one
     option per setting of each config table in `tables` (their given values in
     run.overrides[table]). Settings are validated (each table's settings function) before the
@@ -147,7 +146,7 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), excl
             p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in inspect.signature(func).parameters.values() if p.name != "run"
         ]
         settings = {t: setting_parameters(t, exclude) for t in tables}
-        common = _common_parameters(upstream, backend)
+        common = _common_parameters(upstream)
 
         @functools.wraps(func)
         def command(**kwargs):
@@ -159,8 +158,8 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), excl
                 config,
                 out_dir(kwargs["out"], config),
                 kwargs["jobs"],
-                kwargs.get("backend", "loky"),
-                kwargs.get("scheduler"),
+                kwargs["backend"],
+                kwargs["scheduler"],
                 kwargs["no_cache"],
                 kwargs.get("no_upstream", False),
                 kwargs["quiet"],

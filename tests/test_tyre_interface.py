@@ -164,3 +164,26 @@ def test_a_config_names_its_tyre(tmp_path):
     wrong.write_text(text.replace("[model]\n", '[model]\ntyre = "string"\n', 1))
     with pytest.raises(ShimmyInputError, match=r"\[model\] tyre = 'string' is no tyre model \(tyres: brush\)"):
         load_config(wrong)
+
+
+def test_derivatives_with_respect_to_any_model_parameter():
+    """∂D/∂θ for any parameter through the interface: exact where D is linear in θ (the brush's
+    b_t enters as b_t λ; the toy's k_F as -(a - l) k_F Q), and dλ/dθ equal to the root's own
+    motion when θ changes."""
+    from shimmy_cli.config import load_config
+
+    brush = load_config("configs/paper-damped.toml").model
+    lam, V, l = 0.2 + 9.0j, 0.7, 0.15
+    assert linear.parameter_derivative(brush, "b_t", lam, V, l) == pytest.approx(lam, rel=1e-7)
+    d = TOY.a - 0.07
+    q = (1.2 - d * lam) / (lam + 1.2 / TOY.sigma)
+    assert linear.parameter_derivative(TOY, "k_F", lam, 1.2, 0.07) == pytest.approx(-d * q, rel=1e-7)
+    root = linear.characteristic_roots(brush, V, l)[0]
+    h = 1e-5
+    from dataclasses import replace
+
+    moved = linear.polish_roots(replace(brush, a=brush.a + h), [root], V, l)[0]
+    moved_back = linear.polish_roots(replace(brush, a=brush.a - h), [root], V, l)[0]
+    assert linear.parameter_sensitivity(brush, "a", root, V, l) == pytest.approx((moved - moved_back) / (2 * h), rel=1e-4)
+    with pytest.raises(ValueError, match="'sigma' is no parameter of the brush model"):
+        linear.parameter_derivative(brush, "sigma", lam, V, l)

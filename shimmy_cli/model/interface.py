@@ -51,6 +51,10 @@ class LinearCaster(Protocol):
     def reference_frequency(self, caster_length):
         """A natural frequency to size time steps by."""
 
+    # Optional: characteristic_parameter_derivative(name, lam, towing_speed, caster_length) -> ∂D/∂θ
+    # for the parameters with a closed form, None for the others (`linear.parameter_derivative`
+    # takes a central difference there).
+
     def linear_system(self, towing_speed, caster_length):
         """(A, b, c, kernel, delay): y' = A y + b ∫_0^delay w(θ) c·y(t - θ) dθ, kernel w a
         callable or the coefficients (w0, w1) of w0 + w1 θ (`numerics.semidiscretisation`)."""

@@ -12,6 +12,8 @@ eigenvalues. Units: V [m/s], l [m], λ [1/s], ω [rad/s].
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..numerics.newton import solve_complex
@@ -61,6 +63,30 @@ def speed_sensitivity(p, lam, towing_speed, caster_length):
     """dλ/dV [1/m] of a root λ of D, by implicit differentiation."""
     dD_dlam, dD_dV = characteristic_derivatives(p, lam, towing_speed, caster_length)
     return -dD_dV / dD_dlam
+
+
+def parameter_derivative(p, name: str, lam, towing_speed, caster_length, rel_step=1e-6):
+    """∂D/∂θ at λ for the model parameter θ = `name` (any field of the model): the model's own
+    where it gives one (`characteristic_parameter_derivative(name, λ, V, l)`, None where it has
+    none for that parameter), else a central difference in θ (step rel_step · |θ|, or rel_step
+    where θ = 0). ValueError for a name that is no parameter of the model."""
+    fields = {f.name for f in dataclasses.fields(p)}
+    if name not in fields:
+        raise ValueError(f"{name!r} is no parameter of the {p.tyre} model (parameters: {', '.join(sorted(fields))})")
+    own = getattr(p, "characteristic_parameter_derivative", None)
+    exact = own(name, lam, towing_speed, caster_length) if own is not None else None
+    if exact is not None:
+        return exact
+    value = float(getattr(p, name))
+    h = rel_step * (abs(value) if value != 0 else 1.0)
+    up, down = dataclasses.replace(p, **{name: value + h}), dataclasses.replace(p, **{name: value - h})
+    return (up.characteristic(lam, towing_speed, caster_length) - down.characteristic(lam, towing_speed, caster_length)) / (2 * h)
+
+
+def parameter_sensitivity(p, name: str, lam, towing_speed, caster_length):
+    """dλ/dθ of a root λ of D for the model parameter θ = `name`, by implicit differentiation."""
+    dD_dlam, _ = characteristic_derivatives(p, lam, towing_speed, caster_length)
+    return -parameter_derivative(p, name, lam, towing_speed, caster_length) / dD_dlam
 
 
 def polish_roots(p, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50) -> np.ndarray:
