@@ -30,13 +30,11 @@ def _shown_default(table: str, f) -> str:
     return f"[{table}] {f.name} of the config, else {default}"
 
 
-def setting_parameters(table: str, exclude=()) -> list[inspect.Parameter]:
+def setting_parameters(table: str) -> list[inspect.Parameter]:
     """One keyword parameter (a Typer option) per field of the table's settings dataclass."""
     cls, _ = SETTINGS[table]
     out = []
     for f in fields(cls):
-        if f.name in exclude:
-            continue
         unit = f.metadata.get("unit")
         help_text = f.metadata["help"].rstrip(".") + (f" [{unit}]." if unit else ".")
         option = typer.Option(None, option_name(f), help=help_text, show_default=_shown_default(table, f))
@@ -135,7 +133,7 @@ def _common_parameters(upstream: bool) -> list[inspect.Parameter]:
     return [inspect.Parameter(n, opt, default=d, annotation=a) for n, a, d in params]
 
 
-def computing_command(app: typer.Typer, name: str | None = None, tables=(), exclude=(), upstream=True):
+def computing_command(app: typer.Typer, name: str | None = None, tables=(), upstream=True):
     """Register func(run: Run, **own options) as a command taking the shared options and one
     option per setting of each config table in `tables` (their given values in
     run.overrides[table]). Settings are validated (each table's settings function) before the
@@ -145,7 +143,7 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), excl
         own = [
             p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in inspect.signature(func).parameters.values() if p.name != "run"
         ]
-        settings = {t: setting_parameters(t, exclude) for t in tables}
+        settings = {t: setting_parameters(t) for t in tables}
         common = _common_parameters(upstream)
 
         @functools.wraps(func)
