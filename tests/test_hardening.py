@@ -226,6 +226,18 @@ ENTRIES = pytest.mark.parametrize("entry", ["shimmy_cli.cli", "shimmy_cli.launch
 # processes of the command's group once its two workers run: the parent and loky's resource
 # tracker; with `launch` also the fork server and multiprocessing's resource tracker
 STARTED = {"shimmy_cli.cli": 4, "shimmy_cli.launch": 6}
+# of those, the processes with numpy loaded once the workers work: the parent and both workers
+# (with `launch` also the fork server). A spawned worker loads numpy with its first task, after
+# its initializer has made it die with its parent: killing it before that (a loaded machine
+# starts workers slowly) would test nothing but the race.
+WORKING = {"shimmy_cli.cli": 3, "shimmy_cli.launch": 4}
+
+
+def _with_numpy(pid) -> bool:
+    try:
+        return "_multiarray_umath" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
 
 
 def _wait_for_workers(proc, entry):
@@ -233,6 +245,8 @@ def _wait_for_workers(proc, entry):
     while time.time() < deadline and len(_group(proc.pid)) < STARTED[entry]:
         time.sleep(0.2)
     assert len(_group(proc.pid)) >= STARTED[entry], "the workers never started"
+    while time.time() < deadline and sum(_with_numpy(pid) for pid in _group(proc.pid)) < WORKING[entry]:
+        time.sleep(0.2)
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="process groups and /proc")
