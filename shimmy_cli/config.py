@@ -54,9 +54,7 @@ class Config:
 
 
 def _number(table: str, key: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ShimmyInputError(f"[{table}] {key} = {value!r} is not a finite number")
-    return float(value)
+    return _finite(f"[{table}] {key} = {value!r}", value)
 
 
 def parse_model(table: dict, source: str = "config"):

@@ -18,8 +18,8 @@ def describe_file(path) -> str:
     if not path.is_file():
         raise ShimmyInputError(f"file {str(path)!r} {no_file(path)}")
     try:
-        schema = pq.read_schema(path)
-        rows = pq.ParquetFile(path).metadata.num_rows
+        parquet = pq.ParquetFile(path)
+        schema, rows = parquet.schema_arrow, parquet.metadata.num_rows
     except (OSError, ValueError) as exc:
         raise ShimmyInputError(f"{str(path)!r} is not a Parquet file ({exc})") from None
     raw = (schema.metadata or {}).get(METADATA_KEY)

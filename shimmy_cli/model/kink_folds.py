@@ -24,7 +24,7 @@ l [m].
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -62,9 +62,6 @@ class FoldPoint:
     newton_iterations: int
     residual: float
     smooth: bool = False
-
-    def moved(self, **changes) -> FoldPoint:
-        return FoldPoint(**{**self.__dict__, **changes})
 
 
 @dataclass
@@ -259,24 +256,24 @@ def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0))
         direction[-1] = d
         branch = continue_branch(problem, start.x, l0, direction, options)
         pts = [FoldPoint(pt.x[:-1], pt.x[-1], pt.p, FoldKind.FOLD, pt.newton_iterations, pt.residual) for pt in branch.points]
-        pts[0] = pts[0].moved(kind=FoldKind.START)
+        pts[0] = replace(pts[0], kind=FoldKind.START)
         if problem.ended in ("behind", "ahead") and len(problem.sides) >= 2:
             k = 0 if problem.ended == "behind" else 1
             a, b = problem.sides[-2][k], problem.sides[-1][k]
             f = a / (a - b)
             p1, p2 = pts[-2], pts[-1]
             between = dict(u=p1.u + f * (p2.u - p1.u), V=p1.V + f * (p2.V - p1.V), l=p1.l + f * (p2.l - p1.l))
-            pts[-1] = p2.moved(**between, kind=FoldKind.SWITCH, residual=np.nan)
+            pts[-1] = replace(p2, **between, kind=FoldKind.SWITCH, residual=np.nan)
         elif branch.points[-1].kind == PointKind.BOUNDARY and len(pts) >= 2:  # clipped to the window's edge in l
             p1, p2 = pts[-2], pts[-1]
             edge = options.p_max if p2.l > options.p_max else options.p_min
             f = (edge - p1.l) / (p2.l - p1.l)
-            pts[-1] = p2.moved(
-                u=p1.u + f * (p2.u - p1.u), V=p1.V + f * (p2.V - p1.V), l=edge, kind=FoldKind.WINDOW, residual=np.nan
+            pts[-1] = replace(
+                p2, u=p1.u + f * (p2.u - p1.u), V=p1.V + f * (p2.V - p1.V), l=edge, kind=FoldKind.WINDOW, residual=np.nan
             )
         else:
             ended = problem.ended if problem.ended in (FoldKind.SMALL, FoldKind.WINDOW) else FoldKind.END
-            pts[-1] = pts[-1].moved(kind=FoldKind(ended))
+            pts[-1] = replace(pts[-1], kind=FoldKind(ended))
         pieces.append(pts)
     back, fwd = pieces if len(pieces) == 2 else (pieces[0][:1], pieces[0])
     return back[::-1] + fwd[1:], "ok"
