@@ -37,11 +37,13 @@ def atomic_path(path):
 
 def write_table(df: pd.DataFrame, path, metadata: dict) -> Path:
     """Write `df` as Parquet atomically, with `metadata` (JSON) in the schema metadata and each
-    column's unit (`units.UNITS`) in its field's metadata (key `unit`)."""
+    column's unit (`units.UNITS`, or the frame's own `df.attrs["units"]` for columns a model
+    names, e.g. its tyre states) in its field's metadata (key `unit`)."""
     from .units import unit_of
 
+    own = dict(df.attrs.get("units", {}))
     table = pa.Table.from_pandas(df, preserve_index=False)
-    fields = [f.with_metadata({**(f.metadata or {}), b"unit": unit_of(f.name).encode()}) for f in table.schema]
+    fields = [f.with_metadata({**(f.metadata or {}), b"unit": own.get(f.name, unit_of(f.name)).encode()}) for f in table.schema]
     table = table.cast(pa.schema(fields, metadata=table.schema.metadata))
     meta = dict(table.schema.metadata or {})
     meta[METADATA_KEY] = json.dumps(metadata, default=str).encode()

@@ -6,7 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from toy_tyre import RelaxationCaster, SimulatedSofteningCaster, hurwitz_crossings, hurwitz_stable
+from toy_tyre import (
+    RelaxationCaster,
+    SimulatedSofteningCaster,
+    StatefulSofteningCaster,
+    hurwitz_crossings,
+    hurwitz_stable,
+)
 
 from shimmy_cli.config import Config
 from shimmy_cli.executor import SERIAL
@@ -58,6 +64,7 @@ def test_the_chart_stage_runs_on_the_toy_tyre(tmp_path, monkeypatch):
 
 
 SOFT = SimulatedSofteningCaster(mass=5.0, J_C=0.16, lC_over_l=1.0, a=0.05, b_t=0.3, sigma=0.05, k_F=3e4, kappa=300.0)
+STATEFUL = StatefulSofteningCaster(**SOFT.as_dict())
 L_SECTION = 0.07
 
 
@@ -94,7 +101,53 @@ def _decay_of_amplitude(p, V, l, r0, t_end):
     return -slope
 
 
-def test_a_toy_tyre_runs_chart_hopf_continue_floquet_label_without_a_stage_change(tmp_path, monkeypatch):
+def _ode_mu_max(p, V, l, x0, period):
+    """The largest non-trivial multiplier of the cycle through x0 = (ψ, Ω, q1), from the toy's
+    own variational equations integrated over one period; and the state after that period."""
+    from scipy.integrate import solve_ivp
+
+    f, jac = _vector_field(p, V, l)
+
+    def variational(t, y):
+        x, Y = y[:3], y[3:].reshape(3, 3)
+        return np.concatenate([f(t, x), (jac(x) @ Y).ravel()])
+
+    mono = solve_ivp(variational, (0, period), np.concatenate([x0, np.eye(3).ravel()]), rtol=1e-11, atol=1e-14)
+    mus = np.linalg.eigvals(mono.y[3:, -1].reshape(3, 3))
+    return float(np.max(np.abs(np.delete(mus, np.argmin(np.abs(mus - 1)))))), mono.y[:3, -1]
+
+
+TOY_GRID = dict(v_min=2.0, v_max=3.5, n_v=7, l_min=0.06, l_max=0.08, n_l=3)
+TOY_SECTION = dict(caster_lengths=(L_SECTION,), v_min=2.0, v_max=3.5, max_points=25, intervals=80)
+
+
+def _toy_stages(model, root: Path) -> dict:
+    """chart → hopf → continue → floquet → label on a toy model, the stages as they are."""
+    config = Config(name="toy", path=Path("toy.toml"), model=model, study={})
+    out = root / "out"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SHIMMY_CACHE_DIR", str(root / "cache"))
+        registry.ensure("chart", config, out, SERIAL, overrides=TOY_GRID)
+        tables = {"hopf": registry.ensure("hopf", config, out, SERIAL)["hopf"]}
+        cont = registry.ensure("continue", config, out, SERIAL, overrides=TOY_SECTION)
+        tables |= {"branches": cont["branches"], "orbits": cont["orbits"], "out": out}
+        tables["floquet"] = registry.ensure("floquet", config, out, SERIAL)["floquet"]
+        tables["labels"] = registry.ensure("label", config, out, SERIAL, overrides=dict(sample=2))["labels"]
+    return tables
+
+
+@pytest.fixture(scope="module")
+def soft_run(tmp_path_factory):
+    return _toy_stages(SOFT, tmp_path_factory.mktemp("soft"))
+
+
+def _labels_agree(labels):
+    judged = labels[labels["stable_simulation"].notna()]
+    assert len(judged) >= 2 and labels["stable"].all()  # a supercritical branch: stable cycles
+    assert (judged["stable_simulation"] == judged["stable_floquet"]).all()
+
+
+def test_a_toy_tyre_runs_chart_hopf_continue_floquet_label_without_a_stage_change(soft_run):
     """The softening relaxation tyre through the stages as they are: its Hopf point at the
     Hurwitz crossing, δ as its own equations integrated show it, a branch of cycles that are
     periodic solutions of its equations, Floquet multipliers equal to those of its variational
@@ -102,20 +155,13 @@ def test_a_toy_tyre_runs_chart_hopf_continue_floquet_label_without_a_stage_chang
     simulator) agree with them."""
     from scipy.integrate import solve_ivp
 
-    monkeypatch.setenv("SHIMMY_CACHE_DIR", str(tmp_path / "cache"))
-    config = Config(name="toy", path=Path("toy.toml"), model=SOFT, study={})
-    out = tmp_path / "out"
-    grid = dict(v_min=2.0, v_max=3.5, n_v=7, l_min=0.06, l_max=0.08, n_l=3)
-    registry.ensure("chart", config, out, SERIAL, overrides=grid)
-    hopf = registry.ensure("hopf", config, out, SERIAL)["hopf"]
+    hopf = soft_run["hopf"]
     at = hopf[np.isclose(hopf["l"], L_SECTION)].iloc[0]
     assert at.V == pytest.approx(hurwitz_crossings(SOFT, L_SECTION)[-1], rel=1e-8)
     measured = _decay_of_amplitude(SOFT, at.V, L_SECTION, 0.004, 40.0)
     assert at.criticality == "super" and at.delta == pytest.approx(measured, rel=0.05)
 
-    section = dict(caster_lengths=(L_SECTION,), v_min=2.0, v_max=3.5, max_points=25, intervals=80)
-    cont = registry.ensure("continue", config, out, SERIAL, overrides=section)
-    branches, orbits = cont["branches"], cont["orbits"]
+    branches, orbits = soft_run["branches"], soft_run["orbits"]
     assert len(branches) >= 10 and branches["kind"].iloc[0] == "hopf"
     small = branches[(branches["psi_max"] < 0.01) & (branches["point"] > 0)]
     slope = (small["psi_max"] / (small["V"] - at.V)).to_numpy()
@@ -126,29 +172,70 @@ def test_a_toy_tyre_runs_chart_hopf_continue_floquet_label_without_a_stage_chang
     o = orbits[(orbits["branch_id"] == row.branch_id) & (orbits["point"] == row.point)]
     psi, om = o["psi"].to_numpy(), o["Omega"].to_numpy()
     q1 = SOFT._q1(row.V, L_SECTION, psi, period)
-    f, jac = _vector_field(SOFT, row.V, L_SECTION)
+    f, _ = _vector_field(SOFT, row.V, L_SECTION)
     x0 = np.array([psi[0], om[0], q1[0]])
     cycle = solve_ivp(f, (0, period), x0, rtol=1e-11, atol=1e-14, dense_output=True)
     scale = np.array([row.psi_max, np.max(np.abs(om)), np.max(np.abs(q1))])
     assert np.all(np.abs(cycle.y[:, -1] - x0) < 2e-3 * scale)  # periodic on the toy's own equations
 
-    floquet = registry.ensure("floquet", config, out, SERIAL)["floquet"]
+    floquet = soft_run["floquet"]
     mu_max = floquet[(floquet["branch_id"] == row.branch_id) & (floquet["point"] == row.point)]["mu_max"].iloc[0]
+    assert mu_max == pytest.approx(_ode_mu_max(SOFT, row.V, L_SECTION, x0, period)[0], abs=2e-3)
+    _labels_agree(soft_run["labels"])  # topology, Floquet and the toy's own simulator as the judge
 
-    def variational(t, y):
-        x, Y = y[:3], y[3:].reshape(3, 3)
-        return np.concatenate([f(t, x), (jac(x) @ Y).ravel()])
 
-    mono = solve_ivp(variational, (0, period), np.concatenate([x0, np.eye(3).ravel()]), rtol=1e-11, atol=1e-14)
-    mus = np.linalg.eigvals(mono.y[3:, -1].reshape(3, 3))
-    nontrivial = np.delete(mus, np.argmin(np.abs(mus - 1)))
-    assert mu_max == pytest.approx(np.max(np.abs(nontrivial)), abs=2e-3)
+def test_tyre_states_as_collocation_unknowns_reproduce_the_eliminated_toy(soft_run, tmp_path):
+    """The same toy with q1 an unknown of the collocation (its own equation collocated, the
+    variational equation of (Ω, ψ, q1) without delays: a 3 × 3 monodromy) through the same
+    stages: the eliminated toy's branch (ψ_max and T as functions of V), its multipliers, the
+    toy's own equations' cycle and multipliers, and its labels; q1 in the orbits table with
+    its unit."""
+    import pyarrow.parquet as pq
 
-    # the labels: topology, Floquet and the toy's own simulator as the judge
-    labels = registry.ensure("label", config, out, SERIAL, overrides=dict(sample=2))["labels"]
-    judged = labels[labels["stable_simulation"].notna()]
-    assert len(judged) >= 2 and labels["stable"].all()  # a supercritical branch: stable cycles
-    assert (judged["stable_simulation"] == judged["stable_floquet"]).all()
+    run = _toy_stages(STATEFUL, tmp_path)
+    b, ref = run["branches"], soft_run["branches"].sort_values("V")
+    assert len(b) >= 10 and b["kind"].iloc[0] == "hopf" and b["converged"].all()
+    inside = b[(b["V"] >= ref["V"].min()) & (b["V"] <= ref["V"].max())]
+    assert len(inside) >= 10
+    for column, tol in (("psi_max", 1e-4), ("T", 3e-5)):
+        expected = np.interp(inside["V"], ref["V"], ref[column])
+        assert np.allclose(inside[column], expected, rtol=tol), column
+
+    fl, fl_ref = run["floquet"], soft_run["floquet"].merge(ref[["point", "V"]], on="point").sort_values("V")
+    mu = fl.merge(b[["point", "V"]], on="point").set_index("point").loc[inside["point"]]
+    assert np.allclose(mu["mu_max"], np.interp(mu["V"], fl_ref["V"], fl_ref["mu_max"]), atol=2e-3)
+
+    row = b.iloc[len(b) // 2]
+    o = run["orbits"][run["orbits"]["point"] == row.point]
+    x0 = np.array([o["psi"].iloc[0], o["Omega"].iloc[0], o["q1"].iloc[0]])
+    oracle_mu, after = _ode_mu_max(STATEFUL, row.V, L_SECTION, x0, float(row["T"]))
+    scale = np.array([row.psi_max, np.max(np.abs(o["Omega"])), np.max(np.abs(o["q1"]))])
+    assert np.all(np.abs(after - x0) < 1e-5 * scale)  # q1 on the mesh is the cycle's own
+    assert mu.loc[row.point, "mu_max"] == pytest.approx(oracle_mu, abs=2e-3)
+    _labels_agree(run["labels"])
+    schema = pq.read_schema(run["out"] / "orbits.parquet")
+    assert schema.field("q1").metadata[b"unit"] == b"m" and schema.field("psi").metadata[b"unit"] == b"rad"
+
+
+def test_the_stateful_toys_analytic_jacobian_is_its_difference_quotient():
+    """The collocation Jacobian of a model with states (analytic blocks and the model's
+    derivatives) against the column-by-column difference quotient of the residual."""
+    from shimmy_cli.model.orbit import OrbitProblem
+    from shimmy_cli.numerics.collocation import PeriodicMesh
+
+    analytic = OrbitProblem(STATEFUL, L_SECTION, PeriodicMesh(12, 3))
+    u = analytic.guess(0.005, 12.0, 2.5)
+    u[:-1] += 1e-3 * np.random.default_rng(1).standard_normal(u.size - 1) * np.abs(u[:-1]).max()
+    J, h = analytic.jacobian_matrix(u, 2.5), 1e-7
+    x = np.append(u, 2.5)
+    quotient = np.empty_like(J)
+    for j in range(x.size):
+        up, down = x.copy(), x.copy()
+        step = h * max(abs(x[j]), 1e-3)
+        up[j] += step
+        down[j] -= step
+        quotient[:, j] = (analytic.residual(up[:-1], up[-1]) - analytic.residual(down[:-1], down[-1])) / (2 * step)
+    assert np.allclose(J, quotient, rtol=1e-5, atol=1e-6 * np.abs(J).max())
 
 
 def test_a_config_names_its_tyre(tmp_path):

@@ -190,7 +190,7 @@ class SimulatedSofteningCaster(SofteningRelaxationCaster):
     def rest_state(self, psi0, omega0, spacing):
         return ToyState(0.0, float(psi0), float(omega0), 0.0)
 
-    def state_on_orbit(self, V, l, psi, Omega, period):
+    def state_on_orbit(self, V, l, psi, Omega, period, states=None):
         q1 = self._q1(V, l, np.asarray(psi, float), period)
         return ToyState(0.0, float(psi[0]), float(Omega[0]), float(q1[0]))
 
@@ -220,3 +220,45 @@ class SimulatedSofteningCaster(SofteningRelaxationCaster):
         t = st.t + dt * record_every * np.arange(len(rows))
         final = ToyState(st.t + n * dt, float(x[0]), float(x[1]), float(x[2]))
         return Simulation(t, rows[:, 0], rows[:, 1], np.zeros(len(rows)), final)
+
+
+class StatefulSofteningCaster(SimulatedSofteningCaster):
+    """The softening toy with its deflection q1 as a collocation unknown of its own: the orbit's
+    equations carry q1' = V ψ - (a - l) ψ' - (V/σ) q1 beside the caster's, and the torque is
+    (a - l) k_F (q1 - κ q1 |q1|) of the unknown q1 (no delays). Its eliminated form (q1 as a
+    functional of ψ) is refused, so the stages can only use the states."""
+
+    tyre = "relaxation, q1 an unknown (test)"
+    state_names = ("q1",)
+    state_units = {"q1": "m"}
+
+    def periodic_torque(self, *args, **kwargs):
+        raise AssertionError("the stateful toy keeps q1 as an unknown")
+
+    periodic_torque_derivatives = torque_delay_jacobian = periodic_torque
+
+    def _slope(self, l, q1):
+        return (self.a - l) * self.k_F * (1.0 - 2.0 * self.kappa * np.abs(q1))
+
+    def periodic_rhs(self, V, l, psi, Omega, states, T):
+        q1, d = states[0], self.a - l
+        M = d * self.k_F * (q1 - self.kappa * q1 * np.abs(q1))
+        return M, (V * psi - d * Omega - V / self.sigma * q1)[None, :]
+
+    def periodic_rhs_derivatives(self, V, l, psi, Omega, states, T):
+        q1, d, N = states[0], self.a - l, psi.size
+        eye = np.eye(N)
+        d_x = np.zeros((2 * N, 3 * N))
+        d_x[:N, 2 * N :] = np.diag(self._slope(l, q1))
+        d_x[N:, :N], d_x[N:, N : 2 * N], d_x[N:, 2 * N :] = -d * eye, V * eye, -V / self.sigma * eye
+        d_V = np.concatenate([np.zeros(N), psi - q1 / self.sigma])
+        return d_x, np.zeros(2 * N), d_V
+
+    def rhs_delay_blocks(self, V, l, psi, Omega, states, T):
+        G = np.zeros((psi.size, 1, 2, 3))
+        G[:, 0, 0, 2] = self._slope(l, states[0])
+        G[:, 0, 1, :] = [-(self.a - l), V, -V / self.sigma]
+        return G
+
+    def state_on_orbit(self, V, l, psi, Omega, period, states=None):
+        return ToyState(0.0, float(psi[0]), float(Omega[0]), float(states[0][0]))

@@ -18,7 +18,7 @@ import pandas as pd
 from ..config import ContinuationSettings, HopfSettings
 from ..executor import Executor
 from ..model import hopf, linear
-from ..model.orbit import OrbitProblem
+from ..model.orbit import OrbitProblem, state_names
 from ..model.parameters import ModelParameters
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
@@ -119,18 +119,18 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
     the branch joins two Hopf points a few hundredths of a m/s apart and its cycles stay below
     start_amplitude; a start far out on the cone found one cycle and no step, or only the part
     of the branch beyond it. The arclength metric keeps the unlowered amplitude's scale."""
-    N = problem.N
     for r_scale in s.start_amplitude * np.array([1.0, 0.5, 0.25, 2.0]):
         r0 = r_scale if r_scale <= abs(cone_slope) * max_dV else 0.25 * abs(cone_slope) * max_dV
         V0 = V_cr + r0 / cone_slope
-        u0, ok = problem.solve(V0, problem.guess(r0, omega), max_iter=15)
+        guess = problem.guess(r0, omega, V0)
+        u0, ok = problem.solve(V0, guess, max_iter=15)
         if ok and problem.amplitude(u0) >= 0.5 * r0:
             break
     else:
         return None
-    ahead = np.append(problem.guess(1.2 * r0, omega), V_cr + 1.2 * r0 / cone_slope)
-    T0 = u0[-1]
-    scale = np.concatenate([np.full(N, r_scale * 2 * np.pi / T0), np.full(N, r_scale), [T0], [0.05]])
+    V_ahead = V_cr + 1.2 * r0 / cone_slope
+    ahead = np.append(problem.guess(1.2 * r0, omega, V_ahead), V_ahead)
+    scale = np.append(problem.scale(r_scale, u0[-1], guess * (r_scale / r0)), 0.05)
     opts = cont.ContinuationOptions(
         step=s.step,
         step_max=s.step_max,
@@ -192,7 +192,7 @@ def _traced(task: SectionTask, problem: OrbitProblem, h: int) -> TracedBranch | 
     theta = problem.mesh.points
     rows, frames = [], []
     for k, pt in enumerate(branch.points):
-        Om, psi, T = problem.split(pt.x)
+        _, psi, T = problem.split(pt.x)
         rows.append(
             dict(
                 l=task.l,
@@ -208,7 +208,7 @@ def _traced(task: SectionTask, problem: OrbitProblem, h: int) -> TracedBranch | 
                 hopf_start=crit,
             )
         )
-        frames.append(pd.DataFrame(dict(l=task.l, branch_id=-1, point=k, t=theta * T, psi=psi, Omega=Om)))
+        frames.append(pd.DataFrame(dict(l=task.l, branch_id=-1, point=k, t=theta * T) | problem.columns(pt.x)))
     stopped = branch.status == cont.Status.STOPPED
     return TracedBranch(stopped, float(branch.points[-1].p), rows, pd.concat(frames, ignore_index=True))
 
@@ -336,8 +336,10 @@ def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSetting
     orbits = (
         pd.concat(orbit_frames, ignore_index=True)
         if orbit_frames
-        else pd.DataFrame(columns=["l", "branch_id", "point", "t", "psi", "Omega"])
+        else pd.DataFrame(columns=["l", "branch_id", "point", "t", "psi", "Omega", *state_names(p)])
     )
+    if state_names(p):
+        orbits.attrs["units"] = dict(p.state_units)
     folds = branches[branches["kind"] == BranchKind.FOLD][["l", "V", "psi_max", "smooth"]].reset_index(drop=True)
     folds["fold_id"] = link_folds(folds, [t.l for t in tasks])
     return branches, orbits, folds

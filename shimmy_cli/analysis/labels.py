@@ -29,6 +29,7 @@ from ..executor import Executor
 from ..model import linear
 from ..model import simulate as sim
 from ..model.arrangement import domain_of
+from ..model.orbit import orbit_states
 from ..model.parameters import ModelParameters
 from .branches import BranchKind
 
@@ -61,11 +62,22 @@ def other_unstable_pairs(pairs_at_point: int, criticality: str) -> int:
     return max(pairs_at_point - (criticality == "super"), 0)
 
 
-def simulated_stable(p, V, l, psi, Omega, T, s: LabelSettings):
-    """(verdict True/False/None, growth factor per period)."""
+def simulated_stable(p, V, l, psi, Omega, T, s: LabelSettings, states=None):
+    """(verdict True/False/None, growth factor per period); states: the tyre's own on the
+    orbit's mesh, where it has any."""
     # a factor more than ten margins from 1 after 8 periods is decided: the runs stop there
     f = sim.perturbation_factor(
-        p, V, l, psi, Omega, T, periods=s.periods, substeps=s.substeps, kick=s.kick, decided_beyond=10 * s.margin
+        p,
+        V,
+        l,
+        psi,
+        Omega,
+        T,
+        periods=s.periods,
+        substeps=s.substeps,
+        kick=s.kick,
+        decided_beyond=10 * s.margin,
+        states=states,
     )
     if np.isnan(f):
         return None, f
@@ -162,8 +174,8 @@ class LabelTask:
 
 @dataclass(frozen=True)
 class Judgement:
-    """One branch point for the simulation judge: the orbit (ψ, Ω on the mesh, period T [s])
-    at towing speed V [m/s], caster length l [m]."""
+    """One branch point for the simulation judge: the orbit (ψ, Ω on the mesh, period T [s],
+    the tyre's own states q (n, N) where it has any) at towing speed V [m/s], caster length l [m]."""
 
     params: ModelParameters
     l: float
@@ -174,6 +186,7 @@ class Judgement:
     psi: np.ndarray
     Omega: np.ndarray
     settings: LabelSettings
+    states: np.ndarray | None = None
 
     @property
     def key(self):
@@ -182,7 +195,7 @@ class Judgement:
 
 def _judge(j: Judgement):
     """The simulator's verdict (True, False or None: undecided) on one branch point."""
-    return simulated_stable(j.params, j.V, j.l, j.psi, j.Omega, j.T, j.settings)[0]
+    return simulated_stable(j.params, j.V, j.l, j.psi, j.Omega, j.T, j.settings, j.states)[0]
 
 
 def _branch_indicators(task: LabelTask, branches: pd.DataFrame, pairs_start: dict):
@@ -251,6 +264,7 @@ def section_judgements(task: LabelTask) -> list[Judgement]:
                     o["psi"].to_numpy(),
                     o["Omega"].to_numpy(),
                     task.settings,
+                    orbit_states(task.params, o),
                 )
             )
     return out

@@ -88,10 +88,35 @@ class NonlinearCaster(LinearCaster, Protocol):
         """The simulator's state of straight rolling kicked to ψ(0) = psi0, Ω(0) = omega0
         (spacing V dt [m]): any object with t, psi, Omega (Omega may be changed before a run)."""
 
-    def state_on_orbit(self, towing_speed, caster_length, psi, Omega, period):
-        """The simulator's state at t = 0 on a periodic orbit given on a uniform mesh."""
+    def state_on_orbit(self, towing_speed, caster_length, psi, Omega, period, states=None):
+        """The simulator's state at t = 0 on a periodic orbit given on a uniform mesh (states:
+        the tyre's own, q (n, N), for a `StatefulCaster`; None for a model without)."""
 
     def simulate(
         self, towing_speed, caster_length, t_end, dt=None, state=None, psi0=0.0, omega0=0.0, record_every=1, on_step=None
     ):
         """A `simulate.Simulation` of t_end seconds from `state` (default: rest_state(psi0, omega0))."""
+
+
+class StatefulCaster(NonlinearCaster, Protocol):
+    """A model whose tyre has states of its own (deflections q_j with rate equations, e.g. a
+    relaxation or stretched-string tyre), which the collocation keeps as unknowns beside Ω and
+    ψ (`model.orbit`) instead of writing them as functionals of ψ. In place of
+    `periodic_torque`, `periodic_torque_derivatives` and `torque_delay_jacobian` it gives the
+    right-hand side (M, f_1, ..., f_n) of the orbit's equations on the periodic mesh: the torque
+    M [N m] and the rates q_j' = f_j, from the periodic histories of Ω, ψ and q (N values each),
+    with delayed terms where the tyre has memory. Arrays are component-major: the rows (M,
+    f_1, ...), the columns (Ω, ψ, q_1, ...), N mesh values each."""
+
+    state_names: tuple  # the states' names, which are their columns in the orbits table
+    state_units: dict  # their units, by name
+
+    def periodic_rhs(self, towing_speed, caster_length, psi, Omega, states, period):
+        """(M (N), f (n, N)) on the mesh; states: q (n, N)."""
+
+    def periodic_rhs_derivatives(self, towing_speed, caster_length, psi, Omega, states, period):
+        """(∂(M, f)/∂(Ω, ψ, q) ((1 + n) N × (2 + n) N), ∂(M, f)/∂T ((1 + n) N), ∂(M, f)/∂V)."""
+
+    def rhs_delay_blocks(self, towing_speed, caster_length, psi, Omega, states, period):
+        """G (N, R + 1, 1 + n, 2 + n): G[i, k, r, c] = ∂(M, f)_r(t_i) / ∂(Ω, ψ, q)_c(t_i - k T/N) for
+        perturbations that need not be periodic (the variational equation), R steps of memory."""

@@ -129,7 +129,7 @@ class ModelParameters:
 
         return simulate(self, towing_speed, caster_length, t_end, **options)
 
-    def state_on_orbit(self, towing_speed, caster_length, psi, Omega, period):
+    def state_on_orbit(self, towing_speed, caster_length, psi, Omega, period, states=None):
         from .brush_simulate import state_on_orbit
 
         return state_on_orbit(self, towing_speed, caster_length, psi, Omega, period)

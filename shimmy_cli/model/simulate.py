@@ -44,9 +44,10 @@ def simulate(p, towing_speed: float, caster_length: float, t_end: float, **optio
     return p.simulate(towing_speed, caster_length, t_end, **options)
 
 
-def state_on_orbit(p, towing_speed, caster_length, psi, Omega, period):
-    """The model's state at t = 0 on a periodic orbit given on a uniform mesh."""
-    return p.state_on_orbit(towing_speed, caster_length, psi, Omega, period)
+def state_on_orbit(p, towing_speed, caster_length, psi, Omega, period, states=None):
+    """The model's state at t = 0 on a periodic orbit given on a uniform mesh (states: the
+    tyre's own, q (n, N), where it has any)."""
+    return p.state_on_orbit(towing_speed, caster_length, psi, Omega, period, states=states)
 
 
 def late_amplitude(t, psi, fraction=0.2):
@@ -87,6 +88,7 @@ def perturbation_factor(
     kick=2e-3,
     block=4,
     decided_beyond=None,
+    states=None,
 ):
     """Growth factor per period of a perturbation of a periodic orbit, measured by simulation.
 
@@ -97,13 +99,14 @@ def perturbation_factor(
     the simulator's grid. The runs go on `block` periods at a time, at most `periods`, and stop
     once the difference has fallen three decades (the fit is then decided), a run has left
     the orbit, or (decided_beyond given) the factor fitted from at least 8 periods is more
-    than decided_beyond from 1. Returns the factor (inf if the perturbation left the orbit's
-    neighbourhood, nan if it was lost in round-off).
+    than decided_beyond from 1. states: the tyre's own on the orbit's mesh, where it has
+    any. Returns the factor (inf if the perturbation left the orbit's neighbourhood, nan if
+    it was lost in round-off).
     """
     V, l, T = float(towing_speed), float(caster_length), float(period)
     dt = T / (len(psi) * substeps)
     amp = float(np.max(np.abs(psi)))
-    start = state_on_orbit(p, V, l, psi, Omega, T)
+    start = state_on_orbit(p, V, l, psi, Omega, T, states=states)
     states = []
     for eps in (kick, kick / 2):
         st = copy.deepcopy(start)  # each run moves its tips on

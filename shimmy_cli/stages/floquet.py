@@ -44,7 +44,7 @@ BIFURCATION_COLUMNS = ["l", "V", "psi_max", "kind", "multiplier_re", "multiplier
 
 
 def orbit_multipliers(problem: OrbitProblem, u, towing_speed):
-    """`Multipliers` of the orbit u = (Ω, ψ, T) at towing speed V."""
+    """`Multipliers` of the orbit u = (Ω, ψ, [q,] T) at towing speed V."""
     T = u[-1]
     return multipliers(monodromy_map(problem.mesh, T, problem.variational_blocks(u, towing_speed)))
 
@@ -53,9 +53,9 @@ def refined_orbit(problem: OrbitProblem, u, towing_speed, intervals: int):
     """The orbit solved again at the same V on `intervals` intervals of the same degree, from
     the coarse one interpolated: (problem, u) or None if Newton fails."""
     fine = OrbitProblem(problem.params, problem.caster_length, PeriodicMesh(intervals, problem.mesh.degree))
-    Om, psi, T = problem.split(u)
     theta = fine.mesh.points
-    guess = np.concatenate([problem.mesh.evaluate(Om, theta), problem.mesh.evaluate(psi, theta), [T]])
+    coarse = problem.columns(u)
+    guess = fine.vector({name: problem.mesh.evaluate(values, theta) for name, values in coarse.items()}, u[-1])
     u_fine, ok = fine.solve(towing_speed, guess)
     return (fine, u_fine) if ok else None
 
@@ -132,9 +132,10 @@ def section_tasks(p: ModelParameters, branches: pd.DataFrame, orbits: pd.DataFra
     orbit_groups = orbits.groupby(["l", "branch_id", "point"], sort=False)
     for l, sec in branches.groupby("l", sort=True):
         pts = []
+        problem = OrbitProblem(p, float(l), mesh)
         for r in sec.itertuples():
             o = orbit_groups.get_group((l, r.branch_id, r.point))
-            pts.append((int(r.branch_id), int(r.point), float(r.V), np.concatenate([o["Omega"], o["psi"], [r.T]])))
+            pts.append((int(r.branch_id), int(r.point), float(r.V), problem.vector(o, r.T)))
         tasks.append(FloquetTask(p, float(l), mesh, tuple(pts)))
     return tasks
 
