@@ -50,9 +50,10 @@ def _origin(result) -> str:
     return {"current": " (outputs current: nothing to do)", "cached": " (served from cache)"}.get(result.status, "")
 
 
-@computing_command(app, tables=("chart",), upstream=False)
+@computing_command(app, tables=("plane", "chart"), upstream=False)
 def chart(run: Run):
-    """Linear stability chart of the rectilinear motion over (V, l) by semi-discretisation."""
+    """Linear stability chart of the rectilinear motion over (V, l) by semi-discretisation
+    (over (V, p) with --parameter p --caster-length L: docs/planes.md)."""
     (out,) = run.stages([("chart", run.overrides["chart"])])
     b, grid = out["boundaries"], out["chart"]
     typer.echo(
@@ -62,7 +63,7 @@ def chart(run: Run):
     _report_written(out.paths)
 
 
-@computing_command(app, tables=("hopf",))
+@computing_command(app, tables=("plane", "hopf"))
 def hopf(run: Run):
     """Criticality (δ, cone slope) of the Hopf bifurcation along every boundary of the chart.
 
@@ -76,7 +77,7 @@ def hopf(run: Run):
     _report_written(out.paths)
 
 
-@computing_command(app, tables=("curves", "fold_curves"))
+@computing_command(app, tables=("plane", "curves", "fold_curves"))
 def curves(
     run: Run,
     folds: bool = typer.Option(
@@ -98,8 +99,13 @@ def curves(
     and nonlinear_chart.png. Reads the chart, hopf, continue, floquet and label stages'
     outputs; computes them first if they are missing or stale.
     """
-    from .config import domain_settings
+    from .config import base_model, domain_settings
+    from .errors import ShimmyInputError
 
+    if folds and base_model(run.config.model) is not run.config.model:
+        raise ShimmyInputError(
+            f"--parameter {run.config.model.parameter}: the fold curves are in the (V, l) plane only yet; add --no-folds"
+        )
     if folds:
         domain_settings(run.config)  # a bad [domains] table refused before any work
     targets = [("curves", run.overrides["curves"])]

@@ -25,6 +25,7 @@ TYRES = {"brush": ModelParameters}
 # The tables a config may hold: [model] and one per stage's settings.
 TABLES = (
     "model",
+    "plane",
     "chart",
     "hopf",
     "curves",
@@ -109,7 +110,28 @@ def load_config(path) -> Config:
         raise ShimmyInputError(f"{path}: missing table [model]")
     model = parse_model(data["model"], str(path))
     study = {k: v for k, v in data.items() if k != "model"}
-    return Config(name=path.stem, path=path, model=model, study=study)
+    return with_plane(Config(name=path.stem, path=path, model=model, study=study))
+
+
+def base_model(model):
+    """The model itself, or the base model of a parameter plane."""
+    from .model.plane import ParameterPlane
+
+    return model.base if isinstance(model, ParameterPlane) else model
+
+
+def with_plane(config: Config, **overrides) -> Config:
+    """The config in the plane (V, parameter) its `[plane]` table (then the overrides:
+    parameter, caster_length) names: its model a `model.plane.ParameterPlane` and its name
+    `<file stem>-<parameter>` (its own results folder); the config itself in the (V, l) plane."""
+    from .model.plane import CASTER, in_plane
+
+    s = plane_settings(replace(config, model=base_model(config.model)), **overrides)
+    base = base_model(config.model)
+    stem = config.path.stem
+    if s.parameter == CASTER:
+        return replace(config, model=base, name=stem)
+    return replace(config, model=in_plane(base, s.parameter, s.caster_length), name=f"{stem}-{s.parameter}")
 
 
 class _Settings:
@@ -133,13 +155,14 @@ def setting(
     why="",
     option: str | None = None,
     default_text: str | None = None,
+    alias: str | None = None,
 ):
     """A settings field, declared once: help (one sentence), unit, its bounds (value > minimum
     (exclusive) or ≥ minimum, value < below, value in choices; `why` is added to a refusal),
-    option: the command-line option where it is not --NAME-WITH-DASHES, default_text: what a
-    default of None means."""
+    option: the command-line option where it is not --NAME-WITH-DASHES, alias: a second name of
+    that option, default_text: what a default of None means."""
     meta = dict(help=help, unit=unit, minimum=minimum, exclusive=exclusive, below=below, choices=choices, why=why)
-    return field(default=default, metadata=meta | dict(option=option, default_text=default_text))
+    return field(default=default, metadata=meta | dict(option=option, default_text=default_text, alias=alias))
 
 
 def option_name(f) -> str:
@@ -193,8 +216,10 @@ def _rule_broken(f, value) -> str | None:
     return None
 
 
-def _check_bounds(s, name: _Namer):
+def _check_bounds(s, name: _Namer, skip=()):
     for f in fields(s):
+        if f.name in skip:
+            continue
         broken = _rule_broken(f, getattr(s, f.name))
         if broken:
             why = f.metadata.get("why")
@@ -254,7 +279,16 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
     table.update({k: overrides[k] for k in given})
     values = {key: _convert(name(key, value), allowed[key].split(" ")[0], value) for key, value in table.items()}
     s = replace(cls(), **values)
-    _check_bounds(s, name)
+    # in a parameter plane the second axis' window (l_min, l_max) is the parameter's
+    in_plane = config is not None and base_model(config.model) is not config.model and "l_min" in allowed
+    _check_bounds(s, name, skip=("l_min", "l_max") if in_plane else ())
+    if in_plane:
+        from .model.plane import check_window
+
+        try:
+            check_window(config.model, *(getattr(s, k) for k in ("l_min", "l_max")), name)
+        except ValueError as exc:
+            raise ShimmyInputError(str(exc)) from None
     return s, name
 
 
@@ -281,6 +315,33 @@ MAX_SIMULATION_STEPS = 5_000_000
 
 
 @dataclass(frozen=True)
+class PlaneSettings(_Settings):
+    """The plane of the charts and curves: towing speed V against `parameter`, the caster
+    length l (the default) or any model parameter (b_t, Fz, mu, k, mass, J_C, ...) at the
+    fixed caster length `caster_length` [m]. In such a plane the windows' l_min / l_max (and
+    the sections' caster lengths) are values of that parameter, in its unit."""
+
+    parameter: str = setting("l", help="Second axis: l (caster length) or a model parameter, e.g. b_t.")
+    caster_length: float | None = setting(
+        None, help="The fixed caster length of a plane in another parameter than l.", unit="m", minimum=0, below=MAX_CASTER
+    )
+
+
+def plane_settings(config: Config | None = None, **overrides) -> PlaneSettings:
+    """Plane settings: defaults < config `[plane]` < overrides; the parameter one of the
+    model's, a caster length given exactly when it is not l."""
+    from .model.plane import in_plane
+
+    s, name = _settings(PlaneSettings, "plane", config, overrides)
+    if config is not None:
+        try:
+            in_plane(base_model(config.model), s.parameter, s.caster_length)
+        except ValueError as exc:
+            raise ShimmyInputError(f"{name('parameter', s.parameter)}: {exc}") from None
+    return s
+
+
+@dataclass(frozen=True)
 class ChartSettings(_Settings):
     """Grid and resolution of the linear stability chart.
 
@@ -295,9 +356,23 @@ class ChartSettings(_Settings):
     v_min: float = setting(0.1, help="Lowest towing speed.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
     v_max: float = setting(3.0, help="Highest towing speed.", unit="m/s", below=MAX_SPEED, why="m/s")
     n_v: int = setting(200, help="Number of speeds in the grid.", below=20001)
-    l_min: float = setting(0.0, help="Shortest caster length.", unit="m", minimum=0, why="caster length")
-    l_max: float = setting(0.3, help="Longest caster length.", unit="m", below=MAX_CASTER, why="m")
-    n_l: int = setting(150, help="Number of caster lengths in the grid.", below=20001)
+    l_min: float = setting(
+        0.0,
+        help="Shortest caster length (a plane's parameter: its lowest value).",
+        unit="m",
+        minimum=0,
+        why="caster length",
+        alias="--p-min",
+    )
+    l_max: float = setting(
+        0.3,
+        help="Longest caster length (a plane's parameter: its highest value).",
+        unit="m",
+        below=MAX_CASTER,
+        why="m",
+        alias="--p-max",
+    )
+    n_l: int = setting(150, help="Number of caster lengths (a plane's parameter values) in the grid.", below=20001, alias="--n-p")
     steps_per_period: int = setting(24, help="Semi-discretisation steps per natural period.", minimum=2, below=2001)
     min_steps_per_delay: int = setting(20, help="Least semi-discretisation steps per delay 2a/V.", minimum=2, below=2001)
     refine_factor: int = setting(4, help="Boundary points solved at this many times the grid's resolution.", minimum=1, below=101)
@@ -457,9 +532,23 @@ class CurveSettings(_Settings):
         None, help="Highest towing speed.", unit="m/s", below=MAX_SPEED, why="m/s", default_text=_CHARTS
     )
     l_min: float | None = setting(
-        None, help="Shortest caster length.", unit="m", minimum=0, why="caster length", default_text=_CHARTS
+        None,
+        help="Shortest caster length (a plane's parameter: its lowest value).",
+        unit="m",
+        minimum=0,
+        why="caster length",
+        default_text=_CHARTS,
+        alias="--p-min",
     )
-    l_max: float | None = setting(None, help="Longest caster length.", unit="m", below=MAX_CASTER, why="m", default_text=_CHARTS)
+    l_max: float | None = setting(
+        None,
+        help="Longest caster length (a plane's parameter: its highest value).",
+        unit="m",
+        below=MAX_CASTER,
+        why="m",
+        default_text=_CHARTS,
+        alias="--p-max",
+    )
     l_levels: int = setting(25, help="Levels of l scanned for starts of Hopf curves.", minimum=2, below=1001)
     phi_levels: int = setting(400, help="Levels of the delay phase scanned for starts of Hopf curves.", minimum=2, below=10001)
     step_max: float = setting(0.2, help="Largest step along a Hopf curve (scaled).", minimum=0, exclusive=True, below=2.0)
@@ -660,6 +749,7 @@ def compare_settings(config: Config | None = None, **overrides) -> CompareSettin
 
 # Each study table of a config: its settings dataclass and settings function.
 SETTINGS = {
+    "plane": (PlaneSettings, plane_settings),
     "chart": (ChartSettings, chart_settings),
     "hopf": (HopfSettings, hopf_settings),
     "curves": (CurveSettings, curve_settings),

@@ -13,7 +13,7 @@ from typing import Optional
 
 import typer
 
-from .config import OPTION_STYLE, SETTINGS, Config, load_config, option_name
+from .config import OPTION_STYLE, SETTINGS, Config, load_config, option_name, with_plane
 from .errors import ShimmyInputError, UpstreamNotCurrent
 from .processes import DEFAULT_JOBS
 
@@ -37,7 +37,8 @@ def setting_parameters(table: str) -> list[inspect.Parameter]:
     for f in fields(cls):
         unit = f.metadata.get("unit")
         help_text = f.metadata["help"].rstrip(".") + (f" [{unit}]." if unit else ".")
-        option = typer.Option(None, option_name(f), help=help_text, show_default=_shown_default(table, f))
+        names = [option_name(f)] + ([f.metadata["alias"]] if f.metadata.get("alias") else [])
+        option = typer.Option(None, *names, help=help_text, show_default=_shown_default(table, f))
         out.append(inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=Optional[_base_type(f)]))
     return out
 
@@ -150,6 +151,8 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), upst
         def command(**kwargs):
             config = load_config(kwargs["config"])
             overrides = {t: {p.name: _given(kwargs[p.name]) for p in ps} for t, ps in settings.items()}
+            if "plane" in overrides:
+                config = with_plane(config, **overrides["plane"])
             for table, given in overrides.items():
                 SETTINGS[table][1](config, **given)  # refused before any work
             run = Run(

@@ -13,8 +13,24 @@ from matplotlib.path import Path as MPath  # noqa: E402
 
 from .analysis.branches import BranchKind  # noqa: E402
 from .model.kink_folds import FoldKind  # noqa: E402
+from .model.plane import ParameterPlane, axis_label  # noqa: E402
 
 STABLE_COLOUR, UNSTABLE_COLOUR = "#ffffff", "#e8908a"
+
+
+def _neutral_line(params) -> list:
+    """The legend handle of the line l = a (drawn in the (V, l) plane only)."""
+    if isinstance(params, ParameterPlane):
+        return []
+    return [Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = a = {params.a:g} m")]
+
+
+def _second_axis(ax, params, lo=-np.inf, hi=np.inf):
+    """The second axis' label (caster length, or a plane's parameter with its unit) and, in
+    the (V, l) plane, the line l = a where it lies within [lo, hi]."""
+    ax.set_ylabel(axis_label(params))
+    if not isinstance(params, ParameterPlane) and lo <= params.a <= hi:
+        ax.axhline(params.a, color="k", ls="--", lw=0.8)
 
 
 def _chart_axes(chart, params, title, alpha=1.0):
@@ -28,9 +44,8 @@ def _chart_axes(chart, params, title, alpha=1.0):
     signed = np.where(stable, -1.0, 1.0) * np.maximum(np.abs(growth), 1e-300)
     fig, ax = plt.subplots(figsize=(7, 4.8))
     ax.contourf(V, ls, signed, levels=[-np.inf, 0.0, np.inf], colors=[STABLE_COLOUR, UNSTABLE_COLOUR], alpha=alpha)
-    ax.axhline(params.a, color="k", ls="--", lw=0.8)
+    _second_axis(ax, params)
     ax.set_xlabel("towing speed V [m/s]")
-    ax.set_ylabel("caster length l [m]")
     ax.set_xlim(V[0], V[-1])
     ax.set_ylim(ls[0], ls[-1])
     ax.set_title(title)
@@ -52,7 +67,7 @@ def chart_figure(chart, boundaries, params, title=""):
         Patch(facecolor=UNSTABLE_COLOUR, edgecolor="0.5", label="unstable"),
         Line2D([], [], color="#b2182b", label="boundary: loses stability as V grows"),
         Line2D([], [], color="#2166ac", label="boundary: regains stability as V grows"),
-        Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = a = {params.a:g} m"),
+        *_neutral_line(params),
     ]
     ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
     fig.tight_layout()
@@ -184,7 +199,7 @@ def curves_figure(curves, codim2, folds, chart, params, title=""):
     points; with `folds` (fold_curves rows) the fold-of-cycles curves too, and their switches."""
     fig, ax = _chart_axes(chart, params, title, alpha=0.5)
     handles = _draw_curves(ax, curves, codim2, folds)
-    handles.append(Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = a = {params.a:g} m"))
+    handles += _neutral_line(params)
     ax.legend(handles=handles, loc="center right", fontsize=7, framealpha=0.9)
     fig.tight_layout()
     return fig
@@ -224,12 +239,10 @@ def domains_figure(domains, curves, codim2, folds, joins, sections, window, para
     ls = np.sort(sections["l"].unique())
     ax.plot(np.full(len(ls), window.v_max), ls, "<", color="0.3", ms=4, ls="none", clip_on=False)
     handles.append(Line2D([], [], marker="<", color="0.3", ls="none", ms=4, label=f"sections that label the domains: {len(ls)}"))
-    if window.l_min <= params.a <= window.l_max:
-        ax.axhline(params.a, color="k", ls="--", lw=0.8)
+    _second_axis(ax, params, window.l_min, window.l_max)
     ax.set_xlim(window.v_min, window.v_max)
     ax.set_ylim(window.l_min, window.l_max)
     ax.set_xlabel("towing speed V [m/s]")
-    ax.set_ylabel("caster length l [m]")
     ax.set_title(title)
     ax.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.9)
     fig.tight_layout()
@@ -437,11 +450,9 @@ def section_chart_figure(chart, folds, params, title=""):
             f = f.sort_values("l")
             ax.plot(f["V"], f["l"], "-o", color="#b2182b", ms=2, lw=0.8)
     lo, hi = ax.get_ylim()
-    if lo <= params.a <= hi:
-        ax.axhline(params.a, color="k", ls="--", lw=0.8)
+    _second_axis(ax, params, lo, hi)
     _domain_legend(ax, [Line2D([], [], color="#b2182b", marker="o", ms=2, label="folds of the limit cycles")])
     ax.set_xlabel("towing speed V [m/s]")
-    ax.set_ylabel("caster length l [m]")
     ax.set_title(f"Nonlinear stability chart from the sections: {title}")
     fig.tight_layout()
     return fig

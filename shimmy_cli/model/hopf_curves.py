@@ -26,6 +26,7 @@ from ..numerics.newton import NewtonOptions, newton
 from ..numerics.roots import bracketed_roots, sign_changes
 from . import linear
 from .parameters import ModelParameters
+from .plane import ParameterPlane
 
 _FD = 1e-7  # relative step of the central differences of R
 
@@ -337,8 +338,9 @@ def hopf_hopf_points(p: ModelParameters, curves) -> list[dict]:
 
 
 def neutral_line_points(p: ModelParameters, curves) -> list[dict]:
-    """Without joint damping: the points where a Hopf curve meets the neutral line l = a."""
-    if p.b_t > 0:
+    """Without joint damping: the points where a Hopf curve meets the neutral line l = a (in
+    the (V, l) plane only)."""
+    if isinstance(p, ParameterPlane) or p.b_t > 0:
         return []
     return [
         dict(kind="neutral_line", V=V, l=p.a, omega=omega, omega_2=np.nan, curve_id=c, curve_id_2=-1)
@@ -427,3 +429,38 @@ def resample(curve: HopfCurve, max_gap: float, p: ModelParameters, max_sag: floa
     phi, l = np.array(phi), np.array(l)
     V, omega = speed_and_frequency(p, phi, l)
     return HopfCurve(phi, l, np.asarray(V), np.asarray(omega), curve.ends)
+
+
+TIP_FD = 1e-5  # relative step of ∂R/∂φ in the tips' fold condition (differenced once more by Newton)
+
+
+def tongue_tips(p: ModelParameters, curves, tol=1e-10) -> list[dict]:
+    """The extremes of the second coordinate along each curve (a tongue's tip: the largest or
+    smallest l, or a plane's parameter, with a root pair on the axis): every interior local
+    extreme of the traced polyline, solved by Newton on the fold condition R(φ, l) = 0,
+    ∂R/∂φ(φ, l) = 0 of the curve in l (∂R/∂φ by a central difference). Rows: kind 'max' or
+    'min', V, l, ω, φ, curve_id."""
+
+    def fold(x):
+        phi, l = x
+        h = TIP_FD * max(1.0, abs(phi))
+        return np.array([_residual(p, phi, l), (_residual(p, phi + h, l) - _residual(p, phi - h, l)) / (2 * h)])
+
+    out = []
+    for c_id, c in enumerate(curves):
+        l = np.asarray(c.l)
+        for i in range(1, l.size - 1):
+            kind = "max" if l[i] >= l[i - 1] and l[i] > l[i + 1] else "min" if l[i] <= l[i - 1] and l[i] < l[i + 1] else None
+            if kind is None:
+                continue
+            r = newton(fold, None, [c.phi[i], l[i]], NewtonOptions(tol=tol, step_tol=1e-11, max_iter=30))
+            if not r.converged:
+                continue
+            phi, level = (float(v) for v in r.x)
+            if any(t["curve_id"] == c_id and abs(t["phi"] - phi) < 1e-8 * max(1.0, abs(phi)) for t in out):
+                continue  # a zigzag of the polyline next to a tip found already
+            near = l[max(i - 3, 0) : i + 4]
+            kind = "max" if np.mean(near) <= level else "min"
+            V, omega = speed_and_frequency(p, phi, level)
+            out.append(dict(kind=kind, V=float(V), l=level, omega=float(omega), phi=phi, curve_id=c_id))
+    return out

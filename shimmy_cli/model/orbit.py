@@ -27,6 +27,7 @@ import numpy as np
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import Inadmissible, NewtonOptions, newton
 from .parameters import ModelParameters
+from .plane import resolve
 
 MAX_PSI = 1.2  # rad: beyond ~70° of yaw the brush model means nothing (and tips barely move)
 MAX_STEPS_PER_PATCH = 4000  # mesh steps for a tip to cross the patch: a wild iterate beyond
@@ -59,6 +60,8 @@ class OrbitProblem:
         self.D = self.mesh.differentiation_matrix()
         self.N = self.mesh.size
         self.J = self.params.inertia(self.caster_length)
+        here, _ = resolve(self.params, self.caster_length)
+        self.b_t, self.a = here.b_t, here.a  # the joint damping and the patch at this point
         self.state_names = state_names(self.params)
         self.n_states = len(self.state_names)
 
@@ -87,7 +90,7 @@ class OrbitProblem:
         or a mesh step so short that the patch would take thousands of steps to cross)."""
         if not (period > 0 and towing_speed > 0 and np.max(np.abs(psi)) < MAX_PSI):
             raise Inadmissible(f"T = {period:.3g} s, V = {towing_speed:.3g} m/s, max|ψ| = {np.max(np.abs(psi)):.3g} rad")
-        if 2 * self.params.a * self.N / (towing_speed * period) > MAX_STEPS_PER_PATCH:
+        if 2 * self.a * self.N / (towing_speed * period) > MAX_STEPS_PER_PATCH:
             raise Inadmissible(f"mesh step too short: T = {period:.3g} s at V = {towing_speed:.3g} m/s")
 
     def torque(self, psi, period, towing_speed):
@@ -105,9 +108,8 @@ class OrbitProblem:
     def residual(self, u, towing_speed):
         """F(u; V), length (2 + n_states) N + 1."""
         Om, psi, T = self.split(u)
-        p = self.params
         M, f = self._rhs(u, towing_speed)
-        r1 = self.D @ Om / T + p.b_t / self.J * Om - M / self.J
+        r1 = self.D @ Om / T + self.b_t / self.J * Om - M / self.J
         r2 = self.D @ psi / T - Om
         r3 = [self.D @ q / T - fj for q, fj in zip(self.states(u), f, strict=True)]
         return np.concatenate([r1, r2, *r3, [psi[0]]])
@@ -161,10 +163,10 @@ class OrbitProblem:
         """∂F/∂(u, V), (K + 1) × (K + 2) for K = (2 + n_states) N: analytic blocks plus the
         model's (contact) block."""
         Om, psi, T = self.split(u)
-        N, D, p = self.N, self.D, self.params
+        N, D = self.N, self.D
         K = (2 + self.n_states) * N
         Jac = np.zeros((K + 1, K + 2))
-        Jac[:N, :N] = D / T + p.b_t / self.J * np.eye(N)
+        Jac[:N, :N] = D / T + self.b_t / self.J * np.eye(N)
         Jac[N : 2 * N, :N] = -np.eye(N)
         Jac[N : 2 * N, N : 2 * N] = D / T
         Jac[:N, K] = -(D @ Om) / T**2
@@ -206,7 +208,7 @@ class OrbitProblem:
             B = np.zeros((self.N, G.shape[1], d, d))
             B[:, :, 0, :] = G[:, :, 0, :] / self.J
             B[:, :, 2:, :] = G[:, :, 1:, :]
-        B[:, 0, 0, 0] += -self.params.b_t / self.J
+        B[:, 0, 0, 0] += -self.b_t / self.J
         B[:, 0, 1, 0] += 1.0
         return B
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from .. import store
+from ..model.plane import from_file
 
 
 @dataclass(frozen=True)
@@ -93,7 +94,7 @@ class StageOutput:
     def __getitem__(self, name: str):
         self.settle()
         if name not in self._tables:
-            self._tables[name] = store.read_table(self.files[name])[0]
+            self._tables[name] = from_file(store.read_table(self.files[name])[0], self.meta.get("model", {}))
         return self._tables[name]
 
     @property

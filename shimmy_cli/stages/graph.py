@@ -19,6 +19,7 @@ from ..cache import cached_compute, in_cache
 from ..config import Config
 from ..errors import UpstreamNotCurrent
 from ..executor import Executor
+from ..model.plane import to_file
 from ..provenance import metadata, stable_hash, why_stale
 from .base import Stage, StageOutput, file_metadata
 from .figures import FigureScheduler
@@ -148,8 +149,10 @@ class Resolver:
 
     def _write(self, stage: Stage, out: StageOutput) -> list[Path]:
         self.figures.remove_old(stage)
+        record = out.meta["model"]
         paths = [
-            store.write_table(out[name], path, out.meta) for name, path in zip(stage.writes, stage.files(self.out), strict=True)
+            store.write_table(to_file(out[name], record), path, out.meta)
+            for name, path in zip(stage.writes, stage.files(self.out), strict=True)
         ]
         self.figures.draw(stage, out)
         return paths
