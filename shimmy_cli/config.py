@@ -276,11 +276,19 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
         raise ShimmyInputError(f"unknown setting {wrong[0]!r} of [{table_name}] (settings: {', '.join(allowed)})")
     given = {k for k, v in overrides.items() if v is not None}
     name = _Namer(cls, table_name, config, given)
+    # in a parameter plane the second axis' window (l_min, l_max) is the parameter's: given as
+    # options (a config table's l_min, l_max are its caster lengths), by default around the
+    # base model's value
+    in_plane = config is not None and base_model(config.model) is not config.model and "l_min" in allowed
+    if in_plane:
+        table = {k: v for k, v in table.items() if k not in ("l_min", "l_max")}
     table.update({k: overrides[k] for k in given})
     values = {key: _convert(name(key, value), allowed[key].split(" ")[0], value) for key, value in table.items()}
+    if in_plane and cls().l_min is not None:
+        from .model.plane import default_window
+
+        values = dict(zip(("l_min", "l_max"), default_window(config.model), strict=True)) | values
     s = replace(cls(), **values)
-    # in a parameter plane the second axis' window (l_min, l_max) is the parameter's
-    in_plane = config is not None and base_model(config.model) is not config.model and "l_min" in allowed
     _check_bounds(s, name, skip=("l_min", "l_max") if in_plane else ())
     if in_plane:
         from .model.plane import check_window
@@ -323,7 +331,12 @@ class PlaneSettings(_Settings):
 
     parameter: str = setting("l", help="Second axis: l (caster length) or a model parameter, e.g. b_t.")
     caster_length: float | None = setting(
-        None, help="The fixed caster length of a plane in another parameter than l.", unit="m", minimum=0, below=MAX_CASTER
+        None,
+        help="The fixed caster length of a plane in another parameter than l.",
+        unit="m",
+        minimum=0,
+        below=MAX_CASTER,
+        default_text="none: the (V, l) plane",
     )
 
 

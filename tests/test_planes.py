@@ -110,6 +110,8 @@ def meta_plane(out):
         (["--parameter", "b_t"], "needs a caster length to fix"),
         (["--parameter", "mass", "--caster-length", "0.15", "--p-min", "-1", "--p-max", "3"], "mass must be positive"),
         (["--parameter", "a", "--caster-length", "0.15"], "'a' cannot be the second axis yet"),
+        (["--parameter", "Fz", "--caster-length", "0.15"], "it enters only the nonlinear part"),
+        (["--parameter", "b_t", "--caster-length", "0.15", "--p-min", "0"], "b_t must be positive"),
         (["--caster-length", "0.15"], "a caster length is given only with a parameter other than l"),
     ],
 )
@@ -122,6 +124,6 @@ def test_a_bad_plane_is_refused_before_any_work(args, message, tmp_path):
 def test_a_config_table_declares_the_plane(tmp_path):
     text = Path("configs/paper-damped.toml").read_text()
     path = tmp_path / "trolley.toml"
-    path.write_text(text + '\n[plane]\nparameter = "Fz"\ncaster_length = 0.1\n')
+    path.write_text(text + '\n[plane]\nparameter = "k"\ncaster_length = 0.1\n')
     config = load_config(path)
-    assert config.name == "trolley-Fz" and config.model.parameter == "Fz" and config.model.caster_length == 0.1
+    assert config.name == "trolley-k" and config.model.parameter == "k" and config.model.caster_length == 0.1

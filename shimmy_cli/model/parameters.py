@@ -55,6 +55,7 @@ class ModelParameters:
         "a": (1e-4, 1.0, "m: a contact patch from 0.1 mm to 1 m long"),
         "b_t": (0.0, 1e5, "N m s"),
     }
+    NONLINEAR_ONLY = ("Fz", "mu")  # they set the sliding limits only: the linear part is free of them
     UNITS = {"mass": "kg", "J_C": "kg m^2", "lC_over_l": "1", "k": "N/m^2", "Fz": "N", "mu": "1", "a": "m", "b_t": "N m s"}
 
     def delay(self, towing_speed):

@@ -63,6 +63,8 @@ class ParameterPlane:
         shape = np.broadcast_shapes(np.shape(x), *(np.shape(a) for a in arrays))
         xs = np.broadcast_to(x, shape)
         parts = [np.broadcast_to(a, shape) for a in arrays]
+        if xs.size == 0:  # nothing to evaluate: the base model gives the empty results' shapes
+            return call(self.base, *parts)
         out = None
         for value in np.unique(xs):
             mask = xs == value
@@ -154,6 +156,11 @@ def in_plane(model, parameter: str, caster_length: float | None):
         raise ValueError(f"{parameter!r} is no parameter of the {model.tyre} model (parameters: l, {', '.join(names)})")
     if parameter in NOT_IN_PLANE:
         raise ValueError(f"{parameter!r} cannot be the second axis yet: {NOT_IN_PLANE[parameter]}")
+    if parameter in getattr(model, "NONLINEAR_ONLY", ()):
+        raise ValueError(
+            f"{parameter!r} cannot be the second axis yet: it enters only the nonlinear part (the linear chart and the "
+            "Hopf curves do not depend on it; the fold curves in such a plane are not built yet)"
+        )
     if caster_length is None:
         raise ValueError(f"the plane (V, {parameter}) needs a caster length to fix")
     return ParameterPlane(model, parameter, float(caster_length))
@@ -165,7 +172,9 @@ def check_window(model, low: float, high: float, label) -> None:
     if not isinstance(model, ParameterPlane):
         return
     base, name = model.base, model.parameter
-    positive = name in getattr(base, "POSITIVE", ())
+    # 0 is no value on a plane's axis even where the model allows it (b_t = 0 is the undamped
+    # model's own case: its imaginary-axis residual is another function there)
+    positive = name in getattr(base, "POSITIVE", ()) or name in getattr(base, "NON_NEGATIVE", ())
     lo, hi, why = getattr(base, "RANGES", {}).get(name, (-np.inf, np.inf, ""))
     for key, value in (("l_min", low), ("l_max", high)):
         if value is None:
@@ -174,6 +183,13 @@ def check_window(model, low: float, high: float, label) -> None:
             raise ValueError(f"{label(key, value)}: {name} must be positive")
         if not lo <= value <= hi:
             raise ValueError(f"{label(key, value)}: {name} must lie in [{lo:g}, {hi:g}] ({why})")
+
+
+def default_window(model: ParameterPlane) -> tuple[float, float]:
+    """The second axis' window where none is given: a quarter to twice the base model's value
+    of the parameter (0.01 to 1 in its unit where that value is 0)."""
+    value = float(getattr(model.base, model.parameter))
+    return (value / 4, 2 * value) if value > 0 else (0.01, 1.0)
 
 
 def plane_of(record: dict) -> tuple[str, float | None]:
