@@ -325,9 +325,9 @@ MAX_SIMULATION_STEPS = 5_000_000
 @dataclass(frozen=True)
 class PlaneSettings(_Settings):
     """The plane of the charts and curves: towing speed V against `parameter`, the caster
-    length l (the default) or any model parameter (b_t, Fz, mu, k, mass, J_C, ...) at the
-    fixed caster length `caster_length` [m]. In such a plane the windows' l_min / l_max (and
-    the sections' caster lengths) are values of that parameter, in its unit."""
+    length l (the default) or a model parameter (b_t, k, mass, J_C, lC_over_l) at the fixed
+    caster length `caster_length` [m]. In such a plane the windows' l_min / l_max are values
+    of that parameter, in its unit (docs/planes.md)."""
 
     parameter: str = setting("l", help="Second axis: l (caster length) or a model parameter, e.g. b_t.")
     caster_length: float | None = setting(
