@@ -126,8 +126,8 @@ def with_plane(config: Config, **overrides) -> Config:
     `<file stem>-<parameter>` (its own results folder); the config itself in the (V, l) plane."""
     from .model.plane import CASTER, in_plane
 
-    s = plane_settings(replace(config, model=base_model(config.model)), **overrides)
     base = base_model(config.model)
+    s = plane_settings(replace(config, model=base), **overrides)
     stem = config.path.stem
     if s.parameter == CASTER:
         return replace(config, model=base, name=stem)

@@ -73,13 +73,16 @@ def _residual(p, phi, l):
     return float(_residuals(p, phi, l))
 
 
+def _d_phi(p, phi, l, rel=_FD):
+    """∂R/∂φ by a central difference of relative step rel."""
+    hp = rel * max(1.0, abs(phi))
+    return (_residual(p, phi + hp, l) - _residual(p, phi - hp, l)) / (2 * hp)
+
+
 def _gradient(p, phi, l):
     """(∂R/∂φ, ∂R/∂l) by central differences."""
-    hp, hl = _FD * max(1.0, abs(phi)), _FD * max(0.1, abs(l))
-    return (
-        (_residual(p, phi + hp, l) - _residual(p, phi - hp, l)) / (2 * hp),
-        (_residual(p, phi, l + hl) - _residual(p, phi, l - hl)) / (2 * hl),
-    )
+    hl = _FD * max(0.1, abs(l))
+    return _d_phi(p, phi, l), (_residual(p, phi, l + hl) - _residual(p, phi, l - hl)) / (2 * hl)
 
 
 @dataclass
@@ -443,8 +446,7 @@ def tongue_tips(p: ModelParameters, curves, tol=1e-10) -> list[dict]:
 
     def fold(x):
         phi, l = x
-        h = TIP_FD * max(1.0, abs(phi))
-        return np.array([_residual(p, phi, l), (_residual(p, phi + h, l) - _residual(p, phi - h, l)) / (2 * h)])
+        return np.array([_residual(p, phi, l), _d_phi(p, phi, l, TIP_FD)])
 
     out = []
     for c_id, c in enumerate(curves):

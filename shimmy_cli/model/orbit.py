@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.newton import Inadmissible, NewtonOptions, newton
+from ..numerics.newton import Inadmissible, NewtonOptions, fd_jacobian, newton
 from .parameters import ModelParameters
 from .plane import resolve
 
@@ -139,20 +139,9 @@ class OrbitProblem:
         self.admissible(psi, T, towing_speed)
         if self.jacobian_method == "analytic":
             return self.params.periodic_rhs_derivatives(towing_speed, self.caster_length, psi, Om, self.states(u), T)
-        base = np.concatenate(self._rhs(u, towing_speed), axis=None)
-        x = u[:-1]
-        h = rel_step * max(np.max(np.abs(x)), 1e-6)
-        d_x = np.empty((base.size, x.size))
-        for j in range(x.size):
-            moved = u.copy()
-            moved[j] += h
-            d_x[:, j] = (np.concatenate(self._rhs(moved, towing_speed), axis=None) - base) / h
-        longer = u.copy()
-        longer[-1] += rel_step * T
-        d_T = (np.concatenate(self._rhs(longer, towing_speed), axis=None) - base) / (rel_step * T)
-        hV = rel_step * towing_speed
-        d_V = (np.concatenate(self._rhs(u, towing_speed + hV), axis=None) - base) / hV
-        return d_x, d_T, d_V
+        # columns (Ω, ψ, q), T, V of one forward-difference Jacobian in (u, V)
+        d = fd_jacobian(lambda x: np.concatenate(self._rhs(x[:-1], x[-1]), axis=None), np.append(u, towing_speed), rel_step)
+        return d[:, :-2], d[:, -2], d[:, -1]
 
     def jacobian(self, u, towing_speed):
         """(∂F/∂u, ∂F/∂V): the continuation problem's protocol (`numerics.continuation`)."""
