@@ -99,13 +99,8 @@ def curves(
     and nonlinear_chart.png. Reads the chart, hopf, continue, floquet and label stages'
     outputs; computes them first if they are missing or stale.
     """
-    from .config import base_model, domain_settings
-    from .errors import ShimmyInputError
+    from .config import domain_settings
 
-    if folds and base_model(run.config.model) is not run.config.model:
-        raise ShimmyInputError(
-            f"--parameter {run.config.model.parameter}: the fold curves are in the (V, l) plane only yet; add --no-folds"
-        )
     if folds:
         domain_settings(run.config)  # a bad [domains] table refused before any work
     targets = [("curves", run.overrides["curves"])]
@@ -136,11 +131,11 @@ def curves(
             f"({int((~f['smooth']).sum())} at kinks); ends: {', '.join(ends) or 'none'}" + _origin(fold_run)
         )
         _report_written(fold_run.paths)
-        reports.domains(run.config.name + _origin(domain_run), domain_run)
+        reports.domains(run.config.name + _origin(domain_run), domain_run, run.config.model)
         _report_written(domain_run.paths)
 
 
-@computing_command(app, name="continue", tables=("continuation",))
+@computing_command(app, name="continue", tables=("plane", "continuation"))
 def continue_(run: Run):
     """Limit cycles by collocation and pseudo-arclength continuation in V along sections of fixed l.
 
@@ -156,7 +151,7 @@ def continue_(run: Run):
     _report_written(out.paths)
 
 
-@computing_command(app, tables=("floquet",))
+@computing_command(app, tables=("plane", "floquet"))
 def floquet(run: Run):
     """Floquet multipliers of every limit cycle of the continuation (monodromy matrix from the
     extended Jacobian of the collocated variational equation), on meshes refined until the
@@ -169,11 +164,11 @@ def floquet(run: Run):
         f"floquet {run.config.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable; "
         f"cycle bifurcations: {kinds}" + _origin(out)
     )
-    reports.floquet_notes(out)
+    reports.floquet_notes(out, run.config.model)
     _report_written(out.paths)
 
 
-@computing_command(app, tables=("labels",))
+@computing_command(app, tables=("plane", "labels"))
 def label(run: Run):
     """Stability of the limit cycles (topology, Floquet, simulation) and the nonlinear chart.
 
@@ -182,7 +177,7 @@ def label(run: Run):
 
     out, cont = run.stages([("label", run.overrides["labels"])], also=("continue",))
     s = summary(out["labels"], out["branch_checks"], cont["branches"])
-    reports.label_summary(run.config.name + _origin(out), s, domain_areas(out["section_chart"]))
+    reports.label_summary(run.config.name + _origin(out), s, domain_areas(out["section_chart"]), run.config.model)
     _report_written(out.paths)
 
 

@@ -652,9 +652,23 @@ class ContinuationSettings(_Settings):
     point's Newton; jacobian: analytic or dense-fd.
     """
 
-    n_sections: int = setting(5, help="Number of sections in [l-min, l-max] (without --caster-length).", minimum=1, below=1001)
-    l_min: float = setting(0.1, help="Shortest section caster length.", unit="m", minimum=0, why="caster length")
-    l_max: float = setting(0.3, help="Longest section caster length.", unit="m", below=MAX_CASTER, why="m")
+    n_sections: int = setting(5, help="Number of sections in [l-min, l-max] (without --section).", minimum=1, below=1001)
+    l_min: float = setting(
+        0.1,
+        help="Shortest section caster length (a plane's parameter: its lowest value).",
+        unit="m",
+        minimum=0,
+        why="caster length",
+        alias="--p-min",
+    )
+    l_max: float = setting(
+        0.3,
+        help="Longest section caster length (a plane's parameter: its highest value).",
+        unit="m",
+        below=MAX_CASTER,
+        why="m",
+        alias="--p-max",
+    )
     v_min: float = setting(0.3, help="Lowest speed of the window.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
     v_max: float = setting(1.6, help="Highest speed of the window.", unit="m/s", below=MAX_SPEED, why="m/s")
     intervals: int = setting(40, help="Collocation intervals per period.", minimum=4, below=1001)
@@ -679,9 +693,9 @@ class ContinuationSettings(_Settings):
     )
     caster_lengths: tuple[float, ...] | None = setting(
         None,
-        help="A section's caster length; repeat for several (instead of n-sections in [l-min, l-max]).",
-        unit="m",
-        option="--caster-length",
+        help="A section: its caster length [m], or in a parameter plane its value of the parameter; repeat for "
+        "several (instead of n-sections in [l-min, l-max]; in the (V, l) plane --caster-length too)",
+        option="--section",
         default_text="n-sections evenly in [l-min, l-max]",
     )
 
@@ -692,7 +706,17 @@ def continuation_settings(config: Config | None = None, **overrides) -> Continua
     _require(s.l_max >= s.l_min, f"{name('l_max', s.l_max)} must not be below {name('l_min', s.l_min)}")
     _require(s.step <= s.step_max, f"{name('step', s.step)} must not exceed {name('step_max', s.step_max)}")
     _require(s.step_min <= s.step, f"{name('step_min', s.step_min)} must not exceed {name('step', s.step)}")
-    check_caster_lengths(s.caster_lengths, name.label("caster_lengths"))
+    if config is not None and base_model(config.model) is not config.model:  # sections: values of the parameter
+        from .model.plane import check_window
+
+        for value in s.caster_lengths or ():
+            _require(math.isfinite(value), f"{name.label('caster_lengths')} {plain(value)} is not a finite number")
+            try:
+                check_window(config.model, value, None, lambda key, v: f"{name.label('caster_lengths')} {plain(v)}")
+            except ValueError as exc:
+                raise ShimmyInputError(str(exc)) from None
+    else:
+        check_caster_lengths(s.caster_lengths, name.label("caster_lengths"))
     _require(len(s.caster_lengths or ()) <= 1000, f"{name.label('caster_lengths')}: at most 1000 sections")
     return s
 

@@ -145,12 +145,16 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), upst
             p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in inspect.signature(func).parameters.values() if p.name != "run"
         ]
         settings = {t: setting_parameters(t) for t in tables}
+        if "plane" in settings and "continuation" in settings:
+            settings["plane"] = [_repeatable_caster_length(p) for p in settings["plane"]]
         common = _common_parameters(upstream)
 
         @functools.wraps(func)
         def command(**kwargs):
             config = load_config(kwargs["config"])
             overrides = {t: {p.name: _given(kwargs[p.name]) for p in ps} for t, ps in settings.items()}
+            if "plane" in overrides and "continuation" in overrides:
+                _caster_lengths_as_given(config, overrides)
             if "plane" in overrides:
                 config = with_plane(config, **overrides["plane"])
             for table, given in overrides.items():
@@ -174,6 +178,39 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), upst
         return app.command(name=name)(user_errors(command))
 
     return register
+
+
+def _repeatable_caster_length(parameter: inspect.Parameter) -> inspect.Parameter:
+    """On a command with sections, --caster-length is repeatable: in the (V, l) plane it gives
+    sections (as --section does), in a parameter plane the one fixed caster length."""
+    if parameter.name != "caster_length":
+        return parameter
+    help_text = (
+        "The fixed caster length of a plane in another parameter than l; in the (V, l) plane a section's caster "
+        "length, repeat for several (as --section) [m]."
+    )
+    option = typer.Option(None, "--caster-length", help=help_text, show_default="[plane] caster_length of the config, else none")
+    return parameter.replace(default=option, annotation=Optional[list[float]])
+
+
+def _caster_lengths_as_given(config: Config, overrides: dict) -> None:
+    """--caster-length of a command with sections, given values L: in the (V, l) plane sections
+    (before those of --section), in a parameter plane its fixed caster length (one value)."""
+    lengths = overrides["plane"]["caster_length"]
+    if not lengths:
+        overrides["plane"]["caster_length"] = None
+        return
+    parameter = overrides["plane"]["parameter"] or config.study.get("plane", {}).get("parameter", "l")
+    if parameter == "l":
+        overrides["continuation"]["caster_lengths"] = tuple(lengths) + tuple(overrides["continuation"]["caster_lengths"] or ())
+        overrides["plane"]["caster_length"] = None
+    elif len(lengths) > 1:
+        shown = " ".join(f"--caster-length {v:g}" for v in lengths)
+        raise ShimmyInputError(
+            f"{shown}: the plane (V, {parameter}) fixes one caster length; its sections along {parameter} are --section VALUE"
+        )
+    else:
+        overrides["plane"]["caster_length"] = lengths[0]
 
 
 def _given(value):

@@ -7,9 +7,10 @@ import numpy as np
 import typer
 
 from .model.kink_folds import FoldKind
+from .model.plane import area_unit, coordinate
 
 
-def floquet_notes(out):
+def floquet_notes(out, model):
     """What a user should know of the Floquet stage's accuracy: points whose trivial
     multiplier is off, and those whose verdict stays uncertain on the finest mesh."""
     from .stages.floquet import AT_STAKE, inaccurate_points
@@ -22,7 +23,7 @@ def floquet_notes(out):
         worst = inaccurate.sort_values("trivial_error", ascending=False).iloc[0]
         typer.echo(
             f"note: {len(inaccurate)} points have their trivial multiplier further than {tol:g} from 1 "
-            f"(worst {worst['trivial_error']:.3g} at l = {worst['l']:.4g} m, branch {int(worst['branch_id'])}, "
+            f"(worst {worst['trivial_error']:.3g} at {coordinate(model, worst['l'])}, branch {int(worst['branch_id'])}, "
             f"point {int(worst['point'])}); {int((t['intervals'] > t['intervals'].min()).sum())} points were solved "
             f"again on finer meshes (up to {cap} intervals) where the error could change the verdict",
             err=True,
@@ -35,17 +36,18 @@ def floquet_notes(out):
             )
 
 
-def domains(name, run):
+def domains(name, run, model):
     """The curve-based chart's areas beside the sections', and what the user should know."""
+    unit = area_unit(model)
     areas, faces, joins = run["domain_areas"], run["domain_faces"], run["fold_joins"]
     shown = areas[(areas["area"] > 0) | (areas["area_sections"] > 0)]
     if areas["area_span"].isna().all():  # one section: no span of l to compare over
-        typer.echo(f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (one section: none to compare):")
+        typer.echo(f"domains {name}: {len(faces)} faces; areas [{unit}] from the polygons (one section: none to compare):")
         for r in shown.itertuples():
             typer.echo(f"  {r.domain:18s} {r.area:.6f}")
     else:
         typer.echo(
-            f"domains {name}: {len(faces)} faces; areas [m/s * m] from the polygons (over the sections' span) vs the sections:"
+            f"domains {name}: {len(faces)} faces; areas [{unit}] from the polygons (over the sections' span) vs the sections:"
         )
         for r in shown.itertuples():
             typer.echo(
@@ -57,20 +59,21 @@ def domains(name, run):
     for j in joins.itertuples():
         if j.end != FoldKind.SMALL:  # the corrector stopped short: the chord is a guess
             typer.echo(
-                f"  warning: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, l = {j.l:.4g} m (no fold found beyond); "
+                f"  warning: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, {coordinate(model, j.l)} "
+                "(no fold found beyond); "
                 f"the bistable region is closed there by a straight chord onto the Hopf curve at "
-                f"V = {j.V_hopf:.4g} m/s, l = {j.l_hopf:.4g} m (next to its degenerate Hopf point)",
+                f"V = {j.V_hopf:.4g} m/s, {coordinate(model, j.l_hopf)} (next to its degenerate Hopf point)",
                 err=True,
             )
     for f in faces[faces["stable_cycles"] < 0].itertuples():
         typer.echo(
-            f"  warning: a region of {f.area:.3g} m/s * m around V = {f.V:.4g} m/s, l = {f.l:.4g} m is crossed by no section: "
-            "unlabelled (add a section there)",
+            f"  warning: a region of {f.area:.3g} {unit} around V = {f.V:.4g} m/s, {coordinate(model, f.l)} "
+            "is crossed by no section: unlabelled (add a section there)",
             err=True,
         )
 
 
-def label_summary(name, s, areas):
+def label_summary(name, s, areas, model):
     from rich.console import Console
     from rich.table import Table
 
@@ -86,8 +89,8 @@ def label_summary(name, s, areas):
     table.add_row("simulation", str(s["simulated_decided"]), agree)
     Console().print(table)
     if s["disagreement_places"]:
-        places = ", ".join(f"(l = {l:.3g} m, V = {V:.3g} m/s, {kind})" for l, V, kind in s["disagreement_places"][:8])
+        places = ", ".join(f"({coordinate(model, l, 3)}, V = {V:.3g} m/s, {kind})" for l, V, kind in s["disagreement_places"][:8])
         more = len(s["disagreement_places"]) - 8
         typer.echo(f"Floquet vs topology disagree at {places}" + (f" and {more} more" if more > 0 else ""))
     typer.echo("verdicts from: " + ", ".join(f"{k} {v}" for k, v in s["verdict_sources"].items()))
-    typer.echo("domain areas [m/s · m]: " + ", ".join(f"{k} {v:.4g}" for k, v in areas.items()))
+    typer.echo(f"domain areas [{area_unit(model)}]: " + ", ".join(f"{k} {v:.4g}" for k, v in areas.items()))

@@ -127,3 +127,64 @@ def test_a_config_table_declares_the_plane(tmp_path):
     path.write_text(text + '\n[plane]\nparameter = "k"\ncaster_length = 0.1\n')
     config = load_config(path)
     assert config.name == "trolley-k" and config.model.parameter == "k" and config.model.caster_length == 0.1
+
+
+def test_the_fold_curve_in_the_damping_plane_crosses_the_papers_damping_at_its_fold(damped, plane):
+    """The fold-of-cycles curve traced in (V, b_t) from a section at b_t = 0.5 N m s (not the
+    paper's) crosses b_t = 0.61 at the speed of the (V, l) plane's section fold at l = 0.15 m
+    (the paper's config, continued in V without any plane) within 0.1 %."""
+    from shimmy_cli.analysis.branches import BranchKind, compute_continuation
+    from shimmy_cli.analysis.fold_curves import compute_fold_curves
+    from shimmy_cli.config import continuation_settings, fold_curve_settings, hopf_settings
+
+    hs = hopf_settings(damped)
+    direct = continuation_settings(damped, caster_lengths=(L,))
+    branches, _, _ = compute_continuation(damped.model, None, direct, hs, SERIAL)
+    (V_fold,) = branches[branches["kind"] == BranchKind.FOLD]["V"]
+    s = continuation_settings(plane, caster_lengths=(0.5,), l_min=0.3, l_max=0.8)
+    in_plane, orbits, _ = compute_continuation(plane.model, None, s, hs, SERIAL)
+    curves, _ = compute_fold_curves(plane.model, in_plane, orbits, s, fold_curve_settings(plane), SERIAL)
+    crossings = []
+    for _, c in curves.groupby("curve_id"):
+        b, V = c.sort_values("point")[["l", "V"]].to_numpy().T
+        for k in np.flatnonzero((b[:-1] - 0.61) * (b[1:] - 0.61) < 0):
+            crossings.append(V[k] + (0.61 - b[k]) / (b[k + 1] - b[k]) * (V[k + 1] - V[k]))
+    assert len(crossings) == 1 and crossings[0] == pytest.approx(V_fold, rel=1e-3)
+    assert curves["l"].min() <= 0.3 + 1e-9 or curves["l"].max() > 0.8  # traced beyond the section both ways
+
+
+@pytest.mark.parametrize(
+    "args, sections, fixed",
+    [
+        (["--caster-length", "0.15", "--caster-length", "0.2"], [0.15, 0.2], None),
+        (["--section", "0.15", "--caster-length", "0.2"], [0.2, 0.15], None),
+        (["--parameter", "b_t", "--caster-length", "0.15", "--section", "0.5"], [0.5], 0.15),
+    ],
+)
+def test_continue_takes_sections_in_either_plane(args, sections, fixed, tmp_path, monkeypatch):
+    """--caster-length names sections in (V, l) (as --section), the fixed caster length in a
+    parameter plane; what the command would compute is read off the stage call."""
+    seen = {}
+
+    def stages(run, targets, also=()):
+        seen["model"], seen["overrides"] = run.config.model, targets[0][1]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("shimmy_cli.options.Run.stages", stages)
+    result = CliRunner().invoke(app, ["continue", "--config", "configs/paper-damped.toml", "--out", str(tmp_path), *args])
+    assert result.exit_code == 130, result.output
+    assert list(seen["overrides"]["caster_lengths"]) == sections
+    assert (getattr(seen["model"], "caster_length", None)) == fixed
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--parameter", "b_t", "--caster-length", "0.15", "--caster-length", "0.2"], "fixes one caster length"),
+        (["--parameter", "b_t", "--caster-length", "0.15", "--section", "-0.5"], "--section -0.5: b_t must be positive"),
+        (["--parameter", "b_t", "--caster-length", "0.15", "--p-min", "0"], "b_t must be positive"),
+    ],
+)
+def test_bad_sections_of_a_plane_are_refused(args, message, tmp_path):
+    result = CliRunner().invoke(app, ["continue", "--config", "configs/paper-damped.toml", "--out", str(tmp_path / "o"), *args])
+    assert result.exit_code == 2 and message in result.output and "Traceback" not in result.output, result.output

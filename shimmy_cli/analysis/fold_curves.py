@@ -1,4 +1,5 @@
-"""Fold-of-cycles curves in (V, l), continued from the sections' folds.
+"""Fold-of-cycles curves in (V, l), continued from the sections' folds (in a parameter plane
+(V, p) the same, l read as p: `model.plane`; distances in the scaled plane of `plane.axis_unit`).
 
 From every section fold at a kink (`model.kink_folds`), the kink condition is continued in
 (u, V, l) both ways, to the window, to a small cycle, or to the switch where the fold turns
@@ -23,12 +24,13 @@ from ..executor import Executor
 from ..model import kink_folds as fc
 from ..model.kink_folds import FoldKind, FoldPoint
 from ..model.parameters import ModelParameters
+from ..model.plane import axis_unit, coordinate
 from ..numerics import continuation as cont
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.newton import NewtonOptions
 from .branches import BranchKind, compute_continuation
 
-DH_OFFSET = 0.01  # m in l from a degenerate Hopf point into its subcritical side: a section to start its fold curve
+DH_OFFSET = 1.0  # scaled (0.01 m in l) from a degenerate Hopf point into its subcritical side: a section to start its fold curve
 REACHED = 0.5  # scaled plane (V / 0.05 m/s, l / 0.01 m): a fold curve this close to a degenerate Hopf point reaches it
 COLUMNS = ["curve_id", "point", "V", "l", "T", "psi_max", "smooth", "kind", "newton_iterations", "residual"]
 SAME_FOLD = 1e-3  # relative in V: a section fold this close to a traced curve is on it
@@ -84,7 +86,7 @@ def trace_way(task: FoldTask, way: float):
     x_split = fc.split_between_zones(p, u0, V0, l0, N)
     args = dict(orbits=orbit_set, x_split=x_split, v_min=s.v_min, v_max=s.v_max, stop_amplitude=fs.stop_amplitude)
     r0, T0 = float(np.max(np.abs(u0[N : 2 * N]))), float(u0[-1])
-    scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05], [0.01]])
+    scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05], [axis_unit(p)]])
     options = cont.ContinuationOptions(
         step=fs.kink_step,
         step_max=fs.kink_step_max,
@@ -131,7 +133,7 @@ def trace_way(task: FoldTask, way: float):
         pts = smooth_from(u0, V0, l0, (0.0, way))
         if pts[-1].kind == FoldKind.END and len(pts) == 1:
             pts = []
-        return ("smooth", pts) if pts else (None, f"fold at l = {l0:.6g} m, V = {V0:.6g} m/s: {why}")
+        return ("smooth", pts) if pts else (None, f"fold at {coordinate(p, l0, 6)}, V = {V0:.6g} m/s: {why}")
     return "kink", [pts[0], *onward(pts)]
 
 
@@ -169,22 +171,24 @@ def _trace_half(item):
     return trace_way(*item)
 
 
-def subcritical_section(hopf_curves: pd.DataFrame, dh, window) -> float | None:
-    """The caster length DH_OFFSET from the degenerate Hopf point dh (a codim2 row) in l,
-    towards the side of its Hopf curve where δ > 0 (there the fold curve born at dh runs
-    beside the Hopf curve), or None if that leaves the window (v_min, v_max, l_min, l_max).
-    Exactly DH_OFFSET: the section does not move with the sampling of the Hopf curve."""
+def subcritical_section(hopf_curves: pd.DataFrame, dh, window, unit=0.01) -> float | None:
+    """The caster length DH_OFFSET units (`plane.axis_unit`) from the degenerate Hopf point dh
+    (a codim2 row) in l, towards the side of its Hopf curve where δ > 0 (there the fold curve
+    born at dh runs beside the Hopf curve), or None if that leaves the window (v_min, v_max,
+    l_min, l_max). Exactly that offset: the section does not move with the sampling of the
+    Hopf curve."""
     c = hopf_curves[hopf_curves["curve_id"] == dh.curve_id].sort_values("point")
     V, l, delta = c["V"].to_numpy(), c["l"].to_numpy(), c["delta"].to_numpy()
     if len(V) < 3:
         return None
-    i = int(np.argmin(np.hypot((V - dh.V) / 0.05, (l - dh.l) / 0.01)))
+    offset = DH_OFFSET * unit
+    i = int(np.argmin(np.hypot((V - dh.V) / 0.05, (l - dh.l) / unit)))
     for way in (1, -1):
         j = i + way
-        while 0 <= j < len(V) and abs(l[j] - dh.l) < DH_OFFSET:
+        while 0 <= j < len(V) and abs(l[j] - dh.l) < offset:
             j += way
         if 0 <= j < len(V) and delta[j] > 0:
-            l_start = float(dh.l + np.copysign(DH_OFFSET, l[j] - dh.l))  # not the point's l: the curve's sampling
+            l_start = float(dh.l + np.copysign(offset, l[j] - dh.l))  # not the point's l: the curve's sampling
             inside = window[0] <= V[j] <= window[1] and window[2] <= l_start <= window[3]
             return l_start if inside else None
     return None
@@ -218,8 +222,8 @@ def _rank(pts):
     return (sum(pts[k].kind in (FoldKind.WINDOW, FoldKind.SMALL) for k in (0, -1)), sum(not pt.smooth for pt in pts))
 
 
-def _reached(dh, traced) -> bool:
-    return any(np.min(np.hypot((pts[:, 1] - dh.V) / 0.05, (pts[:, 0] - dh.l) / 0.01)) < REACHED for pts in traced)
+def _reached(dh, traced, unit) -> bool:
+    return any(np.min(np.hypot((pts[:, 1] - dh.V) / 0.05, (pts[:, 0] - dh.l) / unit)) < REACHED for pts in traced)
 
 
 def compute_fold_curves(
@@ -285,12 +289,13 @@ def _assembled(p, s, fs, executor, starts, first, batch, results, hopf_curves, c
     if codim2 is not None and hopf_curves is not None and hs is not None:
         l_lo, l_hi = min([s.l_min, *(s.caster_lengths or ())]), max([s.l_max, *(s.caster_lengths or ())])
         for dh in codim2[codim2["kind"] == "degenerate_hopf"].itertuples():
-            if not (s.v_min <= dh.V <= s.v_max and l_lo <= dh.l <= l_hi) or _reached(dh, traced):
+            if not (s.v_min <= dh.V <= s.v_max and l_lo <= dh.l <= l_hi) or _reached(dh, traced, axis_unit(p)):
                 continue
-            l_start = subcritical_section(hopf_curves, dh, (s.v_min, s.v_max, l_lo, l_hi))
+            l_start = subcritical_section(hopf_curves, dh, (s.v_min, s.v_max, l_lo, l_hi), axis_unit(p))
             if l_start is None:
                 notes.append(
-                    f"degenerate Hopf point at V = {dh.V:.6g} m/s, l = {dh.l:.6g} m: its subcritical side leaves the window"
+                    f"degenerate Hopf point at V = {dh.V:.6g} m/s, {coordinate(p, dh.l, 6)}: "
+                    "its subcritical side leaves the window"
                 )
                 continue
             extra = replace(s, caster_lengths=(l_start,))
@@ -302,7 +307,10 @@ def _assembled(p, s, fs, executor, starts, first, batch, results, hopf_curves, c
                     keep(task, *trace_from([task], executor)[0])
                     found = True
             if not found:
-                notes.append(f"degenerate Hopf point at V = {dh.V:.6g} m/s, l = {dh.l:.6g} m: no new fold at l = {l_start:.6g} m")
+                notes.append(
+                    f"degenerate Hopf point at V = {dh.V:.6g} m/s, {coordinate(p, dh.l, 6)}: "
+                    f"no new fold at {coordinate(p, l_start, 6)}"
+                )
     rows = []
     for cid, pts in enumerate(curves):
         for k, pt in enumerate(pts):

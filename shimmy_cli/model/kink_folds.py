@@ -34,6 +34,7 @@ from ..numerics.continuation import PointKind, continue_branch, tangent_at
 from .contact import periodic_contact
 from .orbit import OrbitProblem
 from .parameters import ModelParameters
+from .plane import axis_unit, resolve
 
 FD_REL = 1e-7  # relative step of the central differences in l and of h's gradient
 
@@ -90,7 +91,9 @@ class Orbits:
 
 
 def sliding_zones(p: ModelParameters, u, V, l, N):
-    """(front-most x of the rear sliding zone [m], the contact field) of the orbit u."""
+    """(front-most x of the rear sliding zone [m], the contact field) of the orbit u (l the
+    second coordinate of p's plane: `plane.resolve`)."""
+    p, l = resolve(p, l)
     psi, T = u[N : 2 * N], u[2 * N]
     field = periodic_contact(p, V, l, psi, T)
     rear = field.sliding & (field.x < 0)
@@ -119,7 +122,10 @@ def kink_margin(p: ModelParameters, u, V, l, N, x_split, gradient=False):
     those tips never having slid (negative: no sliding there; 0: a sliding zone is born).
     Relative to the limit: near the leading edge q and L both vanish, and the plain excess
     |q| - L would tend to 0 there. With gradient=True also ∂h/∂(u, V) and ∂h/∂l (closed form
-    at the tip of the maximum)."""
+    at the tip of the maximum; in a parameter plane ∂h/∂x by central differences: the
+    parameter enters h only through the sliding limits, if at all)."""
+    model, x_plane = p, l
+    p, l = resolve(p, l)
     psi, T = u[N : 2 * N], u[2 * N]
     ds = V * T / N
     i, k, j, x, q = _fresh_tips(p, psi, ds, l)
@@ -147,6 +153,10 @@ def kink_margin(p: ModelParameters, u, V, l, N, x_split, gradient=False):
     d_ds = drho(np.sin(psi[im]), -np.cos(psi[im]))
     grad[2 * N] = d_ds * jm * V / N  # T
     grad[-1] = d_ds * jm * T / N  # V
+    if p is not model:  # the tips' geometry is the fixed caster length's
+        step = FD_REL * max(abs(x_plane), 0.1)
+        ends = [kink_margin(model, u, V, x_plane + e, N, x_split) for e in (step, -step)]
+        return h, grad, (ends[0] - ends[1]) / (2 * step)
     return h, grad, float(drho(np.sin(d), 1.0 - np.cos(d)))
 
 
@@ -154,6 +164,7 @@ def split_between_zones(p: ModelParameters, u, V, l, N) -> float:
     """x_split half way between the rear zone's front and the fresh tip closest to sliding
     ahead of it [m]."""
     rear_front, _ = sliding_zones(p, u, V, l, N)
+    p, l = resolve(p, l)
     psi, T = u[N : 2 * N], u[2 * N]
     _, _, _, x, q = _fresh_tips(p, psi, V * T / N, l)
     limit = p.sliding_coefficient * (p.a**2 - x**2)
@@ -433,7 +444,8 @@ def trace_smooth_fold(
     """The fold curve from (u, V, l) onwards, heading (dV, dl) its direction there, by a
     predictor along the curve and, as corrector, the turning point of the cycles on the line
     through the predicted point normal to it (`fold_on_line`): for smooth and non-smooth folds
-    alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m). After two
+    alike. (V, l) are measured in the scaled plane (V / 0.05 m/s, l / 0.01 m; a parameter
+    plane's second axis in `plane.axis_unit`). After two
     smooth folds in a row the step adapts to the curve's bending (the corrector's offset from
     the predicted point kept near BEND, the step at most step_max); otherwise (the start,
     corners) it grows by half up to step (at a smooth fold whose cycle is below
@@ -441,7 +453,7 @@ def trace_smooth_fold(
     fold cycle is below stop_amplitude [rad] ('small': next to a degenerate Hopf point), at the
     window (V, l) ∈ [v_min, v_max] × [l_min, l_max] or where no fold is found ('end').
     Returns [`FoldPoint`]."""
-    unit = np.array([0.05, 0.01])
+    unit = np.array([0.05, axis_unit(orbits.params)])
     # the side of the fold curve with cycles: probe at fixed l, slightly above and below V
     from ..numerics.newton import NewtonOptions, newton
 

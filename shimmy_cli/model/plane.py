@@ -218,6 +218,34 @@ def from_file(df: pd.DataFrame, record: dict) -> pd.DataFrame:
     return df.drop(columns="l").rename(columns={c.replace("l", parameter, 1): c for c in RENAMED})
 
 
+def axis_unit(model) -> float:
+    """The second axis' unit in the scaled planes where curves are traced and steps measured
+    (V / 0.05 m/s against l / 0.01 m): 0.01 m in l; in a parameter plane the same share of its
+    base value (1/15, as 0.01 m is of the paper's 0.15 m; 0.01 where that value is 0)."""
+    if not isinstance(model, ParameterPlane):
+        return 0.01
+    value = abs(float(getattr(model.base, model.parameter)))
+    return value / 15 if value > 0 else 0.01
+
+
+def axis_symbol_unit(model) -> tuple[str, str]:
+    """(the second axis' symbol, its unit): ("l", "m") in the (V, l) plane."""
+    if not isinstance(model, ParameterPlane):
+        return CASTER, "m"
+    return model.parameter, getattr(model.base, "UNITS", {}).get(model.parameter, "")
+
+
+def coordinate(model, value: float, digits: int = 4) -> str:
+    """A value of the second axis as a user reads it: "l = 0.15 m", "b_t = 0.61 N m s"."""
+    symbol, unit = axis_symbol_unit(model)
+    return f"{symbol} = {value:.{digits}g}" + (f" {unit}" if unit else "")
+
+
+def area_unit(model) -> str:
+    """The unit of an area in the plane: "m/s * m" in (V, l)."""
+    return f"m/s * {axis_symbol_unit(model)[1] or '1'}"
+
+
 def axis_label(model) -> str:
     """The second axis' label with its unit."""
     if not isinstance(model, ParameterPlane):
