@@ -135,6 +135,28 @@ def curves(
         _report_written(domain_run.paths)
 
 
+@computing_command(app, tables=("design",), upstream=False)
+def design(run: Run):
+    """The design answer: for every caster length in [l-min, l-max], the values of --parameter
+    (e.g. the joint damping b_t) for which the caster is safe at every speed in [v-min, v-max]:
+    'linear' (straight rolling linearly stable) and 'global' (besides, no stable limit cycle on
+    the branches attached to the Hopf and fold curves; isolated cycles are not searched).
+
+    Runs each caster length's plane (V, parameter) through chart, curves, continue, floquet,
+    label, fold curves and domains (files in <out>/design-<parameter>/l=<value>/; current ones
+    read). Writes <out>/design-<parameter>/design.parquet (l, kind, p_low, p_high, end_low,
+    end_high: what bounds each end) and design.png. docs/design.md."""
+    from .config import design_settings
+    from .design import run_design
+
+    s = design_settings(run.config, **run.overrides["design"])
+    folder = run.out / f"design-{s.parameter}"
+    check_writable_folder(folder, "--out")
+    table, paths, _ = run_design(run.config, s, folder, run.executor, not run.no_cache, lambda m: typer.echo(m, err=True))
+    reports.design(run.config, s, table)
+    _report_written(paths)
+
+
 @computing_command(app, name="continue", tables=("plane", "continuation"))
 def continue_(run: Run):
     """Limit cycles by collocation and pseudo-arclength continuation in V along sections of fixed l.

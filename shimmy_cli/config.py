@@ -36,6 +36,7 @@ TABLES = (
     "labels",
     "compare",
     "treadmill",
+    "design",
 )
 
 
@@ -785,6 +786,66 @@ def compare_settings(config: Config | None = None, **overrides) -> CompareSettin
 
 
 # Each study table of a config: its settings dataclass and settings function.
+@dataclass(frozen=True)
+class DesignSettings(_Settings):
+    """The design question: the intervals of `parameter` in [p_min, p_max] (its unit) for which
+    the caster is safe at every towing speed in [v_min, v_max] m/s, at n_l caster lengths evenly
+    in [l_min, l_max] m; each caster length's plane (V, parameter) labelled by n_sections
+    sections (docs/design.md)."""
+
+    parameter: str = setting("b_t", help="The parameter designed for: any model parameter but a, Fz and mu.")
+    v_min: float = setting(
+        0.3, help="Lowest speed the caster must be safe at.", unit="m/s", minimum=0, exclusive=True, why="towing speed V"
+    )
+    v_max: float = setting(1.6, help="Top speed the caster must be safe up to.", unit="m/s", below=MAX_SPEED, why="m/s")
+    l_min: float = setting(0.1, help="Shortest caster length.", unit="m", minimum=0, exclusive=True, why="caster length")
+    l_max: float = setting(0.3, help="Longest caster length.", unit="m", below=MAX_CASTER, why="m")
+    n_l: int = setting(5, help="Number of caster lengths in [l-min, l-max].", minimum=1, below=201)
+    p_min: float | None = setting(
+        None, help="Lowest value of the parameter searched (its unit).", default_text="a quarter of the config's value"
+    )
+    p_max: float | None = setting(
+        None, help="Highest value of the parameter searched (its unit).", default_text="twice the config's value"
+    )
+    n_sections: int = setting(5, help="Sections per plane that label its domains (the stable cycles).", minimum=1, below=101)
+
+    @property
+    def caster_lengths(self) -> tuple[float, ...]:
+        if self.n_l == 1:
+            return (self.l_min,)
+        return tuple(self.l_min + k * (self.l_max - self.l_min) / (self.n_l - 1) for k in range(self.n_l))
+
+
+def design_settings(config: Config | None = None, **overrides) -> DesignSettings:
+    """Design settings: defaults < config `[design]` < overrides; the parameter a plane's, its
+    window physical, the speed and caster-length windows ordered."""
+    from .model.plane import check_window, default_window, in_plane
+
+    s, name = _settings(DesignSettings, "design", config, overrides)
+    _require(s.v_max > s.v_min, f"{name('v_max', s.v_max)} must be greater than {name('v_min', s.v_min)}")
+    _require(s.l_max >= s.l_min, f"{name('l_max', s.l_max)} must not be below {name('l_min', s.l_min)}")
+    if config is None:
+        return s
+    if s.parameter == "l":
+        raise ShimmyInputError(
+            f"{name('parameter', s.parameter)}: the caster length is the design's other axis (--l-min/--l-max)"
+        )
+    try:
+        plane = in_plane(base_model(config.model), s.parameter, s.l_min)
+    except ValueError as exc:
+        raise ShimmyInputError(f"{name('parameter', s.parameter)}: {exc}") from None
+    low, high = default_window(plane)
+    s = replace(s, p_min=low if s.p_min is None else s.p_min, p_max=high if s.p_max is None else s.p_max)
+    for key in ("p_min", "p_max"):
+        _finite(name(key, getattr(s, key)), getattr(s, key))
+    try:
+        check_window(plane, s.p_min, s.p_max, lambda key, v: name("p" + key[1:], v))
+    except ValueError as exc:
+        raise ShimmyInputError(str(exc)) from None
+    _require(s.p_max > s.p_min, f"{name('p_max', s.p_max)} must be greater than {name('p_min', s.p_min)}")
+    return s
+
+
 SETTINGS = {
     "plane": (PlaneSettings, plane_settings),
     "chart": (ChartSettings, chart_settings),
@@ -797,6 +858,7 @@ SETTINGS = {
     "labels": (LabelSettings, label_settings),
     "compare": (CompareSettings, compare_settings),
     "treadmill": (TreadmillSettings, treadmill_settings),
+    "design": (DesignSettings, design_settings),
 }
 
 

@@ -20,7 +20,9 @@ from .processes import DEFAULT_JOBS, sigint_ignored
 
 # the commands that take --jobs (tests/test_executor.py checks this against the CLI); `run`,
 # whose steps take it, is decided apart
-WORKER_COMMANDS = frozenset({"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "treadmill"})
+WORKER_COMMANDS = frozenset(
+    {"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "treadmill", "design"}
+)
 PRELOAD = ["shimmy_cli.preload"]
 
 

@@ -13,7 +13,7 @@ from typing import Optional
 
 import typer
 
-from .config import OPTION_STYLE, SETTINGS, Config, load_config, option_name, with_plane
+from .config import OPTION_STYLE, SETTINGS, Config, check_caster_lengths, load_config, option_name, with_plane
 from .errors import ShimmyInputError, UpstreamNotCurrent
 from .processes import DEFAULT_JOBS
 
@@ -202,6 +202,7 @@ def _caster_lengths_as_given(config: Config, overrides: dict) -> None:
         return
     parameter = overrides["plane"]["parameter"] or config.study.get("plane", {}).get("parameter", "l")
     if parameter == "l":
+        check_caster_lengths(lengths, "--caster-length")  # named as typed, before they join the sections
         overrides["continuation"]["caster_lengths"] = tuple(lengths) + tuple(overrides["continuation"]["caster_lengths"] or ())
         overrides["plane"]["caster_length"] = None
     elif len(lengths) > 1:

@@ -488,3 +488,68 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
         axs.set_title(f"l = {l:.3g} m (lines: measured onset/decay)", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+END_MARKERS = {  # (marker, filled, legend): Hopf-curve ends open, fold-curve ends filled
+    "tongue_tip": ("^", False, "tongue tip (codim. 2)"),
+    "degenerate_hopf": ("D", True, "degenerate Hopf point (codim. 2)"),
+    "fold_turn": ("v", True, "fold curve turning in the parameter"),
+    "hopf_at_v_min": ("<", False, "Hopf curve at the lowest speed"),
+    "hopf_at_v_max": (">", False, "Hopf curve at the top speed"),
+    "fold_at_v_min": ("<", True, "fold curve at the lowest speed"),
+    "fold_at_v_max": (">", True, "fold curve at the top speed"),
+}
+
+
+def _end_marker(kind) -> dict:
+    marker, filled, text = END_MARKERS[kind]
+    return dict(marker=marker, ls="", color="k", mfc="k" if filled else "white", ms=6, label=text)
+
+
+def _safe_band(ax, rows, colour):
+    """One kind's safe intervals against l: a region between neighbouring caster lengths with
+    as many intervals (their ends joined), a bar at each caster length, markers at the ends."""
+    by_l = [(l, g.dropna(subset=["p_low"]).sort_values("p_low")) for l, g in rows.groupby("l")]
+    for (l1, a), (l2, b) in zip(by_l[:-1], by_l[1:], strict=True):
+        if len(a) == len(b):
+            for (_, r1), (_, r2) in zip(a.iterrows(), b.iterrows(), strict=True):
+                ax.fill([l1, l2, l2, l1], [r1.p_low, r2.p_low, r2.p_high, r1.p_high], color=colour, alpha=0.35, lw=0)
+    for l, g in by_l:
+        for r in g.itertuples():
+            ax.plot([l, l], [r.p_low, r.p_high], color=colour, lw=2.5, solid_capstyle="butt")
+            for end, p in ((r.end_low, r.p_low), (r.end_high, r.p_high)):
+                if end in END_MARKERS:
+                    ax.plot(l, p, **_end_marker(end))
+
+
+def design_figure(table, settings, value, unit, name=""):
+    """The design answer: the parameter's safe intervals against the caster length, linear and
+    global side by side, the config's own value of the parameter marked."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.6), sharey=True)
+    symbol = settings.parameter + (f" [{unit}]" if unit else "")
+    kinds = {
+        "linear": ("#4daf4a", "straight rolling linearly stable"),
+        "global": ("#377eb8", "and no stable shimmy cycle (attached branches)"),
+    }
+    present = set(table["end_low"]) | set(table["end_high"])
+    for ax, (kind, (colour, text)) in zip(axes, kinds.items(), strict=True):
+        _safe_band(ax, table[table["kind"] == kind], colour)
+        ax.axhline(value, color="k", ls="--", lw=1.0)
+        ax.set_xlabel("caster length l [m]")
+        ax.set_title(f"{kind}: {text}", fontsize=9)
+        ax.set_xlim(
+            settings.l_min - 0.02 * (settings.l_max - settings.l_min + 1e-3),
+            settings.l_max + 0.02 * (settings.l_max - settings.l_min + 1e-3),
+        )
+        ax.set_ylim(settings.p_min, settings.p_max)
+    axes[0].set_ylabel(symbol)
+    handles = [
+        Patch(facecolor=kinds["linear"][0], alpha=0.6, label="safe: linear"),
+        Patch(facecolor=kinds["global"][0], alpha=0.6, label="safe: global"),
+        Line2D([], [], color="k", ls="--", label=f"config's value: {settings.parameter} = {value:g} {unit}".rstrip()),
+        *[Line2D([], [], **_end_marker(k)) for k in END_MARKERS if k in present],
+    ]
+    axes[1].legend(handles=handles, loc="best", fontsize=7, framealpha=0.9)
+    fig.suptitle(f"Safe {settings.parameter} for every V in {settings.v_min:g}-{settings.v_max:g} m/s: {name}")
+    fig.tight_layout()
+    return fig

@@ -94,3 +94,20 @@ def label_summary(name, s, areas, model):
         typer.echo(f"Floquet vs topology disagree at {places}" + (f" and {more} more" if more > 0 else ""))
     typer.echo("verdicts from: " + ", ".join(f"{k} {v}" for k, v in s["verdict_sources"].items()))
     typer.echo(f"domain areas [{area_unit(model)}]: " + ", ".join(f"{k} {v:.4g}" for k, v in areas.items()))
+
+
+def design(config, s, table):
+    """The design table as lines: per caster length, the safe intervals of each kind."""
+    from .config import with_plane
+    from .model.plane import axis_symbol_unit
+
+    symbol, unit = axis_symbol_unit(with_plane(config, parameter=s.parameter, caster_length=s.l_min).model)
+    typer.echo(f"design {config.name}: {symbol} [{unit}] safe for every V in {s.v_min:g}-{s.v_max:g} m/s")
+    for l, g in table.groupby("l"):
+        parts = []
+        for kind, rows in g.groupby("kind", sort=False):
+            shown = [
+                f"{r.p_low:.4g} ({r.end_low}) to {r.p_high:.4g} ({r.end_high})" for r in rows.itertuples() if np.isfinite(r.p_low)
+            ]
+            parts.append(f"{kind} " + ("; ".join(shown) or "nowhere in the window"))
+        typer.echo(f"  l = {l:.4g} m: " + " | ".join(parts))

@@ -94,12 +94,13 @@ def test_the_import_graph_of_the_package_has_no_circle():
 def test_below_the_front_ends_only_the_registry_imports_stage_modules():
     """No stage module imports another, nor does the graph machinery or anything below the
     stages (analysis, model, numerics): only the registry, and the front ends (the command
-    line, the Python API) that print a stage's own summaries."""
+    line, the Python API) that print a stage's own summaries, and the design study, which
+    resolves the stages of one plane per caster length."""
     graph = _graph()
     stage_modules = {m for m in graph if m.startswith("shimmy_cli.stages.") and m not in GRAPH_MODULES}
     assert "shimmy_cli.stages.chart" in stage_modules
     front_ends = {"shimmy_cli.cli", "shimmy_cli.options", "shimmy_cli.reports", "shimmy_cli.api", "shimmy_cli.preload"}
-    front_ends.add("shimmy_cli.stages.registry")
+    front_ends |= {"shimmy_cli.stages.registry", "shimmy_cli.design"}
     for module, imported in graph.items():
         if module not in front_ends:
             assert not (imported & stage_modules), f"{module} imports {sorted(imported & stage_modules)}"

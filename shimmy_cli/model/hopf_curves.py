@@ -277,6 +277,31 @@ def crossings_at(p: ModelParameters, curves, l) -> list[tuple[float, float, int]
     return sorted(out)
 
 
+def crossings_at_speed(p: ModelParameters, curves, V: float) -> list[tuple[float, float, int]]:
+    """(l, ω, curve index) of every point where a curve crosses the speed V [m/s]: Newton on
+    R(φ, l) = 0 together with V(φ, l) = V from the chord's crossing (codimension one)."""
+    out = []
+    for c_id, c in enumerate(curves):
+        value = np.asarray(c.V) - V
+        for i in np.flatnonzero(value[:-1] * value[1:] <= 0):
+            if value[i] == value[i + 1]:
+                continue
+            frac = value[i] / (value[i] - value[i + 1])
+            guess = [c.phi[i] + frac * (c.phi[i + 1] - c.phi[i]), c.l[i] + frac * (c.l[i + 1] - c.l[i])]
+
+            def system(u):
+                return np.array([_residual(p, *u), float(speed_and_frequency(p, *u)[0]) - V])
+
+            r = newton(system, None, guess, NewtonOptions(tol=1e-11, step_tol=1e-13, max_iter=30))
+            if not (r.converged and np.all(np.isfinite(r.x))):
+                continue
+            level = float(r.x[1])
+            omega = float(speed_and_frequency(p, *r.x)[1])
+            if all(abs(level - o[0]) > 1e-9 * max(abs(level), 1e-9) or o[2] != c_id for o in out):
+                out.append((level, omega, c_id))
+    return sorted(out)
+
+
 def _segment_intersections(a: np.ndarray, b: np.ndarray, same: bool):
     """(i, j, s, t) for segments a[i]→a[i+1] and b[j]→b[j+1] (rows (x, y)) that cross at
     a[i] + s (a[i+1] - a[i]); same: a and b are one polyline (neighbouring segments skipped)."""

@@ -186,6 +186,14 @@ def unstable_pair_counts(p, caster_length, speeds) -> np.ndarray:
     return counts
 
 
+def stable_throughout(p, caster_length, v_min, v_max) -> bool:
+    """Whether the rectilinear motion is linearly stable at every towing speed in [v_min,
+    v_max] m/s: no unstable root at v_min (`characteristic_roots`) and no exact boundary
+    crossing above it."""
+    count, changes = _pair_count_changes(p, caster_length, v_min, v_max)
+    return count == 0 and not changes
+
+
 def onset_speed(p, caster_length, v_min, v_max) -> float:
     """The lowest speed in [v_min, v_max] at which the rectilinear motion loses stability as V
     increases [m/s]; nan if it is already unstable at v_min or never loses it."""
