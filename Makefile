@@ -53,6 +53,7 @@ figures: setup
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
+	for c in $(CONFIGS); do cp data/results/$$c/design-b_t/design.png docs/design-$$c.png || exit 1; done
 
 docs: figures
 
@@ -71,6 +72,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/bench_continuation.py
 	$(BIN)/python benchmarks/bench_nonlinear_chart.py
 	$(BIN)/python benchmarks/bench_curve_chart.py
+	$(BIN)/python benchmarks/bench_planes.py
 	$(BIN)/python benchmarks/report.py
 
 lint: setup

@@ -105,6 +105,17 @@ def _rows() -> list[tuple[str, str, str, str]]:
                 "",
             )
         )
+    if d := _load("planes"):
+        for r in d["results"]:
+            rows.append(
+                (
+                    "`bench_planes.py`",
+                    f"`shimmy {r['command']}` of {d['config']} in (V, b_t) at l = 0.15 m against (V, l), grid "
+                    f"{d['grid']}, {d['cores']} cores",
+                    f"{r['wall_s_b_t']} s against {r['wall_s_l']} s: {r['ratio']}x",
+                    f"≤ {d['target_ratio']}x",
+                )
+            )
     if d := _load("simulate"):
         rows.append(
             (

@@ -13,7 +13,7 @@ import numpy as np
 import typer
 
 from . import reports
-from .config import load_config, simulation_settings, treadmill_settings
+from .config import caster_plane, load_config, simulation_settings, treadmill_settings
 from .errors import ShimmyInputError
 from .options import Run, check_writable_folder, computing_command, user_errors
 
@@ -253,7 +253,7 @@ def simulate(
     """Simulate the non-smooth model from straight rolling after a yaw kick."""
     from .stages.simulation import run_simulation
 
-    cfg = load_config(config)
+    cfg = caster_plane(load_config(config))
     settings = simulation_settings(speed, caster_length, psi0, omega0, t_end, dt, model=cfg.model)
     if out is not None and out.suffix != ".parquet":
         raise ShimmyInputError(f"--out {str(out)!r} must end in .parquet")

@@ -121,6 +121,14 @@ def base_model(model):
     return model.base if isinstance(model, ParameterPlane) else model
 
 
+def caster_plane(config: Config) -> Config:
+    """The config in the (V, l) plane whatever its `[plane]` table says: for the commands whose
+    caster lengths are physical (simulate, treadmill, compare-measurements, design)."""
+    if base_model(config.model) is config.model:
+        return config
+    return replace(config, model=base_model(config.model), name=Path(config.path).stem if config.path else config.name)
+
+
 def with_plane(config: Config, **overrides) -> Config:
     """The config in the plane (V, parameter) its `[plane]` table (then the overrides:
     parameter, caster_length) names: its model a `model.plane.ParameterPlane` and its name
@@ -180,14 +188,19 @@ class _Namer:
     """Names a setting as the user gave it: the option or keyword they typed, the config
     table's line (and file), or the default."""
 
-    def __init__(self, cls, table: str, config: Config | None, given: set[str]):
+    def __init__(self, cls, table: str, config: Config | None, given: set[str], aliased: bool = False):
         self.fields = {f.name: f for f in fields(cls)}
         self.table, self.config, self.given = table, config, given
+        self.aliased = aliased  # a parameter plane: a window's option is named by its alias (--p-min)
+
+    def _option(self, key: str) -> str:
+        f = self.fields[key]
+        return (self.aliased and f.metadata.get("alias")) or option_name(f)
 
     def __call__(self, key: str, value) -> str:
         if key in self.given:
             if OPTION_STYLE.get() == "cli":
-                option = option_name(self.fields[key])
+                option = self._option(key)
                 values = value if isinstance(value, (list, tuple)) else [value]
                 return " ".join(f"{option} {plain(v)}" for v in values)
             return f"{key}={plain(value)}"
@@ -197,7 +210,7 @@ class _Namer:
     def label(self, key: str) -> str:
         """The setting's name as the user gave it, without its value."""
         if key in self.given:
-            return option_name(self.fields[key]) if OPTION_STYLE.get() == "cli" else key
+            return self._option(key) if OPTION_STYLE.get() == "cli" else key
         return f"[{self.table}] {key}"
 
 
@@ -276,11 +289,11 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
     if wrong:
         raise ShimmyInputError(f"unknown setting {wrong[0]!r} of [{table_name}] (settings: {', '.join(allowed)})")
     given = {k for k, v in overrides.items() if v is not None}
-    name = _Namer(cls, table_name, config, given)
     # in a parameter plane the second axis' window (l_min, l_max) is the parameter's: given as
     # options (a config table's l_min, l_max are its caster lengths), by default around the
     # base model's value
     in_plane = config is not None and base_model(config.model) is not config.model and "l_min" in allowed
+    name = _Namer(cls, table_name, config, given, aliased=in_plane)
     if in_plane:
         table = {k: v for k, v in table.items() if k not in ("l_min", "l_max")}
     table.update({k: overrides[k] for k in given})

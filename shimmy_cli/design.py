@@ -11,7 +11,7 @@ import pandas as pd
 
 from . import store
 from .analysis.design import COLUMNS, design_rows
-from .config import Config, DesignSettings, base_model, chart_settings, continuation_settings, with_plane
+from .config import Config, DesignSettings, caster_plane, chart_settings, continuation_settings, with_plane
 from .executor import Executor
 from .model.plane import axis_symbol_unit
 from .provenance import metadata
@@ -48,9 +48,7 @@ def run_design(config: Config, s: DesignSettings, folder, executor: Executor | N
     executor = executor or Executor()
     folder = Path(folder)
     rows, planes, inputs = [], {}, {}
-    base = config if base_model(config.model) is config.model else None
-    if base is None:
-        raise ValueError("the design runs from a config in the (V, l) plane: drop its [plane] table")
+    config = caster_plane(config)  # its [plane] table, if any, is the design's to set
     for l in s.caster_lengths:
         plane = with_plane(config, parameter=s.parameter, caster_length=l)
         targets = plane_targets(plane, s)

@@ -13,7 +13,16 @@ from typing import Optional
 
 import typer
 
-from .config import OPTION_STYLE, SETTINGS, Config, check_caster_lengths, load_config, option_name, with_plane
+from .config import (
+    OPTION_STYLE,
+    SETTINGS,
+    Config,
+    caster_plane,
+    check_caster_lengths,
+    load_config,
+    option_name,
+    with_plane,
+)
 from .errors import ShimmyInputError, UpstreamNotCurrent
 from .processes import DEFAULT_JOBS
 
@@ -152,6 +161,8 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), upst
         @functools.wraps(func)
         def command(**kwargs):
             config = load_config(kwargs["config"])
+            if "plane" not in tables:  # a command whose caster lengths are physical
+                config = caster_plane(config)
             overrides = {t: {p.name: _given(kwargs[p.name]) for p in ps} for t, ps in settings.items()}
             if "plane" in overrides and "continuation" in overrides:
                 _caster_lengths_as_given(config, overrides)

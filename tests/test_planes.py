@@ -11,6 +11,7 @@ import pytest
 from scipy.optimize import brentq, minimize_scalar
 from typer.testing import CliRunner
 
+from shimmy_cli import store
 from shimmy_cli.cli import app
 from shimmy_cli.config import load_config, with_plane
 from shimmy_cli.executor import SERIAL
@@ -111,7 +112,7 @@ def meta_plane(out):
         (["--parameter", "mass", "--caster-length", "0.15", "--p-min", "-1", "--p-max", "3"], "mass must be positive"),
         (["--parameter", "a", "--caster-length", "0.15"], "'a' cannot be the second axis yet"),
         (["--parameter", "Fz", "--caster-length", "0.15"], "it enters only the nonlinear part"),
-        (["--parameter", "b_t", "--caster-length", "0.15", "--p-min", "0"], "b_t must be positive"),
+        (["--parameter", "b_t", "--caster-length", "0.15", "--p-min", "0"], "--p-min 0.0: b_t must be positive"),
         (["--caster-length", "0.15"], "a caster length is given only with a parameter other than l"),
     ],
 )
@@ -182,9 +183,24 @@ def test_continue_takes_sections_in_either_plane(args, sections, fixed, tmp_path
     [
         (["--parameter", "b_t", "--caster-length", "0.15", "--caster-length", "0.2"], "fixes one caster length"),
         (["--parameter", "b_t", "--caster-length", "0.15", "--section", "-0.5"], "--section -0.5: b_t must be positive"),
-        (["--parameter", "b_t", "--caster-length", "0.15", "--p-min", "0"], "b_t must be positive"),
+        (["--parameter", "b_t", "--caster-length", "0.15", "--p-min", "0"], "--p-min 0.0: b_t must be positive"),
     ],
 )
 def test_bad_sections_of_a_plane_are_refused(args, message, tmp_path):
     result = CliRunner().invoke(app, ["continue", "--config", "configs/paper-damped.toml", "--out", str(tmp_path / "o"), *args])
     assert result.exit_code == 2 and message in result.output and "Traceback" not in result.output, result.output
+
+
+def test_commands_with_physical_caster_lengths_ignore_a_plane_table(tmp_path):
+    """simulate, treadmill, compare-measurements and design read --caster-length as a caster
+    length even where the config's [plane] table names another parameter."""
+    text = Path("configs/paper-damped.toml").read_text()
+    path = tmp_path / "trolley.toml"
+    path.write_text(text + '\n[plane]\nparameter = "b_t"\ncaster_length = 0.1\n')
+    out = tmp_path / "run.parquet"
+    args = ["simulate", "--config", str(path), "--speed", "0.62", "--caster-length", "0.15", "--psi0", "0.05"]
+    result = CliRunner().invoke(app, [*args, "--t-end", "1", "--out", str(out), "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert "simulate trolley:" in result.output
+    model = store.read_table(out)[1]["model"]
+    assert "plane" not in model and model["b_t"] == 0.61
