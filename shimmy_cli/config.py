@@ -174,6 +174,19 @@ def setting(
     return field(default=default, metadata=meta | dict(option=option, default_text=default_text, alias=alias))
 
 
+def _axis_low(default, what: str, **more):
+    """The lower end l_min of a window's second axis: a caster length [m], in a parameter plane
+    the parameter's lowest value (its option's alias --p-min)."""
+    help_text = f"{what} (a plane's parameter: its lowest value)."
+    return setting(default, help=help_text, unit="m", minimum=0, why="caster length", alias="--p-min", **more)
+
+
+def _axis_high(default, what: str, **more):
+    """The upper end l_max of a window's second axis (alias --p-max)."""
+    help_text = f"{what} (a plane's parameter: its highest value)."
+    return setting(default, help=help_text, unit="m", below=MAX_CASTER, why="m", alias="--p-max", **more)
+
+
 def option_name(f) -> str:
     """The command-line option of a settings field."""
     return f.metadata.get("option") or "--" + f.name.replace("_", "-")
@@ -383,22 +396,8 @@ class ChartSettings(_Settings):
     v_min: float = setting(0.1, help="Lowest towing speed.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
     v_max: float = setting(3.0, help="Highest towing speed.", unit="m/s", below=MAX_SPEED, why="m/s")
     n_v: int = setting(200, help="Number of speeds in the grid.", below=20001)
-    l_min: float = setting(
-        0.0,
-        help="Shortest caster length (a plane's parameter: its lowest value).",
-        unit="m",
-        minimum=0,
-        why="caster length",
-        alias="--p-min",
-    )
-    l_max: float = setting(
-        0.3,
-        help="Longest caster length (a plane's parameter: its highest value).",
-        unit="m",
-        below=MAX_CASTER,
-        why="m",
-        alias="--p-max",
-    )
+    l_min: float = _axis_low(0.0, "Shortest caster length")
+    l_max: float = _axis_high(0.3, "Longest caster length")
     n_l: int = setting(150, help="Number of caster lengths (a plane's parameter values) in the grid.", below=20001, alias="--n-p")
     steps_per_period: int = setting(24, help="Semi-discretisation steps per natural period.", minimum=2, below=2001)
     min_steps_per_delay: int = setting(20, help="Least semi-discretisation steps per delay 2a/V.", minimum=2, below=2001)
@@ -558,24 +557,8 @@ class CurveSettings(_Settings):
     v_max: float | None = setting(
         None, help="Highest towing speed.", unit="m/s", below=MAX_SPEED, why="m/s", default_text=_CHARTS
     )
-    l_min: float | None = setting(
-        None,
-        help="Shortest caster length (a plane's parameter: its lowest value).",
-        unit="m",
-        minimum=0,
-        why="caster length",
-        default_text=_CHARTS,
-        alias="--p-min",
-    )
-    l_max: float | None = setting(
-        None,
-        help="Longest caster length (a plane's parameter: its highest value).",
-        unit="m",
-        below=MAX_CASTER,
-        why="m",
-        default_text=_CHARTS,
-        alias="--p-max",
-    )
+    l_min: float | None = _axis_low(None, "Shortest caster length", default_text=_CHARTS)
+    l_max: float | None = _axis_high(None, "Longest caster length", default_text=_CHARTS)
     l_levels: int = setting(25, help="Levels of l scanned for starts of Hopf curves.", minimum=2, below=1001)
     phi_levels: int = setting(400, help="Levels of the delay phase scanned for starts of Hopf curves.", minimum=2, below=10001)
     step_max: float = setting(0.2, help="Largest step along a Hopf curve (scaled).", minimum=0, exclusive=True, below=2.0)
@@ -667,22 +650,8 @@ class ContinuationSettings(_Settings):
     """
 
     n_sections: int = setting(5, help="Number of sections in [l-min, l-max] (without --section).", minimum=1, below=1001)
-    l_min: float = setting(
-        0.1,
-        help="Shortest section caster length (a plane's parameter: its lowest value).",
-        unit="m",
-        minimum=0,
-        why="caster length",
-        alias="--p-min",
-    )
-    l_max: float = setting(
-        0.3,
-        help="Longest section caster length (a plane's parameter: its highest value).",
-        unit="m",
-        below=MAX_CASTER,
-        why="m",
-        alias="--p-max",
-    )
+    l_min: float = _axis_low(0.1, "Shortest section caster length")
+    l_max: float = _axis_high(0.3, "Longest section caster length")
     v_min: float = setting(0.3, help="Lowest speed of the window.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
     v_max: float = setting(1.6, help="Highest speed of the window.", unit="m/s", below=MAX_SPEED, why="m/s")
     intervals: int = setting(40, help="Collocation intervals per period.", minimum=4, below=1001)
@@ -815,10 +784,10 @@ class DesignSettings(_Settings):
     l_max: float = setting(0.3, help="Longest caster length.", unit="m", below=MAX_CASTER, why="m")
     n_l: int = setting(5, help="Number of caster lengths in [l-min, l-max].", minimum=1, below=201)
     p_min: float | None = setting(
-        None, help="Lowest value of the parameter searched (its unit).", default_text="a quarter of the config's value"
+        None, help="Lowest value of the parameter searched (its unit).", default_text="a quarter of the config's value (0.01 where it is 0)"
     )
     p_max: float | None = setting(
-        None, help="Highest value of the parameter searched (its unit).", default_text="twice the config's value"
+        None, help="Highest value of the parameter searched (its unit).", default_text="twice the config's value (1 where it is 0)"
     )
     n_sections: int = setting(5, help="Sections per plane that label its domains (the stable cycles).", minimum=1, below=101)
 

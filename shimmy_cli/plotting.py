@@ -506,12 +506,22 @@ def _end_marker(kind) -> dict:
     return dict(marker=marker, ls="", color="k", mfc="k" if filled else "white", ms=6, label=text)
 
 
+SAME_FEATURE = 0.25  # relative change in V up to which neighbouring ends of one kind are one curve feature
+
+
 def _safe_band(ax, rows, colour):
-    """One kind's safe intervals against l: a region between neighbouring caster lengths with
-    as many intervals (their ends joined), a bar at each caster length, markers at the ends."""
+    """One kind's safe intervals against l: a bar at each caster length, markers at its ends,
+    and a region between neighbouring caster lengths whose intervals end alike (as many, each
+    end of the same kind at nearly the same speed: the same curve feature, so joining them is an
+    interpolation; elsewhere the bars stand alone)."""
     by_l = [(l, g.dropna(subset=["p_low"]).sort_values("p_low")) for l, g in rows.groupby("l")]
     for (l1, a), (l2, b) in zip(by_l[:-1], by_l[1:], strict=True):
-        if len(a) == len(b):
+        alike = len(a) == len(b) and all(
+            list(a[f"end_{side}"]) == list(b[f"end_{side}"])
+            and np.allclose(a[f"V_{side}"], b[f"V_{side}"], rtol=SAME_FEATURE, equal_nan=True)
+            for side in ("low", "high")
+        )
+        if alike:
             for (_, r1), (_, r2) in zip(a.iterrows(), b.iterrows(), strict=True):
                 ax.fill([l1, l2, l2, l1], [r1.p_low, r2.p_low, r2.p_high, r1.p_high], color=colour, alpha=0.35, lw=0)
     for l, g in by_l:
@@ -541,7 +551,8 @@ def design_figure(table, settings, value, unit, name=""):
             settings.l_min - 0.02 * (settings.l_max - settings.l_min + 1e-3),
             settings.l_max + 0.02 * (settings.l_max - settings.l_min + 1e-3),
         )
-        ax.set_ylim(settings.p_min, settings.p_max)
+        low = min(settings.p_min, value)  # the config's own value shown even below the window
+        ax.set_ylim(low - 0.02 * (settings.p_max - low), settings.p_max)
     axes[0].set_ylabel(symbol)
     handles = [
         Patch(facecolor=kinds["linear"][0], alpha=0.6, label="safe: linear"),
