@@ -784,10 +784,14 @@ class DesignSettings(_Settings):
     l_max: float = setting(0.3, help="Longest caster length.", unit="m", below=MAX_CASTER, why="m")
     n_l: int = setting(5, help="Number of caster lengths in [l-min, l-max].", minimum=1, below=201)
     p_min: float | None = setting(
-        None, help="Lowest value of the parameter searched (its unit).", default_text="a quarter of the config's value (0.01 where it is 0)"
+        None,
+        help="Lowest value of the parameter searched (its unit).",
+        default_text="a quarter of the config's value (0.01 where it is 0)",
     )
     p_max: float | None = setting(
-        None, help="Highest value of the parameter searched (its unit).", default_text="twice the config's value (1 where it is 0)"
+        None,
+        help="Highest value of the parameter searched (its unit).",
+        default_text="twice the config's value (1 where it is 0)",
     )
     n_sections: int = setting(5, help="Sections per plane that label its domains (the stable cycles).", minimum=1, below=101)
 
