@@ -314,6 +314,20 @@ def info(file: Path = typer.Argument(..., help="A Parquet file a shimmy stage wr
     typer.echo(describe_file(file))
 
 
+@app.command()
+@user_errors
+def export(
+    file: Path = typer.Argument(..., help="A Parquet file a shimmy stage wrote."),
+    to: str = typer.Option("csv", "--to", help="csv (units and provenance in # header lines) or mat (MATLAB)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="The file to write [default: FILE with .csv or .mat]."),
+):
+    """Any output table as CSV or as a MATLAB file (a struct `data` of columns, a struct `units`,
+    the string `provenance`), for MATLAB, COCO or DDE-BIFTOOL."""
+    from .export import export_file
+
+    typer.echo(f"  wrote {export_file(file, to, out)}")
+
+
 @app.command(name="run")
 @user_errors
 def run_pipeline(

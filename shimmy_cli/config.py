@@ -7,6 +7,7 @@ Every problem raises `ShimmyInputError` with a one-line message naming the key a
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import math
 import tomllib
@@ -55,8 +56,14 @@ class Config:
         return stable_hash(model_record(self.model))
 
 
-def _number(table: str, key: str, value) -> float:
-    return _finite(f"[{table}] {key} = {value!r}", value)
+def _number(table: str, key: str, value, source: str = "config") -> float:
+    return _finite(f"{source}: [{table}] {key} = {value!r}", value)
+
+
+def did_you_mean(word: str, choices) -> str:
+    """' (did you mean X?)' for the closest of choices to a mistyped word, else ''."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
 
 
 def parse_model(table: dict, source: str = "config"):
@@ -69,12 +76,17 @@ def parse_model(table: dict, source: str = "config"):
     cls = TYRES[tyre]
     keys = tuple(f.name for f in fields(cls))
     missing = [k for k in keys if k not in table]
-    if missing:
-        raise ShimmyInputError(f"{source}: missing key [model] {missing[0]}")
     unknown = sorted(set(table) - set(keys))
+    if missing:
+        # a stray key beside a missing one is most likely the missing one mistyped
+        stray = next((u for u in unknown if did_you_mean(u, missing)), None)
+        hint = f"; [model] {stray} is no key{did_you_mean(stray, missing)}" if stray else ""
+        raise ShimmyInputError(f"{source}: missing key [model] {missing[0]}{hint}")
     if unknown:
-        raise ShimmyInputError(f"{source}: unknown key [model] {unknown[0]} (allowed: tyre, {', '.join(keys)})")
-    values = {k: _number("model", k, table[k]) for k in keys}
+        raise ShimmyInputError(
+            f"{source}: unknown key [model] {unknown[0]}{did_you_mean(unknown[0], keys)} (allowed: tyre, {', '.join(keys)})"
+        )
+    values = {k: _number("model", k, table[k], source) for k in keys}
     for k in cls.POSITIVE:
         if values[k] <= 0:
             raise ShimmyInputError(f"{source}: [model] {k} = {table[k]!r} must be positive")
@@ -106,7 +118,8 @@ def load_config(path) -> Config:
                 f"{path}: top-level key {key} = {value!r}: every key belongs in a table ([model], [chart], ...)"
             )
         if key not in TABLES:
-            raise ShimmyInputError(f"{path}: unknown table [{key}] (allowed: {', '.join(TABLES)})")
+            hint = did_you_mean(f"[{key}]", [f"[{t}]" for t in TABLES])
+            raise ShimmyInputError(f"{path}: unknown table [{key}]{hint} (allowed: {', '.join(TABLES)})")
     if not isinstance(data.get("model"), dict):
         raise ShimmyInputError(f"{path}: missing table [model]")
     model = parse_model(data["model"], str(path))
@@ -297,10 +310,15 @@ def _settings(cls, table_name: str, config: Config | None, overrides: dict):
     allowed = {f.name: f.type for f in fields(cls)}
     unknown = sorted(set(table) - set(allowed))
     if unknown:
-        raise ShimmyInputError(f"[{table_name}] unknown key {unknown[0]} (allowed: {', '.join(allowed)})")
+        where = f"{config.path}: " if config is not None and config.path else ""
+        raise ShimmyInputError(
+            f"{where}[{table_name}] unknown key {unknown[0]}{did_you_mean(unknown[0], allowed)} (allowed: {', '.join(allowed)})"
+        )
     wrong = sorted(set(overrides) - set(allowed))
     if wrong:
-        raise ShimmyInputError(f"unknown setting {wrong[0]!r} of [{table_name}] (settings: {', '.join(allowed)})")
+        raise ShimmyInputError(
+            f"unknown setting {wrong[0]!r} of [{table_name}]{did_you_mean(wrong[0], allowed)} (settings: {', '.join(allowed)})"
+        )
     given = {k for k, v in overrides.items() if v is not None}
     # in a parameter plane the second axis' window (l_min, l_max) is the parameter's: given as
     # options (a config table's l_min, l_max are its caster lengths), by default around the

@@ -50,6 +50,16 @@ def refused(result, words):
         ("chart = 5\n" + config_text(), ["top-level key chart = 5"]),
         (config_text(extra="\n[chart]\nsteps_per_period = 1e9\n"), ["steps_per_period = 1000000000 must be at most 2000"]),
         (config_text(extra="\n[chart]\nn_v = 10000000\n"), ["n_v = 10000000 must be at most 20000"]),
+        # a typo is answered with the key meant, and every config message names the file
+        (
+            config_text().replace("mass =", "mas ="),
+            ["rig.toml: missing key [model] mass; [model] mas is no key (did you mean mass?)"],
+        ),
+        (config_text({"mass": "8"}), ["rig.toml: [model] mass = '8' is not a finite number"]),
+        (config_text({"massa": 1.0}), ["unknown key [model] massa (did you mean mass?)"]),
+        (config_text(extra="\n[charts]\nn_v = 10\n"), ["unknown table [charts] (did you mean [chart]?)"]),
+        (config_text(extra="\n[chart]\nn_vv = 10\n"), ["rig.toml: [chart] unknown key n_vv (did you mean n_v?)"]),
+        (config_text(extra="\n[chart]\nzzz = 10\n"), ["rig.toml: [chart] unknown key zzz (allowed: v_min"]),
     ],
 )
 def test_bad_configs_are_refused(tmp_path, text, words):
