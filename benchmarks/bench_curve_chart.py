@@ -22,14 +22,11 @@ from __future__ import annotations
 import os
 import shutil
 import statistics
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
-from results_io import write_result
+from results_io import timed_shimmy, write_result
 
 from shimmy_cli import store
 from shimmy_cli.analysis import labels as lstage
@@ -56,12 +53,6 @@ def _config(folder: Path, name: str, continuation: str) -> Path:
     return path
 
 
-def _timed(args, env) -> float:
-    t0 = time.perf_counter()
-    subprocess.run([str(Path(sys.executable).parent / "shimmy"), *args, "--jobs", "2", "--quiet"], check=True, env=env)
-    return time.perf_counter() - t0
-
-
 def main(repeats: int = REPEATS):
     compile_kernels()  # into numba's cache before timing (as `make setup` does; both runs would share it)
     runs = {"curves": [], "curves_3": [], "sections": []}
@@ -77,7 +68,7 @@ def main(repeats: int = REPEATS):
             for name, (cfg, command) in configs.items():
                 shutil.rmtree(tmp / name, ignore_errors=True)
                 args = ["--out", str(tmp / name), "--no-cache"]
-                runs[name].append(_timed([command, "--config", str(cfg), *args], env))
+                runs[name].append(timed_shimmy([command, "--config", str(cfg), *args], env))
         t_curves, t_three, t_sections = (statistics.median(runs[n]) for n in ("curves", "curves_3", "sections"))
         areas, _ = store.read_table(tmp / "curves" / "domain_areas.parquet")
         areas_3, _ = store.read_table(tmp / "curves_3" / "domain_areas.parquet")

@@ -16,13 +16,11 @@ from __future__ import annotations
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-from results_io import write_result
+from results_io import timed_shimmy, write_result
 
 from shimmy_cli import store
 from shimmy_cli.model.warmup import compile_kernels
@@ -43,12 +41,6 @@ def _config(folder: Path) -> Path:
     return path
 
 
-def _timed(args, env) -> float:
-    t0 = time.perf_counter()
-    subprocess.run([str(Path(sys.executable).parent / "shimmy"), *args, "--jobs", "2", "--quiet"], check=True, env=env)
-    return time.perf_counter() - t0
-
-
 def main(repeats: int = REPEATS):
     compile_kernels()
     runs = {(plane, folds): [] for plane in PLANES for folds in (False, True)}
@@ -62,7 +54,7 @@ def main(repeats: int = REPEATS):
                 out = tmp / f"{plane}-{folds}"
                 shutil.rmtree(out, ignore_errors=True)
                 args = ["curves", "--config", str(cfg), "--out", str(out), "--no-cache", *PLANES[plane]]
-                times.append(_timed(args + ([] if folds else ["--no-folds"]), env))
+                times.append(timed_shimmy(args + ([] if folds else ["--no-folds"]), env))
                 curves, _ = store.read_table(out / "hopf_curves.parquet")
                 counts[(plane, folds)] = (int(curves["curve_id"].nunique()), len(curves))
                 if folds:
