@@ -211,9 +211,10 @@ def compare_measurements(run: Run):
     and computes the measured caster lengths they lack beside them (continuation, Floquet,
     labels; cached, not written to the folder)."""
     from .config import compare_settings
-    from .stages.compare import measured_table, summary
+    from .stages.compare import measured_table, summary, unit_notes
 
-    measured_table(compare_settings(run.config, **run.overrides["compare"]))  # the file validated before anything runs
+    settings = compare_settings(run.config, **run.overrides["compare"])
+    measured_table(settings)  # the file validated before anything runs
     (out,) = run.stages([("compare", run.overrides["compare"])])
     s, model = summary(out["comparison"]), out["comparison_model"]
     typer.echo(
@@ -226,6 +227,9 @@ def compare_measurements(run: Run):
             f"  {name:5s}: bias {d['bias']:+.4f} m/s, RMS {d['rms']:.4f} m/s, max |err| {d['max_abs']:.4f} m/s, {d['points']} pts"
         )
     typer.echo(f"  measured decay inside the model's bistable band: {100 * s['inside_band']:.0f} %")
+    window = (out.inputs["continue"].settings["v_min"], out.inputs["continue"].settings["v_max"])
+    for note in unit_notes(out["comparison"], window, settings.speed_unit):
+        typer.echo(f"warning: {note}", err=True)
     for r in model.itertuples():
         if not np.isfinite(r.V_onset_model):
             typer.echo(f"warning: l = {r.l:g} m: the rectilinear motion does not lose stability in the speed window", err=True)

@@ -458,6 +458,18 @@ def section_chart_figure(chart, folds, params, title=""):
     return fig
 
 
+def _hold_points(ax, values, axis="x"):
+    """Widen an axis so that every finite measured value lies inside it, off its edges (a
+    point the legend lists is never off the axes, nor cut in half by them)."""
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    get, set_ = (ax.get_xlim, ax.set_xlim) if axis == "x" else (ax.get_ylim, ax.set_ylim)
+    if values.size and (values.min() <= get()[0] or values.max() >= get()[1]):
+        lo, hi = min(get()[0], values.min()), max(get()[1], values.max())
+        pad = 0.03 * (hi - lo)
+        set_(lo - pad * (values.min() <= lo), hi + pad * (values.max() >= hi))
+
+
 def comparison_figure(comparison, model, chart, branches, labels, params, title="", max_sections=3):
     """Measured onset/decay speeds over the nonlinear chart with the model's, and the sections
     of up to max_sections measured caster lengths with the measured speeds (seed Fig. 11)."""
@@ -472,6 +484,8 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
     ax.plot(m["V_decay_model"], m["l"], "-", color="#2166ac", lw=1, label="model decay (fold)")
     ax.plot(comparison["V_onset"].to_numpy(), comparison["l"].to_numpy(), "+", color="#b2182b", ms=7, label="measured onset")
     ax.plot(comparison["V_decay"].to_numpy(), comparison["l"].to_numpy(), "x", color="#2166ac", ms=6, label="measured decay")
+    _hold_points(ax, comparison[["V_onset", "V_decay"]].to_numpy(float))
+    _hold_points(ax, comparison["l"].to_numpy(float), axis="y")
     ax.set_xlabel("belt speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
     ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
@@ -485,6 +499,7 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
         for col, colour in (("V_onset", "#b2182b"), ("V_decay", "#2166ac")):
             speeds = np.unique(rows[col].to_numpy())
             axs.vlines(speeds, 0, 1, transform=axs.get_xaxis_transform(), color=colour, lw=0.8, alpha=0.7)
+        _hold_points(axs, rows[["V_onset", "V_decay"]].to_numpy(float))
         axs.set_title(f"l = {l:.3g} m (lines: measured onset/decay)", fontsize=9)
     fig.tight_layout()
     return fig

@@ -112,7 +112,7 @@ def _compare_both(tmp, damped):
         "\n[continuation]\ncaster_lengths = [0.15]\n"
     )
     results = {}
-    for name, path, unit in (("ms", EXAMPLE, "ms"), ("kmh", kmh_file, "kmh")):
+    for name, path, unit in (("ms", EXAMPLE, "ms"), ("kmh", kmh_file, "kmh"), ("kmh_as_ms", kmh_file, "ms")):
         out = tmp / name
         args = ["compare-measurements", "--config", str(config), "--measurements", str(path), "--out", str(out), "--quiet"]
         result = CliRunner().invoke(app, args + ["--speed-unit", unit])
@@ -143,3 +143,28 @@ def test_kmh_input_gives_the_same_result(comparisons):
     num = [c for c in cmp.COLUMNS if c not in ("run", "inside_band")]
     np.testing.assert_allclose(a[num].to_numpy(float), b[num].to_numpy(float), rtol=1e-12, atol=1e-12)
     assert (a["inside_band"] == b["inside_band"]).all()
+
+
+def test_kmh_read_as_ms_is_warned_about(comparisons):
+    """The km/h file compared as m/s: its speeds are 3.6 times the model's and beyond its
+    window, and the command says so (naming --speed-unit kmh); the right units do not warn."""
+    _, output, _ = comparisons["kmh_as_ms"]
+    assert "are they in km/h? Give --speed-unit kmh" in output
+    assert "measured speeds lie outside the model's speed window" in output
+    for name in ("ms", "kmh"):
+        assert "warning: the measured speeds are" not in comparisons[name][1]
+
+
+def test_the_comparison_axes_hold_every_measured_point():
+    import matplotlib.pyplot as plt
+
+    from shimmy_cli.plotting import _hold_points
+
+    fig, ax = plt.subplots()
+    ax.set_xlim(0.3, 1.6)
+    _hold_points(ax, np.array([[0.5, 0.9], [1.0, np.nan]]))
+    assert ax.get_xlim() == (0.3, 1.6)  # inside already: unchanged
+    _hold_points(ax, np.array([[2.5, 4.3], [0.2, 3.1]]))
+    lo, hi = ax.get_xlim()
+    assert lo < 0.2 and hi > 4.3
+    plt.close(fig)

@@ -91,6 +91,36 @@ def compare(measured: pd.DataFrame, model: pd.DataFrame) -> pd.DataFrame:
     return out[COLUMNS].reset_index(drop=True)
 
 
+KMH_RATIO = (3.0, 4.3)  # measured over model speeds in this band (3.6 = km/h per m/s) look like km/h read as m/s
+MS_RATIO = (1 / 4.3, 1 / 3.0)  # ... and in this one like m/s read as km/h
+
+
+def unit_notes(comparison: pd.DataFrame, v_window, speed_unit: str) -> list[str]:
+    """Warnings on implausible measured speeds: their median ratio to the model's near 3.6 or
+    1/3.6 (a unit mistaken: the likely --speed-unit named), and measured speeds outside the
+    model's speed window v_window (m/s), where the model says nothing."""
+    notes = []
+    measured = comparison[["V_onset", "V_decay"]].to_numpy(float).ravel()
+    model = comparison[["V_onset_model", "V_decay_model"]].to_numpy(float).ravel()
+    both = np.isfinite(measured) & np.isfinite(model) & (model > 0)
+    if both.any():
+        ratio = float(np.median(measured[both] / model[both]))
+        if speed_unit == "ms" and KMH_RATIO[0] <= ratio <= KMH_RATIO[1]:
+            notes.append(
+                f"the measured speeds are {ratio:.2f} times the model's (3.6 = km/h per m/s): are they in km/h? "
+                "Give --speed-unit kmh"
+            )
+        elif speed_unit == "kmh" and MS_RATIO[0] <= ratio <= MS_RATIO[1]:
+            notes.append(f"the measured speeds are {ratio:.3g} times the model's (1/3.6): are they in m/s? Drop --speed-unit kmh")
+    outside = np.isfinite(measured) & ((measured < v_window[0]) | (measured > v_window[1]))
+    if outside.any():
+        notes.append(
+            f"{int(outside.sum())} of {int(np.isfinite(measured).sum())} measured speeds lie outside the model's speed window "
+            f"{v_window[0]:g}-{v_window[1]:g} m/s (from {np.nanmin(measured):.3g} to {np.nanmax(measured):.3g} m/s)"
+        )
+    return notes
+
+
 def summary(comparison: pd.DataFrame) -> dict:
     """bias (mean), RMS and max |error| [m/s] of onset and decay, and the fraction inside the band."""
     out = {}
