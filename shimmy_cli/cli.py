@@ -164,12 +164,17 @@ def continue_(run: Run):
     Reads the Hopf stage's outputs in the output folder; computes the chart and Hopf stages
     first if they are missing or stale.
     """
-    (out,) = run.stages([("continue", run.overrides["continuation"])])
+    from .analysis.windows import window_notes
+
+    out, chart = run.stages([("continue", run.overrides["continuation"])], also=("chart",))
     b = out["branches"]
     typer.echo(
         f"continue {run.config.name}: {len(out.settings['sections'])} sections, {len(b.groupby(['l', 'branch_id']))} "
         f"branches, {len(b)} points, {len(out['folds'])} folds" + _origin(out)
     )
+    window = (out.settings["v_min"], out.settings["v_max"])
+    for note in window_notes(run.config.model, out.settings["sections"], b, chart["chart"], window):
+        typer.echo(f"note: {note}", err=True)
     _report_written(out.paths)
 
 

@@ -1,6 +1,7 @@
 """CLI input validation, atomic writes, metadata and the cache."""
 
 import re
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -165,3 +166,26 @@ def test_parallel_and_serial_results_are_identical(damped):
     two, b2 = chart_stage.compute_chart(damped.model, settings, Executor(jobs=2, progress=False))
     pd.testing.assert_frame_equal(one, two)
     pd.testing.assert_frame_equal(b1, b2)
+
+
+def test_continue_notes_what_its_window_leaves_out(tmp_path):
+    """A section with no Hopf point in the speed window (l = 0.04 m, below a: straight rolling
+    stable at every speed, by the exact root count) is named with the reason, and the chart's
+    unstable points outside the sections' span are noted; sections spanning the chart's
+    unstable points draw no such note."""
+    from shimmy_cli.analysis.windows import window_notes
+
+    text = Path("configs/paper-damped.toml").read_text().replace("n_v = 200", "n_v = 40").replace("n_l = 150", "n_l = 20")
+    (tmp_path / "rig.toml").write_text(text)
+    model = load_config(tmp_path / "rig.toml").model
+    assert linear.unstable_pair_counts(model, 0.04, [0.3, 1.6]).max() == 0  # the oracle for the reason given
+    args = ["continue", "--config", str(tmp_path / "rig.toml"), "--section", "0.04", "--section", "0.15"]
+    result = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "o"), "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert "2 sections, 1 branches" in result.output
+    assert "section l = 0.04 m: no Hopf point at 0.3-1.6 m/s (straight rolling stable at every speed there)" in result.output
+    assert "outside the sections' span l = 0.04 m to l = 0.15 m" in result.output
+    chart = store.read_table(tmp_path / "o" / "chart.parquet")[0]
+    branches = store.read_table(tmp_path / "o" / "branches.parquet")[0]
+    covered = window_notes(model, [0.0, 0.15, 0.3], branches, chart, (0.3, 1.6))
+    assert not any("outside the sections' span" in n for n in covered), covered
