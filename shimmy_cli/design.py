@@ -13,7 +13,7 @@ from . import store
 from .analysis.design import COLUMNS, design_rows
 from .config import Config, DesignSettings, caster_plane, chart_settings, continuation_settings, with_plane
 from .executor import Executor
-from .model.plane import axis_symbol_unit
+from .model.plane import parameter_unit
 from .provenance import metadata
 
 
@@ -64,7 +64,7 @@ def run_design(config: Config, s: DesignSettings, folder, executor: Executor | N
         rows += design_rows(plane.model, l, tables, s.v_min, s.v_max, s.p_min, s.p_max)
         inputs[f"l={l:.6g}"] = by_stage["domains"].input_hash
     table = pd.DataFrame(rows, columns=COLUMNS)
-    _, unit = axis_symbol_unit(with_plane(config, parameter=s.parameter, caster_length=s.l_min).model)
+    unit = parameter_unit(config.model, s.parameter)
     table.attrs["units"] = {"p_low": unit, "p_high": unit, "V_low": "m/s", "V_high": "m/s"}
     meta = metadata("design", config, s.as_dict() | {"unit": unit}, hashed=s.as_dict(), inputs=inputs)
     folder.mkdir(parents=True, exist_ok=True)

@@ -98,10 +98,10 @@ def label_summary(name, s, areas, model):
 
 def design(config, s, table):
     """The design table as lines: per caster length, the safe intervals of each kind."""
-    from .config import with_plane
-    from .model.plane import axis_symbol_unit
+    from .config import base_model
+    from .model.plane import parameter_unit
 
-    symbol, unit = axis_symbol_unit(with_plane(config, parameter=s.parameter, caster_length=s.l_min).model)
+    symbol, unit = s.parameter, parameter_unit(base_model(config.model), s.parameter)
     typer.echo(f"design {config.name}: {symbol} [{unit}] safe for every V in {s.v_min:g}-{s.v_max:g} m/s")
     for l, g in table.groupby("l"):
         parts = []

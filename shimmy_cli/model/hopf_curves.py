@@ -145,10 +145,14 @@ def _window_exit(p, inside, outside, window: Window):
 
         frac = (edge - V_in) / (V_out - V_in) if np.isfinite(V_out) and V_out != V_in else 0.5
     guess = np.asarray(inside) + np.clip(frac, 0.0, 1.0) * (np.asarray(outside) - np.asarray(inside))
-    r = newton(lambda u: np.array([_residual(p, *u), condition(u)]), None, guess, NewtonOptions(tol=1e-11, max_iter=30))
-    if r.converged and np.all(np.isfinite(r.x)):
-        return tuple(float(v) for v in r.x)
-    return None
+    return _solve_on_curve(p, condition, guess, NewtonOptions(tol=1e-11, max_iter=30))
+
+
+def _solve_on_curve(p, condition, guess, options: NewtonOptions):
+    """The point (φ, l) of a Hopf curve where condition(φ, l) = 0: Newton on R = 0 together
+    with it from guess; None where it fails."""
+    r = newton(lambda u: np.array([_residual(p, *u), condition(u)]), None, guess, options)
+    return tuple(float(v) for v in r.x) if r.converged and np.all(np.isfinite(r.x)) else None
 
 
 def _trace_one_way(p, seed, direction, window, options, scale, closure):
@@ -280,6 +284,10 @@ def crossings_at(p: ModelParameters, curves, l) -> list[tuple[float, float, int]
 def crossings_at_speed(p: ModelParameters, curves, V: float) -> list[tuple[float, float, int]]:
     """(l, ω, curve index) of every point where a curve crosses the speed V [m/s]: Newton on
     R(φ, l) = 0 together with V(φ, l) = V from the chord's crossing (codimension one)."""
+
+    def at_speed(u):
+        return float(speed_and_frequency(p, *u)[0]) - V
+
     out = []
     for c_id, c in enumerate(curves):
         value = np.asarray(c.V) - V
@@ -288,15 +296,11 @@ def crossings_at_speed(p: ModelParameters, curves, V: float) -> list[tuple[float
                 continue
             frac = value[i] / (value[i] - value[i + 1])
             guess = [c.phi[i] + frac * (c.phi[i + 1] - c.phi[i]), c.l[i] + frac * (c.l[i + 1] - c.l[i])]
-
-            def system(u):
-                return np.array([_residual(p, *u), float(speed_and_frequency(p, *u)[0]) - V])
-
-            r = newton(system, None, guess, NewtonOptions(tol=1e-11, step_tol=1e-13, max_iter=30))
-            if not (r.converged and np.all(np.isfinite(r.x))):
+            found = _solve_on_curve(p, at_speed, guess, NewtonOptions(tol=1e-11, step_tol=1e-13, max_iter=30))
+            if found is None:
                 continue
-            level = float(r.x[1])
-            omega = float(speed_and_frequency(p, *r.x)[1])
+            level = found[1]
+            omega = float(speed_and_frequency(p, *found)[1])
             if all(abs(level - o[0]) > 1e-9 * max(abs(level), 1e-9) or o[2] != c_id for o in out):
                 out.append((level, omega, c_id))
     return sorted(out)

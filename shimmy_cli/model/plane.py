@@ -48,7 +48,7 @@ class ParameterPlane:
         return getattr(self.base, name)
 
     def as_dict(self) -> dict:
-        unit = getattr(self.base, "UNITS", {}).get(self.parameter, "")
+        unit = parameter_unit(self.base, self.parameter)
         return self.base.as_dict() | {"plane": self.parameter, "plane_unit": unit, "plane_caster_length": self.caster_length}
 
     def at(self, x):
@@ -228,11 +228,16 @@ def axis_unit(model) -> float:
     return value / 15 if value > 0 else 0.01
 
 
+def parameter_unit(base, name: str) -> str:
+    """The unit of the base model's parameter `name` as its class declares it ('' if none)."""
+    return getattr(base, "UNITS", {}).get(name, "")
+
+
 def axis_symbol_unit(model) -> tuple[str, str]:
     """(the second axis' symbol, its unit): ("l", "m") in the (V, l) plane."""
     if not isinstance(model, ParameterPlane):
         return CASTER, "m"
-    return model.parameter, getattr(model.base, "UNITS", {}).get(model.parameter, "")
+    return model.parameter, parameter_unit(model.base, model.parameter)
 
 
 def coordinate(model, value: float, digits: int = 4) -> str:
@@ -250,5 +255,5 @@ def axis_label(model) -> str:
     """The second axis' label with its unit."""
     if not isinstance(model, ParameterPlane):
         return "caster length l [m]"
-    unit = getattr(model.base, "UNITS", {}).get(model.parameter, "")
-    return f"{model.parameter} [{unit}]" if unit else model.parameter
+    symbol, unit = axis_symbol_unit(model)
+    return f"{symbol} [{unit}]" if unit else symbol
