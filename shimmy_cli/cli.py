@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import os
 import shlex
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Optional
 
@@ -15,7 +17,7 @@ import typer
 from . import reports
 from .config import caster_plane, load_config, simulation_settings, treadmill_settings
 from .errors import ShimmyInputError
-from .options import Run, check_writable_folder, computing_command, user_errors
+from .options import INTERRUPTED, Run, check_writable_folder, computing_command, interrupt_told, user_errors
 
 app = typer.Typer(
     help="Nonlinear dynamics of wheel shimmy: stability charts, limit cycles, measurements.",
@@ -378,11 +380,21 @@ def main():  # pragma: no cover - console-script entry point
     for the worker processes to wind down): by then every file is written and closed, and
     the workers end with their parent (`processes.die_with_parent`; the fork server's too). An
     error that is not the command's own (a traceback) takes the ordinary way out."""
+    report = threading.excepthook
+    # after a Ctrl-C, the worker pool's threads may fail on the way down (tasks cancelled
+    # under them): nothing a user can act on, and the command has said it was interrupted
+    threading.excepthook = lambda args: None if interrupt_told() else report(args)
     try:
         app()
         code = 0
     except SystemExit as done:
         code = done.code
+    except KeyboardInterrupt:  # before typer runs the command, or after it has ended
+        code = 130
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the outcome stands: a late Ctrl-C changes nothing
+    if code == 130 and not interrupt_told():
+        print(INTERRUPTED, file=sys.stderr)
     if code is not None and not isinstance(code, int):
         print(code, file=sys.stderr)
         code = 1

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import warnings
 from dataclasses import dataclass
 
 from joblib import Parallel, delayed, parallel_config
 
 from .errors import ShimmyInputError
-from .processes import DEFAULT_JOBS, die_with_parent, sigint_ignored
+from .processes import DEFAULT_JOBS, die_with_parent, sigint_held
 
 BACKENDS = ("loky", "dask")
 # loky replaces a worker whose memory, after garbage collection, has grown by 300 MB since its
@@ -17,6 +19,10 @@ BACKENDS = ("loky", "dask")
 # monodromy matrices in the undamped low-speed lobes (thousands of rows where the mesh is
 # refined) leave the heap that large. The replacement costs a worker start and changes nothing.
 warnings.filterwarnings("ignore", message="A worker stopped while some jobs were given to the executor", category=UserWarning)
+# joblib's note, after a Ctrl-C, that the tasks still running were cancelled: the user asked for it
+warnings.filterwarnings(
+    "ignore", message=r"\d+ tasks (have been successfully executed|which were still being processed)", category=UserWarning
+)
 
 
 @dataclass(frozen=True)
@@ -70,11 +76,11 @@ class Executor:
             results = self.map(func, items, description) if description else [func(it) for it in items]
             return lambda: results
         # Workers ignore Ctrl-C: the parent gets it, and joblib ends the workers on the way out.
-        # They ignore it from birth (an ignored signal stays ignored across exec): the parent
-        # ignores it while the call starts (and spawns) them, so that a Ctrl-C while a worker
-        # is still importing prints no traceback of the worker's.
+        # While the call starts (and spawns) them, a Ctrl-C is held and honoured once they are
+        # up (`sigint_held`): they are born with it blocked, so that one arriving while a worker
+        # still imports prints no traceback of the worker's, and the parent never drops it.
         with parallel_config(backend="loky", initializer=_ignore_sigint):
-            with sigint_ignored():
+            with sigint_held():
                 pending = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
         if not description:
             return lambda: list(pending)
@@ -100,9 +106,19 @@ SERIAL = Executor(jobs=1, progress=False)
 
 def _ignore_sigint():
     """Worker start-up: leave Ctrl-C to the parent, and die with the parent even if it is
-    killed outright (`die_with_parent`)."""
+    killed outright (`die_with_parent`), removing the file it was writing."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _end_worker)
     die_with_parent()
+
+
+def _end_worker(signum, _frame):
+    """A worker told to end (its parent ended): the temporary file of a write in progress
+    removed (`store.discard_unfinished`), then out at once."""
+    store = sys.modules.get("shimmy_cli.store")
+    if store is not None:
+        store.discard_unfinished()
+    os._exit(128 + signum)
 
 
 def _dask_map(func, items, scheduler):

@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .processes import DEFAULT_JOBS, sigint_ignored
+from .processes import DEFAULT_JOBS, MAIN_PID_VARIABLE, sigint_held
 
 # the commands that take --jobs (tests/test_executor.py checks this against the CLI); `run`,
 # whose steps take it, is decided apart
@@ -54,14 +54,18 @@ def wants_workers(args: list[str]) -> bool:
 
 def start_fork_server() -> None:
     """Start the fork server (importing PRELOAD) and make it loky's way of starting workers.
-    The server ignores Ctrl-C from birth (an ignored signal stays ignored across exec; its
-    workers inherit that): the main process gets it and ends them. joblib is imported after
+    The server is born with Ctrl-C blocked and then ignores it (its workers inherit both): the
+    main process gets it (held while the server starts) and ends them. joblib is imported after
     the server is started: its import is time the server already works."""
     import multiprocessing
-    from multiprocessing import forkserver
+    from multiprocessing import forkserver, resource_tracker
 
     multiprocessing.set_forkserver_preload(PRELOAD)
-    with sigint_ignored():
+    os.environ[MAIN_PID_VARIABLE] = str(os.getpid())  # the server ends with this process
+    # the server's start would start multiprocessing's resource tracker, whose start unblocks
+    # SIGINT and so would end the hold: started first
+    resource_tracker.ensure_running()
+    with sigint_held():
         forkserver.ensure_running()
     from joblib.externals.loky.backend.context import set_start_method
 
@@ -69,14 +73,18 @@ def start_fork_server() -> None:
 
 
 def main():  # pragma: no cover - console-script entry point (tests run it as a subprocess)
-    if sys.platform != "win32" and wants_workers(sys.argv[1:]):
-        try:
-            start_fork_server()
-        except (OSError, ValueError):  # no server: loky starts the workers its own way
-            pass
-    from .cli import main as run
-
-    run()
+    try:
+        if sys.platform != "win32" and wants_workers(sys.argv[1:]):
+            try:
+                start_fork_server()
+            except (OSError, ValueError):  # no server: loky starts the workers its own way
+                pass
+        from .cli import main as run
+    except KeyboardInterrupt:  # Ctrl-C while the program still imports: nothing was written
+        sys.stderr.write("interrupted: nothing was written\n")
+        sys.stderr.flush()
+        os._exit(130)
+    run()  # answers a Ctrl-C itself, and never returns
 
 
 if __name__ == "__main__":  # pragma: no cover

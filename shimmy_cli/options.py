@@ -7,6 +7,7 @@ from __future__ import annotations
 import functools
 import inspect
 import os
+import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Optional
@@ -121,6 +122,9 @@ def out_dir(out: Path | None, config: Config) -> Path:
     """The output folder, checked to be (or to be creatable as) a writable folder."""
     folder = out if out is not None else Path("data/results") / config.name
     check_writable_folder(folder, "--out")
+    from .store import claim_output_folder
+
+    claim_output_folder(folder)  # what a run killed outright left half-written goes
     return folder
 
 
@@ -229,6 +233,17 @@ def _given(value):
     return tuple(value) if isinstance(value, list) else value
 
 
+INTERRUPTED = "interrupted: nothing more was written"
+_INTERRUPTS = []  # Ctrl-C reported by `user_errors` in this process (seen from every thread)
+
+
+def interrupt_told() -> bool:
+    """Whether a command's Ctrl-C was reported already (`user_errors`): the console script
+    reports one that came anywhere else (typer ends a command interrupted before it starts with
+    exit code 130 and no word)."""
+    return bool(_INTERRUPTS)
+
+
 def user_errors(func):
     """Turn bad input into one line on stderr and exit code 2, without a traceback; settings
     given as options are named as the user typed them (`--v-max 0.2`)."""
@@ -245,7 +260,12 @@ def user_errors(func):
             typer.echo(f"error: {exc}", err=True)
             raise typer.Exit(code=2) from None
         except KeyboardInterrupt:
-            typer.echo("interrupted: nothing more was written", err=True)
+            store = sys.modules.get("shimmy_cli.store")
+            if store is not None:  # a figure half-written on a thread or a killed worker goes
+                store.discard_unfinished()
+                store.sweep_output_folders()
+            typer.echo(INTERRUPTED, err=True)
+            _INTERRUPTS.append(True)
             raise typer.Exit(code=130) from None
         finally:
             OPTION_STYLE.reset(style)

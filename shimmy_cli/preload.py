@@ -5,9 +5,11 @@ worker starts with them. Importing this module does that work; nothing else impo
 The server ends with the main process (its workers, each holding the server alive, end with
 the server): without that, a main process killed outright would leave them all behind."""
 
-from .processes import die_with_parent
+import os  # noqa: I001 - the server's first lines, before anything heavy
 
-die_with_parent()
+from .processes import MAIN_PID_VARIABLE, die_with_parent
+
+die_with_parent(int(os.environ[MAIN_PID_VARIABLE]) if os.environ.get(MAIN_PID_VARIABLE, "").isdigit() else None)
 
 from . import plotting  # noqa: E402, F401 - matplotlib (Agg) and pyplot
 from .model.warmup import compile_kernels  # noqa: E402

@@ -1,6 +1,6 @@
 """Process plumbing shared by the executor and the console script (`launch`), light enough to
 import before the numerical libraries: the default number of worker processes, Ctrl-C
-ignored around starting processes, and dying with the parent."""
+held while processes start, and dying with the parent."""
 
 from __future__ import annotations
 
@@ -14,26 +14,43 @@ DEFAULT_JOBS = 2  # worker processes unless --jobs says otherwise
 
 
 @contextmanager
-def sigint_ignored():
-    """SIGINT ignored in this process for the block (main thread only; elsewhere a no-op). A
-    process started inside it ignores Ctrl-C from birth (an ignored signal stays ignored across
-    exec)."""
+def sigint_held():
+    """Ctrl-C held for the block and honoured as soon as it ends (KeyboardInterrupt), never
+    dropped. Main thread only (elsewhere a no-op). The signal is blocked in this thread, so a
+    process or thread started inside is born with it blocked (the mask survives fork and exec:
+    a worker still importing never sees it, and ignores it once it runs, `executor`); a
+    Ctrl-C that reaches another thread of this process is recorded by the handler meanwhile."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # one held is delivered here
+        # signal.signal first runs the handlers of signals already delivered: the one just
+        # unblocked is recorded before the previous handler is back
         signal.signal(signal.SIGINT, previous)
+    if received and previous != signal.SIG_IGN:
+        if callable(previous):
+            previous(signal.SIGINT, None)  # Python's default raises KeyboardInterrupt
+        raise KeyboardInterrupt
 
 
-def die_with_parent():
+MAIN_PID_VARIABLE = "SHIMMY_MAIN_PID"  # the console script's pid, for the fork server it starts
+
+
+def die_with_parent(parent: int | None = None):
     """(Linux) SIGTERM to this process when its parent ends, however it ends (PR_SET_PDEATHSIG);
-    where the parent has ended already, this process ends now. Elsewhere a no-op."""
+    where the parent has ended already, this process ends now. parent: the pid the parent
+    had (default: this process's parent now; an orphan's parent is already someone else).
+    Elsewhere a no-op."""
     if not sys.platform.startswith("linux"):
         return
-    parent = os.getppid()
+    if parent is None:
+        parent = os.getppid()
     try:
         import ctypes
 

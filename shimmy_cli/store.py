@@ -18,14 +18,19 @@ from joblib import Memory
 METADATA_KEY = b"shimmy"
 
 
+_UNFINISHED: set[str] = set()  # this process's temporary files of writes in progress
+
+
 @contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
+    """Yield a temporary path beside `path` (`.<name>.<pid>.<random>.part`); rename it onto
+    `path` only if the block succeeds."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_leftovers(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".part")
     os.close(fd)
+    _UNFINISHED.add(tmp)
     try:
         yield Path(tmp)
         _respect_umask(Path(tmp))
@@ -33,6 +38,16 @@ def atomic_path(path):
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        _UNFINISHED.discard(tmp)
+
+
+def discard_unfinished():
+    """Remove this process's temporary files of writes in progress (a process about to end)."""
+    for tmp in list(_UNFINISHED):
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
 
 
 def write_table(df: pd.DataFrame, path, metadata: dict) -> Path:
@@ -119,9 +134,56 @@ def _respect_umask(path: Path):
 
 
 def remove_leftovers(path: Path):
-    """Remove temporary files of earlier writes of `path` that were killed before the rename."""
+    """Remove temporary files of earlier writes of `path` whose process was killed before the
+    rename (a write in progress elsewhere keeps its own)."""
     for leftover in Path(path).parent.glob(f".{Path(path).name}.*.part"):
-        try:
-            leftover.unlink()
-        except OSError:
-            pass
+        _remove_if_stale(leftover)
+
+
+_OUTPUT_FOLDERS: set[Path] = set()  # the output folders of this process's commands
+
+
+def claim_output_folder(folder: Path):
+    """A command's output folder: its stale temporary files removed now (`sweep_leftovers`),
+    and again by `sweep_output_folders` (after a Ctrl-C)."""
+    _OUTPUT_FOLDERS.add(Path(folder))
+    sweep_leftovers(folder)
+
+
+def sweep_output_folders():
+    """Stale temporary files removed from every claimed output folder: after a Ctrl-C, joblib
+    ends the workers with SIGKILL, which leaves a figure a worker was writing half-written."""
+    for folder in _OUTPUT_FOLDERS:
+        sweep_leftovers(folder)
+
+
+def sweep_leftovers(folder: Path):
+    """Remove the stale temporary files (`remove_leftovers`) in a folder and the two levels of
+    folders below it, whatever file they were writing."""
+    if not Path(folder).is_dir():
+        return
+    for pattern in (".*.part", "*/.*.part", "*/*/.*.part"):
+        for leftover in Path(folder).glob(pattern):
+            _remove_if_stale(leftover)
+
+
+def _remove_if_stale(leftover: Path):
+    fields = leftover.name.rsplit(".", 3)  # ".<name>", "<pid>", "<random>", "part"
+    if len(fields) == 4 and fields[1].isdigit() and _alive(int(fields[1])):
+        return
+    try:
+        leftover.unlink()
+    except OSError:
+        pass
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # someone else's process, alive
+        return True
+    return True

@@ -303,6 +303,90 @@ def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path,
     assert not _group(proc.pid), "worker processes outlived the command"
 
 
+def _parts(folder: Path) -> list[str]:
+    return [p.name for p in folder.rglob(".*.part")] if folder.exists() else []
+
+
+def _imports_underway(proc, out):
+    time.sleep(0.1)  # the interpreter runs, numpy and the stages are far from imported
+
+
+def _workers_starting(proc, out):
+    # main, multiprocessing's resource tracker and the fork server, then loky's resource
+    # tracker: started inside the call that starts the workers
+    deadline = time.time() + 60
+    while time.time() < deadline and len(_group(proc.pid)) < 4:
+        time.sleep(0.005)
+
+
+def _figure_written(proc, out):
+    deadline = time.time() + 60
+    while time.time() < deadline and not any(".chart." in name for name in _parts(out)):
+        time.sleep(0.002)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="process groups and /proc")
+@pytest.mark.parametrize(
+    "instant, method",
+    [(_imports_underway, "dense"), (_workers_starting, "dense"), (_figure_written, "dense-free")],
+    ids=["imports", "worker-start", "figure"],
+)
+def test_ctrl_c_at_any_instant_exits_130_without_traceback_or_part_file(tmp_path, instant, method):
+    """A terminal's Ctrl-C (SIGINT to the whole process group) of the console script: while
+    it imports, while its workers start (held, then honoured: the dense chart would run
+    ~15 s more), while a figure is written. Exit 130, one line, no traceback, no temporary
+    file, no process left."""
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text())
+    out = tmp_path / "o"
+    args = [sys.executable, "-m", "shimmy_cli.launch", "chart", "--config", str(cfg), "--out", str(out), "--quiet"]
+    args += ["--method", "dense"] if method == "dense" else []
+    env = dict(os.environ, SHIMMY_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+        start_new_session=True,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    instant(proc, out)
+    assert proc.poll() is None, "the command ended before the instant"
+    sent = time.time()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert time.time() - sent < 8, "the Ctrl-C was not honoured: the command ran on"
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "Error" not in err, err
+    assert err.strip().splitlines()[-1].startswith("interrupted"), err
+    deadline = time.time() + 20
+    while time.time() < deadline and _group(proc.pid):
+        time.sleep(0.2)
+    assert not _group(proc.pid), "processes outlived the command"
+    assert not _parts(out), _parts(out)
+
+
+def test_stale_temporary_files_of_a_killed_run_are_removed_by_the_next(tmp_path):
+    """A run killed outright (SIGKILL) leaves its temporary files; the next command into the
+    folder removes them, and keeps the ones of a writer still alive."""
+    out = tmp_path / "o"
+    (out / "design-b_t" / "l=0.1").mkdir(parents=True)
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = [out / f".chart.png.{dead.pid}.abc.part", out / "design-b_t" / "l=0.1" / f".hopf.parquet.{dead.pid}.x.part"]
+    stale.append(out / ".chart.pdf.q1w2e3.part")  # the older naming, without a pid
+    alive = out / f".sections.png.{os.getpid()}.def.part"
+    for f in [*stale, alive]:
+        f.write_text("half")
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text(config_text())
+    command = ["chart", "--config", str(cfg), "--out", str(out), "--n-v", "3", "--n-l", "2", "--jobs", "1", "--quiet"]
+    result = CliRunner().invoke(app, command, env={"SHIMMY_CACHE_DIR": str(tmp_path / "cache")})
+    assert result.exit_code == 0, result.output
+    assert not any(f.exists() for f in stale) and alive.exists()
+
+
 def _group(pgid):
     """Live (not zombie) processes of a process group."""
     out = []
@@ -410,24 +494,27 @@ def test_bad_floquet_settings_are_refused_before_any_upstream_work(tmp_path, opt
     assert not out.exists()  # not even the chart was computed
 
 
-def test_processes_started_while_workers_are_spawned_ignore_ctrl_c_from_birth():
-    """What `Executor.map` does around starting its workers: a process started inside
-    `sigint_ignored` has SIGINT ignored before it runs a line of its own (an ignored signal
-    stays ignored across exec), and the parent's own handler is back afterwards."""
-    from shimmy_cli.processes import sigint_ignored
+def test_ctrl_c_while_workers_are_spawned_is_held_and_honoured_after():
+    """What `Executor.submit` does around starting its workers: a process started inside
+    `sigint_held` is born with SIGINT blocked (it never sees one while it imports), a Ctrl-C
+    that arrives inside the block is not lost but raised as KeyboardInterrupt when the block
+    ends, and the parent's own handler is back afterwards."""
+    from shimmy_cli.processes import sigint_held
 
-    probe = [
-        sys.executable,
-        "-c",
-        "import signal; print(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)",
-    ]
+    probe = [sys.executable, "-c", "import signal; print(signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set()))"]
     # as from a terminal (a run in the background may have started with SIGINT ignored)
     before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    reached_end_of_block = False
     try:
-        with sigint_ignored():
-            inside = subprocess.run(probe, capture_output=True, text=True, check=True).stdout.strip()
+        with pytest.raises(KeyboardInterrupt):
+            with sigint_held():
+                inside = subprocess.run(probe, capture_output=True, text=True, check=True).stdout.strip()
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+                reached_end_of_block = True
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
         outside = subprocess.run(probe, capture_output=True, text=True, check=True).stdout.strip()
     finally:
         signal.signal(signal.SIGINT, before)
+    assert reached_end_of_block  # held: the block ran to its end
     assert (inside, outside) == ("True", "False")
