@@ -408,7 +408,10 @@ class ChartSettings(_Settings):
     and one steps_per_period-th of the period of the undelayed oscillation. Boundary points
     are solved at refine_factor times that resolution. method: how the dominant eigenvalue of
     each map is found, fast (Newton on the O(r) characteristic function, verified by the
-    argument principle) or dense (all eigenvalues; the reference).
+    argument principle) or dense (all eigenvalues; the reference). A grid point whose
+    semi-discretised growth rate lies within exact_margin [1/s] of zero (the scheme's error
+    there is about 0.01 1/s) is decided by the count of exact roots in the right half-plane
+    (the argument principle on D), its rate polished on D.
     """
 
     v_min: float = setting(0.1, help="Lowest towing speed.", unit="m/s", minimum=0, exclusive=True, why="towing speed V")
@@ -424,6 +427,13 @@ class ChartSettings(_Settings):
         "fast",
         help="Dominant eigenvalue of each map: fast (Newton, verified by the argument principle) or dense (the reference).",
         choices=("fast", "dense"),
+    )
+    exact_margin: float = setting(
+        0.05,
+        help="Grid points whose growth rate lies within this of zero are decided by the exact root count.",
+        unit="1/s",
+        minimum=0,
+        below=1e6,
     )
 
 

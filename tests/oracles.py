@@ -3,6 +3,9 @@ argument principle (no discretisation, no root-finding of the product involved).
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
 from shimmy_cli.model.linear import characteristic_function
@@ -76,3 +79,29 @@ def axis_crossings(p, caster_length, v_min, v_max, dv=1e-3):
         if ok == 1 and all(abs(x[0] - o[0]) > 1e-9 * x[0] for o in out):  # a miscount near a crossing: once
             out.append((float(x[0]), float(x[1]), counts[i], counts[i + 1]))
     return out
+
+
+def exact_rightmost_root(p, towing_speed, caster_length, N=60):
+    """The rightmost root of D (Im ≥ 0) [1/s]: located by Chebyshev collocation of the DDE's
+    infinitesimal generator (benchmarks/spectral_reference.py, no code shared with shimmy's
+    semi-discretisation or root counting), then Newton on the closed-form D from each of the
+    generator's six rightmost eigenvalues; the rightmost root reached."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from spectral_reference import generator
+
+    lam = np.linalg.eigvals(generator(p, towing_speed, caster_length, N))
+    best = None
+    for z in lam[np.argsort(-lam.real)][:6]:
+        z = complex(z.real, abs(z.imag))
+        for _ in range(60):
+            h = 1e-7 * max(1.0, abs(z))
+            D = lambda lam: closed_form_D(p, lam, towing_speed, caster_length)  # noqa: E731
+            step = D(z) / ((D(z + h) - D(z - h)) / (2 * h))
+            z -= step
+            if abs(step) < 1e-13 * max(1.0, abs(z)):
+                break
+        else:
+            continue
+        if best is None or z.real > best.real:
+            best = complex(z)
+    return best

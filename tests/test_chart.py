@@ -1,9 +1,11 @@
 """The chart stage against the exact characteristic function D(iω) = 0."""
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
-from oracles import count_roots_right_of
+from oracles import count_roots_right_of, exact_rightmost_root
 
 from shimmy_cli.config import chart_settings
 from shimmy_cli.executor import Executor
@@ -131,3 +133,32 @@ def test_the_fast_root_is_refused_when_it_is_not_dominant(damped):
     found, roots = dominant_root(chi, second * (1 + 1e-6))
     assert roots[0] == pytest.approx(second, rel=1e-9)
     assert found is None or abs(found) == pytest.approx(abs(dominant), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "cfg, change",
+    [("undamped", {"a": 0.07}), ("damped", {"a": 0.04, "b_t": 0.4})],  # not the paper's configs
+    ids=["undamped-a0.07", "damped-a0.04-bt0.4"],
+)
+def test_flags_near_the_boundaries_agree_with_the_exact_rightmost_root(cfg, change, request):
+    """Next to a boundary the semi-discretised rate sits ~0.01 1/s below the exact one, so its
+    sign alone misflags points; the chart decides those by the exact root count. Every grid
+    point whose exact rightmost root (Chebyshev collocation + Newton on the closed-form D) or
+    whose chart rate lies within 0.05 1/s of zero is flagged as that root says; with the exact
+    decision switched off (exact_margin = 0) some are not, so this test can tell."""
+    config = request.getfixturevalue(cfg)
+    p = dataclasses.replace(config.model, **change)
+    settings = chart_settings(config, v_min=0.3, v_max=2.5, n_v=45, l_min=0.01, l_max=0.3, n_l=30)
+    chart, _ = chart_stage.compute_chart(p, settings, Executor(jobs=1, progress=False))
+    semi, _ = chart_stage.compute_chart(p, dataclasses.replace(settings, exact_margin=0.0), Executor(jobs=1, progress=False))
+    candidates = np.abs(semi["growth_rate"].to_numpy()) < 0.1
+    rows = chart[candidates]
+    truth = np.array([exact_rightmost_root(p, V, l).real for V, l in zip(rows["V"], rows["l"], strict=True)])
+    near = (np.abs(truth) < 0.05) | (np.abs(rows["growth_rate"].to_numpy()) < 0.05)
+    assert near.sum() >= 20
+    flags, truth_stable = rows["stable"].to_numpy()[near], truth[near] < -1e-9  # a root on the axis: not stable
+    assert np.array_equal(flags, truth_stable), rows[near][flags != truth_stable]
+    assert (semi["stable"].to_numpy()[candidates][near] != truth_stable).sum() >= 1
+    # where decided exactly, the rate is the exact root's
+    decided = rows["exact"].to_numpy() & near
+    np.testing.assert_allclose(rows["growth_rate"].to_numpy()[decided], truth[decided], atol=1e-6)

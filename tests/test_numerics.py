@@ -190,3 +190,22 @@ def test_bracketed_roots_agree_with_brent_on_each_bracket():
     expected = [brentq(g, a, b, xtol=1e-14, rtol=1e-14) for g, a, b in zip(funcs[:4], lo, hi, strict=False)]
     assert np.allclose(roots, [*expected, 1.0], rtol=1e-13)  # a root at a bracket's end is that end
     assert np.isnan(bracketed_roots(f, [0.0], [1.0])[0])  # cos has no sign change on [0, 1]
+
+
+def test_zeros_inside_counts_known_zeros_and_refuses_one_on_the_contour():
+    """The argument-principle count against functions whose zeros are known: a polynomial with
+    zeros inside, outside and very near the edge, e^z - 1 (zeros 2πik: many turns per edge),
+    and a zero on the edge itself (no count)."""
+    from shimmy_cli.numerics.roots import zeros_inside
+
+    square = [-1 - 1j, 1 - 1j, 1 + 1j, -1 + 1j]
+    zeros = [0.3 + 0.2j, 0.3 - 0.2j, 0.999 + 0.5j, 1.001, -5.0, 0.0]  # 4 inside (one 1e-3 from the edge)
+
+    def poly(z):
+        return np.prod([z - w for w in zeros], axis=0)
+
+    assert zeros_inside(poly, square, 8) == 4
+    assert zeros_inside(lambda z: poly(z) ** 2, square, 8) == 8  # multiplicity
+    box = [-1 - 20j, 1 - 20j, 1 + 20j, -1 + 20j]  # zeros at 0, ±2πi, ±4πi, ±6πi
+    assert zeros_inside(lambda z: np.exp(z) - 1, box, 4) == 7
+    assert zeros_inside(lambda z: z - 1.0, square, 8) is None  # a zero on the right edge

@@ -76,8 +76,9 @@ class RelaxationCaster:
         return (float(omega), float(residual)) if phi.ndim == 0 else (omega, residual)
 
     def frequency_bound(self, l) -> float:
-        d = abs(self.a - l)
-        return math.sqrt(self.k_F * d * (self.sigma + d) / self.inertia(l)) + 1.0
+        """|λ| of every root with Re λ ≥ 0: there |(V - dλ)/(λ + V/σ)| ≤ σ + |d|."""
+        d, J = abs(self.a - l), self.inertia(l)
+        return math.sqrt(self.k_F * d * (self.sigma + d) / J) + self.b_t / J + 1.0
 
     def reference_frequency(self, l):
         d = self.a - l

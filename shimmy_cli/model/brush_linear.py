@@ -142,7 +142,9 @@ def axis_residual(p, phi, caster_length):
 
 
 def frequency_bound(p, caster_length) -> float:
-    """An upper bound [rad/s] on the frequency ω of any root of D on the imaginary axis."""
+    """An upper bound [1/s] on |λ| of every root of D with Re λ ≥ 0 (so on the frequency of any
+    root on the imaginary axis): there |g1| ≤ 1 and |g2| ≤ 1/2, so |D - J λ²| ≤ b_t |λ| + k I2 +
+    k |a - l| (|a - l| L + L²/2) = b_t |λ| + C, below J |λ|² beyond b_t/J + √(C/J)."""
     l, L = caster_length, 2.0 * p.a
     bound = p.k * (second_moment(p, l) + abs(p.a - l) * (abs(p.a - l) * L + L**2 / 2))
     return float(np.sqrt(bound / p.inertia(l)) + (p.b_t / p.inertia(l) if p.b_t > 0 else 0.0) + 1.0)

@@ -46,7 +46,8 @@ class LinearCaster(Protocol):
         """(ω(φ), R(φ)): D(iω; V = ωL/φ) = 0 exactly where R = 0 and ω > 0 (nan ω: none)."""
 
     def frequency_bound(self, caster_length) -> float:
-        """An upper bound on the frequency of any root of D on the imaginary axis."""
+        """An upper bound on |λ| of every root of D with Re λ ≥ 0 (the exact root count's
+        contour, `linear.unstable_root_count`, and the crossings' frequency range)."""
 
     def reference_frequency(self, caster_length):
         """A natural frequency to size time steps by."""

@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from ..numerics.newton import solve_complex
-from ..numerics.roots import bracketed_roots, brentq, sign_changes
+from ..numerics.roots import bracketed_roots, brentq, sign_changes, zeros_inside
 from ..numerics.semidiscretisation import (
     ReducedCharacteristic,
     dominant_root,
@@ -50,7 +50,7 @@ def reference_frequency(p, caster_length):
 
 
 def frequency_bound(p, caster_length) -> float:
-    """An upper bound [rad/s] on the frequency ω of any root of D on the imaginary axis."""
+    """An upper bound [1/s] on |λ| of every root of D with Re λ ≥ 0 (the model's own)."""
     return p.frequency_bound(caster_length)
 
 
@@ -172,6 +172,21 @@ def _pair_count_changes(p, caster_length, v_min, v_max):
     start = sum(1 for r in characteristic_roots(p, v_min, l) if r.real > 0)
     crossings = exact_boundaries(p, l, v_min, v_max) if v_max > v_min else []
     return start, [(V, int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))) for V, omega in crossings]
+
+
+def unstable_root_count(p, towing_speed, caster_length) -> int | None:
+    """The number of roots of D with Re λ > 0 at (V, l), both of each complex pair, with
+    multiplicity: certified by the argument principle (`numerics.roots.zeros_inside`) on the
+    rectangle 0 ≤ Re λ ≤ R, |Im λ| ≤ R, R just above the model's `frequency_bound` (which bounds
+    |λ| of every root with Re λ ≥ 0). None where a root lies on the imaginary axis (or so near
+    it that the winding does not settle): neutral, neither stable nor unstable."""
+    V, l = towing_speed, caster_length
+    R = 1.05 * frequency_bound(p, l)
+    # along the imaginary axis D turns with the delay's phase ωτ: π/8 a sample to start with
+    per_edge = max(64, int(np.ceil(2 * R * float(p.delay(V)) / (np.pi / 8))))
+    corners = [-1j * R, R - 1j * R, R + 1j * R, 1j * R]
+    with np.errstate(all="ignore"):
+        return zeros_inside(lambda lam: characteristic_function(p, lam, V, l), corners, [64, 64, 64, per_edge])
 
 
 def unstable_pair_counts(p, caster_length, speeds) -> np.ndarray:

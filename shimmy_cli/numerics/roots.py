@@ -58,3 +58,42 @@ def bracketed_roots(f, lo, hi, xtol=1e-14, rtol=1e-14, max_iter=200) -> np.ndarr
         root[i[narrow & ~zero & ~bad]] = xi[narrow & ~zero & ~bad]
         active = i[~(zero | narrow | bad)]
     return root
+
+
+def zeros_inside(f, corners, samples_per_edge, max_turn=np.pi / 4, max_rounds=40) -> int | None:
+    """The number of zeros (with multiplicity) of an analytic f inside the closed polygon
+    `corners` (counter-clockwise, complex; the last corner joins the first), by the argument
+    principle: the winding of f along the edges, sampled until every step turns f by at most
+    max_turn and agrees with the turns to and from its midpoint (a step refined where it does
+    not). samples_per_edge: the initial samples of each edge. None where f vanishes or is not
+    finite on the polygon, or the winding does not settle within max_rounds refinements (a zero
+    on or next to an edge), or is not an integer."""
+    corners = np.asarray(corners, dtype=complex)
+    ends = np.append(corners, corners[0])
+    n_edges = corners.size
+    counts = np.broadcast_to(np.asarray(samples_per_edge, dtype=int), (n_edges,))
+    s = np.concatenate([k + np.arange(n) / n for k, n in enumerate(counts)] + [[float(n_edges)]])
+
+    def point(x):
+        k = np.minimum(np.floor(x).astype(int), n_edges - 1)
+        return ends[k] + (x - k) * (ends[k + 1] - ends[k])
+
+    values = f(point(s))
+    for _ in range(max_rounds):
+        if not np.all(np.isfinite(values)) or np.any(values == 0):
+            return None
+        mid = 0.5 * (s[:-1] + s[1:])
+        at_mid = f(point(mid))
+        if not np.all(np.isfinite(at_mid)):
+            return None
+        turn = np.angle(values[1:] / values[:-1])
+        first, second = np.angle(at_mid / values[:-1]), np.angle(values[1:] / at_mid)
+        bad = (np.abs(first) > max_turn) | (np.abs(second) > max_turn) | (np.abs(first + second - turn) > 1e-9)
+        if not bad.any():
+            winding = turn.sum() / (2 * np.pi)
+            count = round(winding)
+            return int(count) if abs(winding - count) < 1e-6 and count >= 0 else None
+        order = np.argsort(np.concatenate([s, mid[bad]]), kind="stable")
+        s = np.concatenate([s, mid[bad]])[order]
+        values = np.concatenate([values, at_mid[bad]])[order]
+    return None

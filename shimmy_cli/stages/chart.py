@@ -37,9 +37,33 @@ class ColumnTask:
 
 
 def _column(task: ColumnTask):
+    """(rows of spectral_data, steps per delay, rows (verdict, rate, frequency)) at one speed:
+    the points within the margin of zero decided exactly (`decide_exactly`); elsewhere
+    verdict EXACT_NOT_ASKED and the semi-discretised values."""
     p, s = task.params, task.settings
     steps = linear.semi_discretisation_steps(p, task.V, task.ls, s.steps_per_period, s.min_steps_per_delay)
-    return linear.spectral_data(p, task.V, task.ls, steps, s.method), steps
+    data = linear.spectral_data(p, task.V, task.ls, steps, s.method)
+    decided = np.column_stack([np.full(task.ls.size, EXACT_NOT_ASKED), data[:, 1], data[:, 2]])
+    for i in np.flatnonzero(np.abs(data[:, 1]) < s.exact_margin):
+        decided[i] = decide_exactly(p, task.V, task.ls[i], data[i, 1] + 1j * data[i, 2])
+    return data, steps, decided
+
+
+EXACT_NOT_ASKED, EXACT_UNSTABLE, EXACT_STABLE, EXACT_NEUTRAL = 0, 1, 2, 3
+
+
+def decide_exactly(p, V, l, guess):
+    """(verdict, growth rate [1/s], frequency [rad/s]) at one grid point by the exact D: the
+    verdict from the certified count of roots with Re λ > 0 (`linear.unstable_root_count`),
+    the rate the root Newton reaches from the semi-discretised one (kept only where its sign
+    agrees with the count; else the semi-discretised value stays, the verdict is the count's)."""
+    count = linear.unstable_root_count(p, V, l)
+    if count is None:  # a root on the imaginary axis
+        return EXACT_NEUTRAL, 0.0, abs(guess.imag)
+    lam = linear.polish_roots(p, [guess], V, l)[0]
+    if np.isfinite(lam) and (lam.real > 0) == (count > 0) and abs(lam - guess) < 0.1 * max(1.0, abs(guess)):
+        guess = lam
+    return (EXACT_UNSTABLE if count else EXACT_STABLE), guess.real, abs(guess.imag)
 
 
 @dataclass(frozen=True)
@@ -162,17 +186,21 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
     cols = executor.map(_column, [ColumnTask(p, V[j], ls, settings) for j in order], "chart grid")
     data = np.empty((settings.n_l, settings.n_v, 3))
     steps = np.empty((settings.n_l, settings.n_v), dtype=int)
-    for j, (vals, st) in zip(order, cols, strict=True):
-        data[:, j, :], steps[:, j] = vals, st
+    decided = np.empty((settings.n_l, settings.n_v, 3))
+    for j, (vals, st, dec) in zip(order, cols, strict=True):
+        data[:, j, :], steps[:, j], decided[:, j, :] = vals, st, dec
+    exact = decided[..., 0]
+    stable = np.where(exact == EXACT_NOT_ASKED, data[..., 1] < -NEUTRAL_TOL, exact == EXACT_STABLE)
     LL, VV = np.meshgrid(ls, V, indexing="ij")
     chart = pd.DataFrame(
         dict(
             V=VV.ravel(),
             l=LL.ravel(),
             spectral_radius=data[..., 0].ravel(),
-            growth_rate=data[..., 1].ravel(),
-            frequency=data[..., 2].ravel(),
-            stable=(data[..., 1] < -NEUTRAL_TOL).ravel(),
+            growth_rate=decided[..., 1].ravel(),
+            frequency=decided[..., 2].ravel(),
+            stable=stable.ravel(),
+            exact=(exact != EXACT_NOT_ASKED).ravel(),
             steps_per_delay=steps.ravel(),
         )
     )
