@@ -13,7 +13,7 @@ from matplotlib.path import Path as MPath  # noqa: E402
 
 from .analysis.branches import BranchKind  # noqa: E402
 from .model.kink_folds import FoldKind  # noqa: E402
-from .model.plane import ParameterPlane, axis_label  # noqa: E402
+from .model.plane import ParameterPlane, axis_label, axis_symbol_unit  # noqa: E402
 
 STABLE_COLOUR, UNSTABLE_COLOUR = "#ffffff", "#e8908a"
 
@@ -33,16 +33,30 @@ def _second_axis(ax, params, lo=-np.inf, hi=np.inf):
         ax.axhline(params.a, color="k", ls="--", lw=0.8)
 
 
-def _chart_axes(chart, params, title, alpha=1.0):
-    """A (V, l) figure with the linear chart's stable/unstable regions and the line l = a."""
+PLANE_FIGSIZE = (9.6, 4.8)  # a (V, l) figure: the axes and, right of them, the legend
+
+
+def _legend_outside(ax, handles):
+    """The legend right of the axes, never over the data."""
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False, borderaxespad=0.0)
+
+
+def _signed_growth(chart):
+    """(V, l, the growth rate signed by the stability flags [1/s] on the grid l × V, and the
+    rows that are neutral throughout): its zero contour is the regions' boundary, interpolated
+    between grid points (a curve, not the grid's cells)."""
     V = np.sort(chart["V"].unique())
     ls = np.sort(chart["l"].unique())
     stable = chart.pivot(index="l", columns="V", values="stable").loc[ls, V].to_numpy().astype(bool)
     growth = chart.pivot(index="l", columns="V", values="growth_rate").loc[ls, V].to_numpy()
-    # the regions as the zero contour of the growth rate, signed by the stability flags: the
-    # boundary interpolated between grid points (a curve, not the grid's cells)
-    signed = np.where(stable, -1.0, 1.0) * np.maximum(np.abs(growth), 1e-300)
-    fig, ax = plt.subplots(figsize=(7, 4.8))
+    neutral_rows = np.all(np.abs(growth) < 1e-9, axis=1)
+    return V, ls, np.where(stable, -1.0, 1.0) * np.maximum(np.abs(growth), 1e-300), neutral_rows
+
+
+def _chart_axes(chart, params, title, alpha=1.0):
+    """A (V, l) figure with the linear chart's stable/unstable regions and the line l = a."""
+    V, ls, signed, _ = _signed_growth(chart)
+    fig, ax = plt.subplots(figsize=PLANE_FIGSIZE)
     ax.contourf(V, ls, signed, levels=[-np.inf, 0.0, np.inf], colors=[STABLE_COLOUR, UNSTABLE_COLOUR], alpha=alpha)
     _second_axis(ax, params)
     ax.set_xlabel("towing speed V [m/s]")
@@ -52,24 +66,57 @@ def _chart_axes(chart, params, title, alpha=1.0):
     return fig, ax
 
 
+LOSES, REGAINS, ALONG = "#b2182b", "#2166ac", "0.25"  # boundary colours (see `_boundary_lines`)
+
+
+def _boundary_lines(ax, chart) -> bool:
+    """The regions' boundary (the zero contour of the signed growth rate, the very edge the
+    regions are filled to: unbroken along flat edges and round tips), each piece coloured by
+    the direction of the crossing as V grows (the sign of the rate's V-derivative there), or
+    dark grey where the boundary runs within ~15° of the V axis in the figure (crossed as the
+    second coordinate varies, hardly at fixed l). Rows neutral throughout (l = a without
+    damping) are left to the dashed line l = a. Whether a grey piece was drawn."""
+    from contourpy import contour_generator
+    from matplotlib.collections import LineCollection
+
+    V, ls, signed, neutral_rows = _signed_growth(chart)
+    if V.size < 2 or ls.size < 2:
+        return False
+    field = np.where(neutral_rows[:, None], np.nan, signed)
+    # derivatives in the figure's proportions: each axis' range counts as one
+    d_dv, d_dl = np.gradient(np.nan_to_num(field), V, ls, axis=(1, 0))
+    d_dv, d_dl = d_dv * np.ptp(V), d_dl * np.ptp(ls)
+    segments, colours = [], []
+    for path in contour_generator(V, ls, np.ma.masked_invalid(field)).lines(0.0):
+        if len(path) < 2:
+            continue
+        mid = 0.5 * (path[1:] + path[:-1])
+        j = np.clip(np.searchsorted(V, mid[:, 0]), 1, V.size - 1)
+        i = np.clip(np.searchsorted(ls, mid[:, 1]), 1, ls.size - 1)
+        along_v, across = (0.25 * (d[i, j] + d[i - 1, j] + d[i, j - 1] + d[i - 1, j - 1]) for d in (d_dv, d_dl))
+        colour = np.where(along_v >= 0, LOSES, REGAINS)
+        colours.extend(np.where(np.abs(along_v) < 0.27 * np.abs(across), ALONG, colour))
+        segments.extend(np.stack([path[:-1], path[1:]], axis=1))
+    if segments:
+        ax.add_collection(LineCollection(segments, colors=colours, linewidths=1.2, capstyle="round"))
+    return ALONG in colours
+
+
 def chart_figure(chart, boundaries, params, title=""):
-    """Stable/unstable regions over (V, l), the refined boundary points and the line l = a."""
+    """Stable/unstable regions over (V, l), their boundary coloured by the crossing's direction,
+    and the line l = a."""
     fig, ax = _chart_axes(chart, params, title)
-    colours = {1: "#b2182b", -1: "#2166ac"}
-    for _, curve in boundaries.groupby("curve_id"):
-        colour = colours[1 if curve["crossing"].mean() >= 0 else -1]
-        if len(curve) > 1:
-            ax.plot(curve["V"], curve["l"], color=colour, lw=1.2)
-        else:
-            ax.plot(curve["V"], curve["l"], "o", color=colour, ms=2.5)
+    flat = _boundary_lines(ax, chart)
+    symbol = axis_symbol_unit(params)[0]
     handles = [
         Patch(facecolor=STABLE_COLOUR, edgecolor="0.5", label="stable"),
         Patch(facecolor=UNSTABLE_COLOUR, edgecolor="0.5", label="unstable"),
-        Line2D([], [], color="#b2182b", label="boundary: loses stability as V grows"),
-        Line2D([], [], color="#2166ac", label="boundary: regains stability as V grows"),
+        Line2D([], [], color=LOSES, label="boundary: loses stability as V grows"),
+        Line2D([], [], color=REGAINS, label="boundary: regains stability as V grows"),
+        *([Line2D([], [], color=ALONG, label=f"boundary along V: crossed as {symbol} varies")] if flat else []),
         *_neutral_line(params),
     ]
-    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
+    _legend_outside(ax, handles)
     fig.tight_layout()
     return fig
 
@@ -136,7 +183,7 @@ def hopf_figure(chart, hopf, params, title=""):
         part = hopf[hopf["criticality"] == kind]
         ax.plot(part["V"], part["l"], "o", color=colour, ms=2.2, ls="none")
         handles.append(Line2D([], [], marker="o", color=colour, ls="none", label=f"{label}: {len(part)}"))
-    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
+    _legend_outside(ax, handles)
     fig.tight_layout()
     return fig
 
@@ -164,10 +211,12 @@ FOLD_STYLE = dict(color="#1b7837", lw=1.6, ls=(0, (5, 2)))
 def _draw_curves(ax, curves, codim2, folds):
     """Hopf curves coloured by criticality, fold curves with their switches, codim-2 points;
     returns the legend handles."""
+    present = set()
     for _, curve in curves.groupby("curve_id"):
         for kind, run in _criticality_runs(curve.sort_values("point")):
             ax.plot(run["V"], run["l"], color=CRITICALITY_STYLE[kind][0], lw=1.3)
-    present = set(curves["criticality"])
+            if _visible(ax, run["V"], run["l"]):
+                present.add(kind)
     handles = [
         Line2D([], [], color=c, lw=1.3, label=f"Hopf curve, {label}")
         for k, (c, label) in CRITICALITY_STYLE.items()
@@ -180,18 +229,28 @@ def _draw_curves(ax, curves, codim2, folds):
         ax.plot(switch["V"], switch["l"], "x", color=FOLD_STYLE["color"], ms=7, mew=1.5, ls="none")
         handles.append(Line2D([], [], **FOLD_STYLE, label="fold of cycles: bistable side begins"))
         if len(switch):
-            handles.append(
-                Line2D(
-                    [], [], marker="x", color=FOLD_STYLE["color"], ls="none", label=f"fold at a kink turns smooth: {len(switch)}"
-                )
-            )
+            text = "fold of cycles changes from a corner to a smooth turn"
+            handles.append(Line2D([], [], marker="x", color=FOLD_STYLE["color"], ls="none", label=text))
     for kind, (marker, colour, label) in CODIM2_STYLE.items():
         part = codim2[codim2["kind"] == kind]
         if len(part):
             face = colour if kind == "degenerate_hopf" else "none"
             ax.plot(part["V"], part["l"], marker, color=colour, ms=5, mfc=face, ls="none")
-            handles.append(Line2D([], [], marker=marker, color=colour, ls="none", label=f"{label}: {len(part)}"))
+            handles.append(Line2D([], [], marker=marker, color=colour, mfc=face, ls="none", label=label))
     return handles
+
+
+def _visible(ax, x, y, fraction=0.01) -> bool:
+    """Whether the part of a polyline inside the axes' limits (set by the caller, else those of
+    the data so far) spans at least `fraction` of them: a stretch too short to see, or outside
+    the window, gets no legend entry."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    inside = (x >= min(x0, x1)) & (x <= max(x0, x1)) & (y >= min(y0, y1)) & (y <= max(y0, y1))
+    x, y = x[inside], y[inside]
+    if x.size < 2:
+        return False
+    return bool(np.ptp(x) / max(abs(x1 - x0), 1e-300) >= fraction or np.ptp(y) / max(abs(y1 - y0), 1e-300) >= fraction)
 
 
 def curves_figure(curves, codim2, folds, chart, params, title=""):
@@ -200,7 +259,7 @@ def curves_figure(curves, codim2, folds, chart, params, title=""):
     fig, ax = _chart_axes(chart, params, title, alpha=0.5)
     handles = _draw_curves(ax, curves, codim2, folds)
     handles += _neutral_line(params)
-    ax.legend(handles=handles, loc="center right", fontsize=7, framealpha=0.9)
+    _legend_outside(ax, handles)
     fig.tight_layout()
     return fig
 
@@ -223,7 +282,9 @@ def domains_figure(domains, curves, codim2, folds, joins, sections, window, para
     """The nonlinear chart from the curves (seed Figs. 8c, 9c as regions bounded by curves):
     the domains' polygons filled, the Hopf and fold curves over them, chords that close a fold
     curve onto its degenerate Hopf point dotted, the section lengths ticked on the right."""
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, ax = plt.subplots(figsize=PLANE_FIGSIZE)
+    ax.set_xlim(window.v_min, window.v_max)
+    ax.set_ylim(window.l_min, window.l_max)
     styles = DOMAIN_STYLE | {"unlabelled": UNLABELLED_STYLE}
     for _, polygon in domains.groupby("polygon_id"):
         ax.add_patch(_domain_patch(polygon, styles[polygon["domain"].iat[0]][0]))
@@ -232,35 +293,78 @@ def domains_figure(domains, curves, codim2, folds, joins, sections, window, para
     ]
     inside = codim2["V"].between(window.v_min, window.v_max) & codim2["l"].between(window.l_min, window.l_max)
     handles += _draw_curves(ax, curves, codim2[inside], folds)
+    seen_join = False
     for j in joins.itertuples():
         ax.plot([j.V, j.V_hopf], [j.l, j.l_hopf], **JOIN_STYLE)
-    if len(joins):
+        seen_join |= _visible(ax, [j.V, j.V_hopf], [j.l, j.l_hopf])
+    if seen_join:
         handles.append(Line2D([], [], **JOIN_STYLE, label="fold curve closed onto its degenerate Hopf point"))
-    ls = np.sort(sections["l"].unique())
-    ax.plot(np.full(len(ls), window.v_max), ls, "<", color="0.3", ms=4, ls="none", clip_on=False)
-    handles.append(Line2D([], [], marker="<", color="0.3", ls="none", ms=4, label=f"sections that label the domains: {len(ls)}"))
+    section = dict(color="0.55", lw=0.5, ls=(0, (1, 3)), zorder=1.5)
+    for l in np.sort(sections["l"].unique()):
+        ax.axhline(l, **section)
+    handles.append(Line2D([], [], label="sections whose limit cycles label the domains", **section))
     _second_axis(ax, params, window.l_min, window.l_max)
     ax.set_xlim(window.v_min, window.v_max)
     ax.set_ylim(window.l_min, window.l_max)
     ax.set_xlabel("towing speed V [m/s]")
     ax.set_title(title)
-    ax.legend(handles=handles, loc="lower right", fontsize=7, framealpha=0.9)
+    _legend_outside(ax, handles)
     fig.tight_layout()
     return fig
 
 
-def surface_figure(branches, title=""):
-    """ψ_max of the limit cycles over (V, l), one line per branch (seed Fig. 7)."""
-    fig = plt.figure(figsize=(7.5, 5.5))
-    ax = fig.add_subplot(projection="3d")
+NO_BRANCHES = "no limit-cycle branch at these sections:\nno Hopf point in the speed window (the command's notes say why)"
+
+
+def _nothing_to_draw(title, text=NO_BRANCHES):
+    """A figure that says why it is empty, instead of empty axes."""
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.set_axis_off()
+    ax.text(0.5, 0.5, text, ha="center", va="center", fontsize=10, transform=ax.transAxes)
+    fig.suptitle(title)
+    return fig
+
+
+def surface_figure(branches, title="", params=None):
+    """ψ_max of the limit cycles over (V, l) (seed Fig. 7): the 3-D view, one line per branch
+    coloured by amplitude with its folds, and beside it the same read from above, each
+    section's branches along its caster length coloured by ψ_max (the larger cycles on top)."""
+    from matplotlib.collections import LineCollection
+
+    if branches.empty:
+        return _nothing_to_draw(f"Limit cycles: {title}")
+    fig = plt.figure(figsize=(12.5, 5.2))
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    top = fig.add_subplot(1, 2, 2)
+    cmap = plt.get_cmap("viridis")
+    norm = plt.Normalize(0.0, float(branches["psi_max"].max()) if len(branches) else 1.0)
+    pieces, amplitudes = [], []
     for (l, _), b in branches.groupby(["l", "branch_id"]):
-        ax.plot(b["V"], np.full(len(b), l), b["psi_max"], color="k", lw=0.8)
+        V, psi = b["V"].to_numpy(), b["psi_max"].to_numpy()
+        for k in range(len(V) - 1):
+            ax3.plot(V[k : k + 2], [l, l], psi[k : k + 2], color=cmap(norm(0.5 * (psi[k] + psi[k + 1]))), lw=1.2)
         folds = b[b["kind"] == BranchKind.FOLD]
-        ax.plot(folds["V"], folds["l"], folds["psi_max"], "o", color="#d73027", ms=3)
-    ax.set_xlabel("towing speed V [m/s]")
-    ax.set_ylabel("caster length l [m]")
-    ax.set_zlabel("ψ_max [rad]")
-    ax.set_title(f"Limit cycles: {title} (red: folds)")
+        ax3.plot(folds["V"], folds["l"], folds["psi_max"], "o", color="#d73027", ms=3)
+        pieces += [[(V[k], l), (V[k + 1], l)] for k in range(len(V) - 1)]
+        amplitudes += list(0.5 * (psi[1:] + psi[:-1]))
+    symbol, unit = axis_symbol_unit(params) if params is not None else ("l", "m")
+    ax3.set_xlabel("towing speed V [m/s]")
+    ax3.set_ylabel(f"{symbol} [{unit}]" if unit else symbol)
+    ax3.set_zlabel("ψ_max [rad]")
+    ax3.view_init(elev=24, azim=-120)
+    ax3.set_title("limit cycles (red: folds)", fontsize=9)
+    if pieces:
+        order = np.argsort(amplitudes)  # the larger cycles drawn last, on top
+        lines = LineCollection(np.array(pieces)[order], cmap=cmap, norm=norm, linewidths=5, capstyle="butt")
+        lines.set_array(np.array(amplitudes)[order])
+        top.add_collection(lines)
+        top.autoscale()
+        top.margins(x=0.03, y=0.06)
+        fig.colorbar(lines, ax=top, label="ψ_max [rad]")
+    top.set_xlabel("towing speed V [m/s]")
+    top.set_ylabel(ax3.get_ylabel())
+    top.set_title("seen from above: the amplitude along each section", fontsize=9)
+    fig.suptitle(f"Limit cycles: {title}")
     fig.tight_layout()
     return fig
 
@@ -274,30 +378,76 @@ def _section_grid(n):
     return fig, axes.ravel()
 
 
-def bifurcation_figure(branches, hopf, title=""):
-    """One-parameter diagrams ψ_max(V) for every section, with Hopf points and folds."""
+def _section_title(params, value) -> str:
+    """A section's panel title: its caster length, or a plane's parameter value, with the unit."""
+    symbol, unit = axis_symbol_unit(params) if params is not None else ("l", "m")
+    return f"{symbol} = {value:.3g} {unit}".rstrip()
+
+
+HOPF_MARKER = dict(marker="s", ms=4.5, ls="none", clip_on=False, zorder=5)
+
+
+def _hopf_ends(ax, section) -> set[str]:
+    """Each branch of one section joined to the Hopf points it leaves and returns to at ψ = 0
+    (dotted: the first and last cycles are computed at a small amplitude, the stretch to the
+    Hopf point is not), and those points marked by criticality (never clipped at the axes'
+    edge). The criticalities drawn."""
+    ends = []
+    for _, b in section.groupby("branch_id"):
+        first, last = b.iloc[0], b.iloc[-1]
+        for V_hopf, crit, at in (
+            (first.get("V_hopf_start"), first["hopf_start"], first),
+            (last.get("V_hopf_end"), last["hopf_end"], last),
+        ):
+            if V_hopf is None or not np.isfinite(V_hopf) or not crit:
+                continue
+            ax.plot([V_hopf, at["V"]], [0.0, at["psi_max"]], color="k", lw=0.9, ls=":")
+            ends.append((float(V_hopf), crit))
+    for crit in {c for _, c in ends}:
+        V = [v for v, c in ends if c == crit]
+        ax.plot(V, np.zeros(len(V)), color=CRITICALITY_STYLE.get(crit, CRITICALITY_STYLE["neutral"])[0], **HOPF_MARKER)
+    ax.set_ylim(bottom=0.0)
+    ax.margins(x=0.04)
+    return {c for _, c in ends}
+
+
+def _hopf_handles(drawn: set[str]) -> list:
+    handles = []
+    if drawn:
+        handles.append(Line2D([], [], color="k", lw=0.9, ls=":", label="to the Hopf point (not computed)"))
+    for crit in ("sub", "super", "neutral"):
+        if crit in drawn:
+            colour, text = CRITICALITY_STYLE[crit]
+            handles.append(Line2D([], [], color=colour, label=f"Hopf point, {text}", **HOPF_MARKER))
+    return handles
+
+
+def bifurcation_figure(branches, params=None, title=""):
+    """One-parameter diagrams ψ_max(V) for every section: the branches down to their Hopf
+    points at ψ = 0 (marked by criticality), and their folds."""
+    if branches.empty:
+        return _nothing_to_draw(f"Sections: {title}")
     ls = np.sort(branches["l"].unique())
     fig, axes = _section_grid(len(ls))
+    drawn, folded = set(), False
     for ax, l in zip(axes, ls, strict=False):
-        for _, b in branches[branches["l"] == l].groupby("branch_id"):
+        section = branches[branches["l"] == l]
+        for _, b in section.groupby("branch_id"):
             ax.plot(b["V"], b["psi_max"], color="k", lw=1)
             folds = b[b["kind"] == BranchKind.FOLD]
-            ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4, label="fold")
-        h = hopf[np.isclose(hopf["l"], l, rtol=0, atol=1e-12)]
-        sec = branches.loc[branches["l"] == l, "V"]
-        h = h[(h["V"] >= sec.min() - 1e-6) & (h["V"] <= sec.max() + 1e-6)]  # inside the continuation window
-        ax.plot(h["V"], np.zeros(len(h)), "s", color="#4575b4", ms=4, label="Hopf")
-        ax.set_title(f"l = {l:.3g} m", fontsize=9)
+            ax.plot(folds["V"], folds["psi_max"], "o", color="#d73027", ms=4)
+            folded |= len(folds) > 0
+        drawn |= _hopf_ends(ax, section)
+        ax.set_title(_section_title(params, l), fontsize=9)
         ax.set_xlabel("V [m/s]")
         ax.set_ylabel("ψ_max [rad]")
-    handles = [
-        Line2D([], [], color="k", label="limit cycles"),
-        Line2D([], [], marker="o", color="#d73027", ls="none", label="fold"),
-        Line2D([], [], marker="s", color="#4575b4", ls="none", label="Hopf point (sections on the chart grid)"),
-    ]
+    handles = [Line2D([], [], color="k", label="limit cycles")]
+    if folded:
+        handles.append(Line2D([], [], marker="o", color="#d73027", ls="none", label="fold"))
+    handles += _hopf_handles(drawn)
     fig.suptitle(f"Sections: {title}", x=0.02, ha="left")
-    fig.legend(handles=handles, fontsize=7, ncol=3, loc="upper right", frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    fig.legend(handles=handles, fontsize=7, ncol=len(handles), loc="upper right", frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.965))
     return fig
 
 
@@ -333,34 +483,44 @@ CYCLE_BIFURCATION_STYLE = {
 }
 
 
-def labelled_sections_figure(branches, labels, title="", max_sections=9, bifurcations=None):
-    """ψ_max(V) per section with stable cycles solid and unstable dashed (seed Fig. 8a-b);
-    kinks marked, and the cycles' own bifurcations (cycle_bifurcations.parquet) where given."""
+def labelled_sections_figure(branches, labels, title="", max_sections=9, bifurcations=None, params=None):
+    """ψ_max(V) per section with stable cycles solid and unstable dashed (seed Fig. 8a-b),
+    down to their Hopf points (by criticality); folds, kinks and the cycles' own bifurcations
+    (cycle_bifurcations.parquet, where given) marked. The legend names only what is drawn."""
     data = branches.merge(labels[["l", "branch_id", "point", "stable"]], on=["l", "branch_id", "point"])
+    if data.empty:
+        return _nothing_to_draw(f"Limit cycles and their stability: {title}")
     ls = np.sort(data["l"].unique())
     if len(ls) > max_sections:
         ls = ls[np.unique(np.linspace(0, len(ls) - 1, max_sections).round().astype(int))]
     fig, axes = _section_grid(len(ls))
-    handles = list(STABILITY_HANDLES)
-    handles.append(Line2D([], [], marker="v", color="#4d4d4d", ls="none", label="kink"))
+    drawn_hopf, seen = set(), set()
     for ax, l in zip(axes, ls, strict=False):
         sec = data[data["l"] == l]
         _draw_labelled_section(ax, sec)
+        seen |= {"stable" if st else "unstable" for st in sec["stable"].to_numpy(bool)}
+        seen |= {"fold"} if (sec["kind"] == BranchKind.FOLD).any() else set()
         kinks = sec[sec["kind"] == BranchKind.KINK]
         ax.plot(kinks["V"], kinks["psi_max"], "v", color="#4d4d4d", ms=4)
+        seen |= {"kink"} if len(kinks) else set()
         if bifurcations is not None:
             at = bifurcations[np.isclose(bifurcations["l"], l)]
             for kind, (marker, colour, _) in CYCLE_BIFURCATION_STYLE.items():
                 pts = at[at["kind"] == kind]
                 ax.plot(pts["V"], pts["psi_max"], marker, color=colour, ms=6, mfc="none")
-        ax.set_title(f"l = {l:.3g} m", fontsize=9)
-    if bifurcations is not None:
-        for kind, (marker, colour, text) in CYCLE_BIFURCATION_STYLE.items():
-            if (bifurcations["kind"] == kind).any():
-                handles.append(Line2D([], [], marker=marker, color=colour, mfc="none", ls="none", label=text))
-    axes[0].legend(handles=handles, fontsize=7)
-    fig.suptitle(f"Limit cycles and their stability: {title}")
-    fig.tight_layout()
+                seen |= {kind} if len(pts) else set()
+        drawn_hopf |= _hopf_ends(ax, sec)
+        ax.set_title(_section_title(params, l), fontsize=9)
+    handles = [h for h, kind in zip(STABILITY_HANDLES, ("stable", "unstable", "fold"), strict=True) if kind in seen]
+    if "kink" in seen:
+        handles.append(Line2D([], [], marker="v", color="#4d4d4d", ls="none", label="kink"))
+    for kind, (marker, colour, text) in CYCLE_BIFURCATION_STYLE.items():
+        if kind in seen:
+            handles.append(Line2D([], [], marker=marker, color=colour, mfc="none", ls="none", label=text))
+    handles += _hopf_handles(drawn_hopf)
+    fig.suptitle(f"Limit cycles and their stability: {title}", x=0.02, ha="left")
+    fig.legend(handles=handles, fontsize=7, ncol=min(len(handles), 4), loc="upper right", frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.93 if len(handles) > 4 else 0.96))
     return fig
 
 
@@ -435,27 +595,60 @@ def _draw_domain_strip(ax, chart, lo, hi):
     ax.set_xlim(V.min(), V.max())
 
 
-def _domain_legend(ax, extra=()):
-    handles = [Patch(facecolor=c, edgecolor="0.5", label=label) for c, label in DOMAIN_STYLE.values()]
-    ax.legend(handles=handles + list(extra), loc="upper right", fontsize=7, framealpha=0.9)
-
-
-def section_chart_figure(chart, folds, params, title=""):
-    """The four domains over (V, l) from the sections alone (seed Figs. 8c, 9c), with the
-    sections' folds if given."""
-    fig, ax = plt.subplots(figsize=(7, 4.8))
-    _draw_domains(ax, chart)
+def section_chart_figure(chart, folds, params, title="", linear=None):
+    """The four domains over (V, l) from the sections (seed Figs. 8c, 9c), with the sections'
+    folds. With the linear chart (`linear`: chart.parquet rows), straight rolling's unstable
+    region is its exact outline (the chart's boundary, a curve) and only what the sections
+    alone know, the bistable band and a second stable cycle, is joined from section to
+    section: a band ends flat at the last section that has it, no tip is made up beyond."""
+    fig, ax = plt.subplots(figsize=PLANE_FIGSIZE)
+    ls = np.sort(chart["l"].unique())
+    if linear is None or len(ls) < 2:
+        _draw_domains(ax, chart)
+    else:
+        _draw_section_bands(ax, chart, ls)
+        window = linear[linear["l"].between(ls[0], ls[-1]) & linear["V"].between(chart["V"].min(), chart["V"].max())]
+        V, lg, signed, _ = _signed_growth(window)
+        if V.size > 1 and lg.size > 1:  # the unstable region over the bands' overlap
+            ax.contourf(V, lg, signed, levels=[0.0, np.inf], colors=[UNSTABLE_COLOUR], zorder=2)
+        ax.set_xlim(chart["V"].min(), chart["V"].max())
+        ax.set_ylim(ls[0], ls[-1])
+    section = dict(color="0.55", lw=0.5, ls=(0, (1, 3)), zorder=3)
+    for l in ls:
+        ax.axhline(l, **section)
+    present = set(chart["domain"])
+    handles = [Patch(facecolor=c, edgecolor="0.5", label=label) for n, (c, label) in DOMAIN_STYLE.items() if n in present]
+    handles.append(Line2D([], [], label="sections", **section))
     if folds is not None and len(folds):
         for _, f in folds.groupby("fold_id"):
             f = f.sort_values("l")
-            ax.plot(f["V"], f["l"], "-o", color="#b2182b", ms=2, lw=0.8)
+            ax.plot(f["V"], f["l"], "-o", color="#b2182b", ms=2.5, lw=0.8, zorder=4)
+        handles.append(Line2D([], [], color="#b2182b", marker="o", ms=2.5, lw=0.8, label="folds of the limit cycles"))
     lo, hi = ax.get_ylim()
     _second_axis(ax, params, lo, hi)
-    _domain_legend(ax, [Line2D([], [], color="#b2182b", marker="o", ms=2, label="folds of the limit cycles")])
+    _legend_outside(ax, handles)
     ax.set_xlabel("towing speed V [m/s]")
     ax.set_title(f"Nonlinear stability chart from the sections: {title}")
     fig.tight_layout()
     return fig
+
+
+def _draw_section_bands(ax, chart, ls):
+    """The bistable band and the two-stable-cycles domain joined between neighbouring sections
+    whose intervals match (`_join`, without the half-way tips of unmatched ones); the right
+    edge of a bistable band is carried on into the unstable region, which is drawn over it,
+    so that the band meets the exact boundary."""
+    sections = {l: sec.sort_values("V") for l, sec in chart.groupby("l")}
+    for name in ("bistable", "two_stable_cycles"):
+        colour = DOMAIN_STYLE[name][0]
+        spans = [_intervals(sections[l]["V"].to_numpy(), sections[l]["domain"].to_numpy() == name) for l in ls]
+        if name == "bistable":
+            spans = [[(a, b + 0.5 * (b - a) + 0.02 * np.ptp(chart["V"])) for a, b in row] for row in spans]
+        zorder = 1 if name == "bistable" else 2.5
+        for k in range(len(ls) - 1):
+            for quad in _join(spans[k], spans[k + 1], ls[k], ls[k + 1]):
+                if len(quad) == 4:
+                    ax.fill(*zip(*quad, strict=True), facecolor=colour, edgecolor=colour, lw=0.4, zorder=zorder)
 
 
 def _hold_points(ax, values, axis="x"):

@@ -12,6 +12,8 @@ UNITS = {
     "V_chart": "m/s",
     "V_chart_exact": "m/s",
     "V_hopf": "m/s",
+    "V_hopf_start": "m/s",
+    "V_hopf_end": "m/s",
     "V_onset": "m/s",
     "V_decay": "m/s",
     "V_onset_std": "m/s",

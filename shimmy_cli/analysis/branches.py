@@ -60,6 +60,8 @@ BRANCH_COLUMNS = [
     "converged",
     "hopf_start",  # criticality (sub, super) of the Hopf point the branch started from
     "hopf_end",  # that of the Hopf point it returned to, or "" if it did not
+    "V_hopf_start",  # the speed of the Hopf point it started from [m/s]
+    "V_hopf_end",  # that of the Hopf point it returned to, nan if it did not
 ]
 
 
@@ -206,6 +208,7 @@ def _traced(task: SectionTask, problem: OrbitProblem, h: int) -> TracedBranch | 
                 residual=pt.residual,
                 converged=bool(np.isfinite(pt.residual) and pt.residual < 1e-6),
                 hopf_start=crit,
+                V_hopf_start=float(V_cr),
             )
         )
         frames.append(pd.DataFrame(dict(l=task.l, branch_id=-1, point=k, t=theta * T) | problem.columns(pt.x)))
@@ -224,9 +227,9 @@ class _NotTraced(Exception):
 
 
 def _in_order(points, branch_at):
-    """(branch, criticality of the Hopf point it returned to or "") of a section's branches
-    in order: one from every Hopf point h that no earlier branch returned to;
-    branch_at(h) gives it (a TracedBranch, or None where its first cycle failed)."""
+    """(branch, criticality of the Hopf point it returned to or "", that point's speed or nan)
+    of a section's branches in order: one from every Hopf point h that no earlier branch
+    returned to; branch_at(h) gives it (a TracedBranch, or None where its first cycle failed)."""
     covered = np.zeros(len(points), dtype=bool)
     for h in range(len(points)):
         if covered[h]:
@@ -235,12 +238,12 @@ def _in_order(points, branch_at):
         branch = branch_at(h)
         if branch is None:
             continue
-        end = ""
+        end, V_end = "", math.nan
         if branch.stopped:  # returned to a Hopf point: do not start there again
             nearest = min(range(len(points)), key=lambda i: abs(points[i][0] - branch.V_end))
-            end = points[nearest][3]
+            end, V_end = points[nearest][3], float(points[nearest][0])
             covered[nearest] = True  # (a branch may also return to the point it left)
-        yield branch, end
+        yield branch, end, V_end
 
 
 def continue_section(task: SectionTask, traced: dict | None = None):
@@ -256,8 +259,8 @@ def continue_section(task: SectionTask, traced: dict | None = None):
         return traced[h]
 
     branch_rows, orbit_frames = [], []
-    for bid, (branch, end) in enumerate(_in_order(task.points, branch_at)):
-        branch_rows += [r | dict(branch_id=bid, hopf_end=end) for r in branch.rows]
+    for bid, (branch, end, V_end) in enumerate(_in_order(task.points, branch_at)):
+        branch_rows += [r | dict(branch_id=bid, hopf_end=end, V_hopf_end=V_end) for r in branch.rows]
         orbit_frames.append(branch.orbits.assign(branch_id=bid))
     return branch_rows, orbit_frames
 

@@ -24,8 +24,8 @@ def _draw(config, out, inputs, name):
     from ..plotting import bifurcation_figure, surface_figure
 
     if name == "surface":
-        return surface_figure(out["branches"], config.name)
-    return bifurcation_figure(out["branches"], inputs["hopf"]["hopf"], config.name)
+        return surface_figure(out["branches"], config.name, config.model)
+    return bifurcation_figure(out["branches"], config.model, config.name)
 
 
 STAGE = Stage(

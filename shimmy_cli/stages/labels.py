@@ -1,7 +1,7 @@
 """Stage `label`: stability of every limit cycle (topology, Floquet, simulation) and the
 sections' nonlinear stability chart (`analysis.labels`).
 
-Reads the continuation's and the Floquet stage's outputs. Writes labels.parquet,
+Reads the continuation's and the Floquet stage's outputs (and the linear chart, for the figure). Writes labels.parquet,
 section_chart.parquet, branch_checks.parquet and figures: the sections with stable solid and
 unstable dashed, and the chart with the four domains.
 """
@@ -35,8 +35,8 @@ def _draw(config, out, inputs, name):
     branches, folds = inputs["continue"]["branches"], inputs["continue"]["folds"]
     if name == "sections_labelled":
         bifurcations = inputs["floquet"]["cycle_bifurcations"]
-        return labelled_sections_figure(branches, out["labels"], config.name, bifurcations=bifurcations)
-    return section_chart_figure(out["section_chart"], folds, config.model, config.name)
+        return labelled_sections_figure(branches, out["labels"], config.name, bifurcations=bifurcations, params=config.model)
+    return section_chart_figure(out["section_chart"], folds, config.model, config.name, linear=inputs["chart"]["chart"])
 
 
 def _describe(settings, inputs):
@@ -46,7 +46,7 @@ def _describe(settings, inputs):
 
 STAGE = Stage(
     name="label",
-    reads=("continue", "floquet"),
+    reads=("chart", "continue", "floquet"),  # the chart for the section chart's unstable region
     writes=("labels", "section_chart", "branch_checks"),
     settings=label_settings,
     compute=_compute,
