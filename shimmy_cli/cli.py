@@ -166,18 +166,24 @@ def continue_(run: Run):
     Reads the Hopf stage's outputs in the output folder; computes the chart and Hopf stages
     first if they are missing or stale.
     """
-    from .analysis.windows import window_notes
-
     out, chart = run.stages([("continue", run.overrides["continuation"])], also=("chart",))
     b = out["branches"]
     typer.echo(
         f"continue {run.config.name}: {len(out.settings['sections'])} sections, {len(b.groupby(['l', 'branch_id']))} "
         f"branches, {len(b)} points, {len(out['folds'])} folds" + _origin(out)
     )
-    window = (out.settings["v_min"], out.settings["v_max"])
-    for note in window_notes(run.config.model, out.settings["sections"], b, chart["chart"], window):
-        typer.echo(f"note: {note}", err=True)
+    _window_notes(run, out, chart)
     _report_written(out.paths)
+
+
+def _window_notes(run: Run, continuation, chart):
+    """The continuation window's notes (`analysis.windows.window_notes`) on stderr: sections
+    without a branch and why, unstable parts of the linear chart outside the sections' span."""
+    from .analysis.windows import window_notes
+
+    s = continuation.settings
+    for note in window_notes(run.config.model, s["sections"], continuation["branches"], chart["chart"], (s["v_min"], s["v_max"])):
+        typer.echo(f"note: {note}", err=True)
 
 
 @computing_command(app, tables=("plane", "floquet"))
@@ -204,9 +210,10 @@ def label(run: Run):
     Reads the continuation's and the Floquet stage's outputs (computed first if missing or stale)."""
     from .analysis.labels import domain_areas, summary
 
-    out, cont = run.stages([("label", run.overrides["labels"])], also=("continue",))
+    out, cont, chart = run.stages([("label", run.overrides["labels"])], also=("continue", "chart"))
     s = summary(out["labels"], out["branch_checks"], cont["branches"])
     reports.label_summary(run.config.name + _origin(out), s, domain_areas(out["section_chart"]), run.config.model)
+    _window_notes(run, cont, chart)
     _report_written(out.paths)
 
 

@@ -196,8 +196,15 @@ CODIM2_STYLE = {
 
 
 def _criticality_runs(curve):
-    """Stretches of one curve with the same criticality, each sharing its end point with the next."""
-    kinds = curve["criticality"].to_numpy()
+    """Stretches of one curve with the same criticality, each sharing its end point with the
+    next. A neutral stretch of one or two points between others is where δ changes sign (the
+    degenerate Hopf point, marked on its own): it goes with the stretch before it."""
+    kinds = curve["criticality"].to_numpy().copy()
+    neutral = kinds == "neutral"
+    for i in np.flatnonzero(neutral):
+        lone = neutral[max(i - 2, 0) : i + 3].sum() <= 2
+        if lone and 0 < i < len(kinds) - 1:
+            kinds[i] = kinds[i - 1]
     start = 0
     for i in range(1, len(kinds) + 1):
         if i == len(kinds) or kinds[i] != kinds[start]:
@@ -341,12 +348,19 @@ def surface_figure(branches, title="", params=None):
     pieces, amplitudes = [], []
     for (l, _), b in branches.groupby(["l", "branch_id"]):
         V, psi = b["V"].to_numpy(), b["psi_max"].to_numpy()
-        for k in range(len(V) - 1):
-            ax3.plot(V[k : k + 2], [l, l], psi[k : k + 2], color=cmap(norm(0.5 * (psi[k] + psi[k + 1]))), lw=1.2)
-        folds = b[b["kind"] == BranchKind.FOLD]
-        ax3.plot(folds["V"], folds["l"], folds["psi_max"], "o", color="#d73027", ms=3)
-        pieces += [[(V[k], l), (V[k + 1], l)] for k in range(len(V) - 1)]
+        pieces += [[(V[k], l, psi[k]), (V[k + 1], l, psi[k + 1])] for k in range(len(V) - 1)]
         amplitudes += list(0.5 * (psi[1:] + psi[:-1]))
+    folds = branches[branches["kind"] == BranchKind.FOLD]
+    ax3.plot(folds["V"], folds["l"], folds["psi_max"], "o", color="#d73027", ms=3, ls="none")
+    if pieces:
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+        along = Line3DCollection(pieces, colors=cmap(norm(np.array(amplitudes))), linewidths=1.2)
+        ax3.add_collection3d(along)
+        xyz = np.array(pieces).reshape(-1, 3)
+        ax3.set(xlim=(xyz[:, 0].min(), xyz[:, 0].max()), ylim=(xyz[:, 1].min(), xyz[:, 1].max() + 1e-12))
+        ax3.set_zlim(0.0, xyz[:, 2].max())
+        pieces = [[(a[0], a[1]), (b[0], b[1])] for a, b in pieces]
     symbol, unit = axis_symbol_unit(params) if params is not None else ("l", "m")
     ax3.set_xlabel("towing speed V [m/s]")
     ax3.set_ylabel(f"{symbol} [{unit}]" if unit else symbol)
@@ -355,7 +369,7 @@ def surface_figure(branches, title="", params=None):
     ax3.set_title("limit cycles (red: folds)", fontsize=9)
     if pieces:
         order = np.argsort(amplitudes)  # the larger cycles drawn last, on top
-        lines = LineCollection(np.array(pieces)[order], cmap=cmap, norm=norm, linewidths=5, capstyle="butt")
+        lines = LineCollection(np.array(pieces)[order], cmap=cmap, norm=norm, linewidths=5, capstyle="projecting")
         lines.set_array(np.array(amplitudes)[order])
         top.add_collection(lines)
         top.autoscale()
@@ -681,12 +695,14 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
     _hold_points(ax, comparison["l"].to_numpy(float), axis="y")
     ax.set_xlabel("belt speed V [m/s]")
     ax.set_ylabel("caster length l [m]")
-    ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
+    ax.legend(fontsize=7, loc="best", framealpha=0.9)  # "best" keeps clear of the plotted points
     ax.set_title(f"Measurements vs model: {title}", fontsize=10)
     data = branches.merge(labels[["l", "branch_id", "point", "stable"]], on=["l", "branch_id", "point"])
     for j, l in enumerate(shown):
         axs = fig.add_subplot(grid[j + 1])
-        _draw_labelled_section(axs, data[np.isclose(data["l"], l, rtol=0, atol=1e-12)])
+        section = data[np.isclose(data["l"], l, rtol=0, atol=1e-12)]
+        _draw_labelled_section(axs, section)
+        _hopf_ends(axs, section)
         rows = comparison[np.isclose(comparison["l"], l, rtol=0, atol=1e-12)]
         # one collection per kind (many runs at one caster length would otherwise be one line each)
         for col, colour in (("V_onset", "#b2182b"), ("V_decay", "#2166ac")):

@@ -44,8 +44,8 @@ def window_notes(model, sections, branches, chart, v_window) -> list[str]:
     for x in sections:
         if round(float(x), 12) in with_branches:
             continue
-        counts = linear.unstable_pair_counts(model, x, [lo, hi])
-        state = "stable" if counts.max() == 0 else "unstable"
+        # no crossing in the window: one certified count says how it is at every speed there
+        state = "stable" if linear.unstable_pairs_at(model, lo, x) == 0 else "unstable"
         notes.append(
             f"section {coordinate(model, x)}: no Hopf point at {lo:g}-{hi:g} m/s (straight rolling {state} at every "
             "speed there): no branch"

@@ -169,7 +169,7 @@ def _pair_count_changes(p, caster_length, v_min, v_max):
     """(unstable root pairs of D at v_min, [(V, ±1) at every exact boundary crossing above it,
     by the sign of d Re λ / dV there])."""
     l = caster_length
-    start = sum(1 for r in characteristic_roots(p, v_min, l) if r.real > 0)
+    start = unstable_pairs_at(p, v_min, l)
     crossings = exact_boundaries(p, l, v_min, v_max) if v_max > v_min else []
     return start, [(V, int(np.sign(speed_sensitivity(p, 1j * omega, V, l).real))) for V, omega in crossings]
 
@@ -189,9 +189,21 @@ def unstable_root_count(p, towing_speed, caster_length) -> int | None:
         return zeros_inside(lambda lam: characteristic_function(p, lam, V, l), corners, [64, 64, 64, per_edge])
 
 
+def unstable_pairs_at(p, towing_speed, caster_length) -> int:
+    """Roots of D with Re λ > 0 and Im λ ≥ 0 at (V, l): zero exactly where the certified count
+    (`unstable_root_count`) says none; else the roots Newton finds (`characteristic_roots`),
+    at least half the certified count (a pair counts once). Where a root lies on the axis, the
+    roots Newton finds."""
+    found = sum(1 for r in characteristic_roots(p, towing_speed, caster_length) if r.real > 0)
+    certified = unstable_root_count(p, towing_speed, caster_length)
+    if certified is None:
+        return found
+    return 0 if certified == 0 else max(found, (certified + 1) // 2)
+
+
 def unstable_pair_counts(p, caster_length, speeds) -> np.ndarray:
     """Number of roots of D with Re λ > 0 and Im λ ≥ 0 (pairs) at each towing speed [m/s]:
-    counted at the lowest speed by `characteristic_roots`, then changed by ±1 at every exact
+    counted at the lowest speed by `unstable_pairs_at`, then changed by ±1 at every exact
     boundary crossing above it. 0 = rectilinear motion stable."""
     speeds = np.asarray(speeds, dtype=float)
     start, changes = _pair_count_changes(p, caster_length, float(speeds.min()), float(speeds.max()))
@@ -203,7 +215,7 @@ def unstable_pair_counts(p, caster_length, speeds) -> np.ndarray:
 
 def stable_throughout(p, caster_length, v_min, v_max) -> bool:
     """Whether the rectilinear motion is linearly stable at every towing speed in [v_min,
-    v_max] m/s: no unstable root at v_min (`characteristic_roots`) and no exact boundary
+    v_max] m/s: no unstable root at v_min (`unstable_pairs_at`) and no exact boundary
     crossing above it."""
     count, changes = _pair_count_changes(p, caster_length, v_min, v_max)
     return count == 0 and not changes
