@@ -266,3 +266,19 @@ def test_fold_curves_are_not_linked_across_a_section_without_folds():
     gap = folds.drop(index=1)
     assert len(set(cstage.link_folds(gap, [0.1, 0.3]))) == 1  # neighbouring sections
     assert len(set(cstage.link_folds(gap, [0.1, 0.2, 0.3]))) == 2  # the section at 0.2 has no fold
+
+
+def test_a_branch_that_runs_onto_an_earlier_ones_cycles_ends_joined():
+    """A section's second branch that, from its fifth point on, retraces the first one's
+    cycles (points between the first one's, as a continuation with other steps lands) is cut
+    there and marked joined to branch 0; one that runs beside it (1 % of the section's spread
+    away) is not."""
+    from shimmy_cli.analysis.branches import _joins
+
+    s = np.linspace(0.0, 1.0, 30)
+    first = [dict(V=0.3 + 0.2 * t, T=0.2 - 0.05 * t, psi_max=0.01 * np.sin(np.pi * t)) for t in s]
+    own = [dict(V=0.25 + 0.01 * k, T=0.19, psi_max=0.002 * k) for k in range(4)]
+    retrace = [dict(V=0.3 + 0.2 * t, T=0.2 - 0.05 * t, psi_max=0.01 * np.sin(np.pi * t)) for t in s[5:15] + 0.013]
+    assert _joins(own + retrace, [first]) == (4, 0)
+    beside = [r | dict(V=r["V"] + 0.01 * 0.25) for r in retrace]
+    assert _joins(own + beside, [first]) is None

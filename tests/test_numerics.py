@@ -209,3 +209,40 @@ def test_zeros_inside_counts_known_zeros_and_refuses_one_on_the_contour():
     box = [-1 - 20j, 1 - 20j, 1 + 20j, -1 + 20j]  # zeros at 0, ±2πi, ±4πi, ±6πi
     assert zeros_inside(lambda z: np.exp(z) - 1, box, 4) == 7
     assert zeros_inside(lambda z: z - 1.0, square, 8) is None  # a zero on the right edge
+
+
+class ToyHopfBranch(cont.FunctionProblem):
+    """Cycles of amplitude |r| on p = 1 - r² (a Hopf point at r = 0, p = 1, where the branch
+    turns in p and goes on as its own mirror image r < 0): the branch's stop condition is the
+    amplitude back below 0.01."""
+
+    def stop(self, x, p):
+        return abs(x[0]) < 0.01
+
+
+class ToyHopfBranchMirrored(cont.FunctionProblem):
+    """The same branch seen only through its mirror test (no amplitude stop): the sign of r
+    flips between two points where the step passes r = 0."""
+
+    def crossed(self, x_old, x_new):
+        return x_old[0] * x_new[0] < 0
+
+
+def test_a_branch_that_returns_to_zero_amplitude_ends_at_its_hopf_point():
+    """Before, the fold located at r ≈ 1e-8 was recorded as a fold and the branch went on
+    through zero amplitude, retracing its cycles as their mirror images."""
+
+    def F(u):
+        return np.array([u[1] - 1.0 + u[0] ** 2])
+
+    opts = cont.ContinuationOptions(step=0.07, step_max=0.3, max_points=200, p_min=0.0, p_max=2.0)
+    branch = cont.continue_branch(ToyHopfBranch(F), [0.8], 0.36, [-1.0, 0.0], opts)
+    assert branch.status == cont.Status.STOPPED and branch.points[-1].kind == "stop"
+    assert abs(branch.u[-1, 0]) < 0.01 and branch.u[-1, 1] == pytest.approx(1.0, abs=1e-4)
+    assert np.all(branch.u[:, 0] > -1e-6)  # never onto the mirror side
+    assert not any(pt.kind == "fold" for pt in branch.points)
+    # a step that jumps over r = 0 without a fold located between: ends at the point before
+    line = ToyHopfBranchMirrored(lambda u: np.array([u[1] - 0.5 * u[0] - 0.3]))
+    mirrored = cont.continue_branch(line, [0.8], 0.7, [-1.0, -0.5], opts)
+    assert mirrored.status == cont.Status.STOPPED and mirrored.points[-1].kind == "stop"
+    assert mirrored.u[-1, 0] > 0 and np.all(mirrored.u[:, 0] > 0)

@@ -35,6 +35,7 @@ class BranchKind(StrEnum):
     KINK = "kink"  # a corner of the branch, V goes on
     WINDOW = "window"  # it left the speed window there
     END = "end"  # Newton failed
+    JOINED = "joined"  # it reached cycles an earlier branch of the section holds (`joined_to`)
 
 
 KIND = {
@@ -62,6 +63,7 @@ BRANCH_COLUMNS = [
     "hopf_end",  # that of the Hopf point it returned to, or "" if it did not
     "V_hopf_start",  # the speed of the Hopf point it started from [m/s]
     "V_hopf_end",  # that of the Hopf point it returned to, nan if it did not
+    "joined_to",  # the earlier branch whose cycles it reached (kind joined), -1 if none
 ]
 
 
@@ -108,6 +110,13 @@ class HopfBranchProblem:
 
     def stop(self, u, V):
         return self.orbit.amplitude(u) < self.stop_amplitude
+
+    def crossed(self, u_old, u_new):
+        """The orbit turned into its mirror image (ψ → -ψ) between two points: the branch
+        passed through zero amplitude, its Hopf point, in one step."""
+        _, psi_old, _ = self.orbit.split(u_old)
+        _, psi_new, _ = self.orbit.split(u_new)
+        return float(np.dot(psi_old, psi_new)) < 0.0
 
 
 def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: ContinuationSettings, max_dV=math.inf):
@@ -258,11 +267,54 @@ def continue_section(task: SectionTask, traced: dict | None = None):
             traced[h] = _traced(task, problem, h)
         return traced[h]
 
-    branch_rows, orbit_frames = [], []
+    branch_rows, orbit_frames, earlier = [], [], []
     for bid, (branch, end, V_end) in enumerate(_in_order(task.points, branch_at)):
-        branch_rows += [r | dict(branch_id=bid, hopf_end=end, V_hopf_end=V_end) for r in branch.rows]
-        orbit_frames.append(branch.orbits.assign(branch_id=bid))
+        rows, orbits, joined = branch.rows, branch.orbits, -1
+        cut = _joins(rows, earlier)
+        if cut is not None:  # it retraces an earlier branch from point k on: it ends there
+            (k, joined), end, V_end = cut, "", math.nan
+            rows = [dict(r) for r in rows[: k + 1]]
+            rows[-1]["kind"] = str(BranchKind.JOINED)
+            orbits = orbits[orbits["point"] <= k]
+        branch_rows += [r | dict(branch_id=bid, hopf_end=end, V_hopf_end=V_end, joined_to=joined) for r in rows]
+        orbit_frames.append(orbits.assign(branch_id=bid))
+        earlier.append(rows)
     return branch_rows, orbit_frames
+
+
+def _joins(rows: list, earlier: list, tol=0.1, behind=3, run=5) -> tuple[int, int] | None:
+    """(k, j): the first point k of a branch (rows) from which it runs on cycles it or an
+    earlier branch of its section holds: `run` consecutive points on the polyline in (V, T,
+    ψ_max), each coordinate scaled by the section's spread, of the earlier branch j (j =
+    len(earlier): its own points up to `behind` before, a branch turned back onto itself at a
+    corner), each within tol of the length of the polyline's nearest segment (its chord error
+    where the branch bends; the solution curve is the same, the steps are not). A shorter
+    stretch is no retrace: at a kink a branch may step back and forth a little and then go
+    on. None if it never does."""
+    if len(rows) < 3:
+        return None
+    pts = lambda rs: np.array([(r["V"], r["T"], r["psi_max"]) for r in rs])  # noqa: E731
+    own = pts(rows)
+    others = [pts(rs) for rs in earlier]
+    spread = np.ptp(np.vstack([own, *others]), axis=0)
+    spread[spread == 0] = 1.0
+    own = own / spread
+    others = [o / spread for o in others]
+
+    def on(k):  # the branches point k lies on
+        hit = {j for j, o in enumerate(others) if len(o) > 1 and _on_polyline(own[k], o, tol)}
+        if k > behind + 1 and _on_polyline(own[k], own[: k - behind], tol):
+            hit.add(len(others))
+        return hit
+
+    streak: dict[int, int] = {}  # branch j: consecutive points on it so far
+    for k in range(1, len(own)):
+        now = on(k)
+        streak = {j: streak.get(j, 0) + 1 for j in now}
+        done = [j for j, n in streak.items() if n >= run]
+        if done:
+            return k - run + 1, min(done)
+    return None
 
 
 def needs_more(task: SectionTask, traced: dict) -> bool:
@@ -321,6 +373,15 @@ def link_folds(folds: pd.DataFrame, sections=(), max_rel_dv=0.1) -> np.ndarray:
         return dv + abs(psi[row] / psi[last] - 1) if dv < max_rel_dv else None
 
     return link_nearest(ls, cost)
+
+
+def _on_polyline(w, points, tol) -> bool:
+    """Whether w lies within tol × (a segment's length) + 1e-9 of some segment of the polyline."""
+    a, ab = points[:-1], np.diff(points, axis=0)
+    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    s = np.clip(np.einsum("ij,ij->i", w - a, ab) / length2, 0.0, 1.0)
+    distance = np.linalg.norm(w - a - s[:, None] * ab, axis=1)
+    return bool(np.any(distance <= tol * np.sqrt(length2) + 1e-9))
 
 
 def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSettings, executor: Executor | None = None):

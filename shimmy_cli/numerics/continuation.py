@@ -2,8 +2,10 @@
 
 Problem → options → algorithm → result, in the manner of BifurcationKit: the problem is any
 object with `residual(x, p)`, `jacobian(x, p) -> (F_x, F_p)` and, optionally, `record(x, p)`
-(a dict stored with every point) and `stop(x, p)` (end the branch, e.g. the amplitude back at
-zero at a Hopf point). `continue_branch` predicts along the secant (the tangent at the first
+(a dict stored with every point), `stop(x, p)` (end the branch, e.g. the amplitude back at
+zero at a Hopf point; checked at every point and where p turns) and `crossed(x_old, x_new)`
+(the stop condition's zero passed between two points, e.g. an orbit turned into its mirror
+image). `continue_branch` predicts along the secant (the tangent at the first
 step), corrects by Newton on F together with the arclength condition, adapts the step, and
 records events: a fold (turning point in p), leaving the window, the stop condition, or the end
 after repeated Newton failures. The `Branch` it returns says why it ended (`Status`).
@@ -330,6 +332,7 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
     p_lo, p_hi = o.p_min / scale[-1], o.p_max / scale[-1]
     record = getattr(problem, "record", None)
     stop = getattr(problem, "stop", None)
+    crossed = getattr(problem, "crossed", None)
 
     def point(v, kind, its, res, smooth=True):
         u = v * scale
@@ -361,6 +364,11 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
                     branch.message = f"Newton failed below the smallest step at p = {v[-1] * scale[-1]:.6g}"
                     return branch
                 v_new, its, res, J_new = passed
+                if abs(v_new[-1] - v[-1]) * scale[-1] > o.max_dp:  # beyond a corner, on another branch
+                    branch.points[-1].kind = PointKind.END
+                    branch.status = Status.STEP_TOO_SMALL
+                    branch.message = f"the corner pass at p = {v[-1] * scale[-1]:.6g} jumped by more than max_dp"
+                    return branch
                 h, corner = float(np.linalg.norm(v_new - v)), True
                 t_new = tangent_at(J_new, v_new - v)
                 break
@@ -372,6 +380,13 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
         elif t_new[-1] * t[-1] < 0:  # p turned: locate the fold between v and v_new
             fold = _locate_fold(curve, v, t, h, t_new, o)
             if fold is not None:
+                u_fold = fold[0] * scale
+                if stop is not None and stop(u_fold[:-1], u_fold[-1]):
+                    # p turns where the stop condition holds: at a Hopf point the branch turns
+                    # back through zero amplitude onto its own mirror image; it ends there
+                    branch.points.append(point(fold[0], PointKind.STOP, fold[1], fold[2]))
+                    branch.status, branch.message = Status.STOPPED, "stop condition met where p turns"
+                    return branch
                 branch.points.append(point(fold[0], PointKind.FOLD, fold[1], fold[2], smooth=fold[3]))
         if not (p_lo <= v_new[-1] <= p_hi):
             branch.points.append(point(v_new, PointKind.BOUNDARY, its, res))
@@ -381,6 +396,12 @@ def continue_branch(problem, x0, p0, direction, options: ContinuationOptions | N
         if stop is not None and stop(u_new[:-1], u_new[-1]):
             branch.points.append(point(v_new, PointKind.STOP, its, res))
             branch.status, branch.message = Status.STOPPED, "stop condition met"
+            return branch
+        if crossed is not None and crossed(branch.points[-1].x, u_new[:-1]):
+            # the step passed the stop condition's zero between two points (an orbit and its
+            # mirror image): the branch ends at its last point before it
+            branch.points[-1].kind = PointKind.STOP
+            branch.status, branch.message = Status.STOPPED, "passed the stop condition between two points"
             return branch
         branch.points.append(point(v_new, PointKind.REGULAR, its, res))
         v, t = v_new, t_new
