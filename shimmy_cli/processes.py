@@ -20,8 +20,8 @@ def sigint_held():
     process or thread started inside is born with it blocked (the mask survives fork and exec:
     a worker still importing never sees it, and ignores it once it runs, `executor`); a
     Ctrl-C that reaches another thread of this process is recorded by the handler meanwhile."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield  # (on Windows nothing is held: there the workers are not forked from a server)
         return
     received = []
     previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))

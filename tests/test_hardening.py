@@ -280,27 +280,41 @@ def test_ctrl_c_during_a_parallel_stage_exits_130_and_leaves_no_worker(tmp_path,
         "--method",
         "dense",  # ~20 s: still running when the interrupt comes
     ]
-    proc = subprocess.Popen(
+    proc = _as_from_a_terminal(args, env)
+    _wait_for_workers(proc, entry)
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    _ended_interrupted(proc)
+
+
+def _as_from_a_terminal(args, env):
+    """The command in a process group of its own (a terminal's Ctrl-C goes to the group), with
+    Ctrl-C not ignored, whatever an earlier test left in this process."""
+    return subprocess.Popen(
         args,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=env,
         start_new_session=True,
         text=True,
-        # as from a terminal: Ctrl-C not ignored, whatever an earlier test left in this process
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    _wait_for_workers(proc, entry)
-    time.sleep(1.0)
-    os.killpg(proc.pid, signal.SIGINT)
+
+
+def _ended_interrupted(proc) -> float:
+    """Exit 130 with one last line "interrupted...", no traceback, and no process of its group
+    left 20 s later; the seconds it took to exit."""
+    sent = time.time()
     _, err = proc.communicate(timeout=60)
+    took = time.time() - sent
     assert proc.returncode == 130, err
-    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
-    assert err.strip().splitlines()[-1].startswith("interrupted")
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "Error" not in err, err
+    assert err.strip().splitlines()[-1].startswith("interrupted"), err
     deadline = time.time() + 20
     while time.time() < deadline and _group(proc.pid):
         time.sleep(0.2)
-    assert not _group(proc.pid), "worker processes outlived the command"
+    assert not _group(proc.pid), "processes outlived the command"
+    return took
 
 
 def _parts(folder: Path) -> list[str]:
@@ -342,28 +356,11 @@ def test_ctrl_c_at_any_instant_exits_130_without_traceback_or_part_file(tmp_path
     args = [sys.executable, "-m", "shimmy_cli.launch", "chart", "--config", str(cfg), "--out", str(out), "--quiet"]
     args += ["--method", "dense"] if method == "dense" else []
     env = dict(os.environ, SHIMMY_CACHE_DIR=str(tmp_path / "cache"))
-    proc = subprocess.Popen(
-        args,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        env=env,
-        start_new_session=True,
-        text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )
+    proc = _as_from_a_terminal(args, env)
     instant(proc, out)
     assert proc.poll() is None, "the command ended before the instant"
-    sent = time.time()
     os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert time.time() - sent < 8, "the Ctrl-C was not honoured: the command ran on"
-    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "Error" not in err, err
-    assert err.strip().splitlines()[-1].startswith("interrupted"), err
-    deadline = time.time() + 20
-    while time.time() < deadline and _group(proc.pid):
-        time.sleep(0.2)
-    assert not _group(proc.pid), "processes outlived the command"
+    assert _ended_interrupted(proc) < 8, "the Ctrl-C was not honoured: the command ran on"
     assert not _parts(out), _parts(out)
 
 
