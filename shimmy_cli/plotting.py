@@ -53,9 +53,10 @@ def _signed_growth(chart):
     return V, ls, np.where(stable, -1.0, 1.0) * np.maximum(np.abs(growth), 1e-300), neutral_rows
 
 
-def _chart_axes(chart, params, title, alpha=1.0):
-    """A (V, l) figure with the linear chart's stable/unstable regions and the line l = a."""
-    V, ls, signed, _ = _signed_growth(chart)
+def _chart_axes(chart, params, title, alpha=1.0, grid=None):
+    """A (V, l) figure with the linear chart's stable/unstable regions and the line l = a;
+    grid: the chart's `_signed_growth`, where the caller has it already."""
+    V, ls, signed, _ = grid or _signed_growth(chart)
     fig, ax = plt.subplots(figsize=PLANE_FIGSIZE)
     ax.contourf(V, ls, signed, levels=[-np.inf, 0.0, np.inf], colors=[STABLE_COLOUR, UNSTABLE_COLOUR], alpha=alpha)
     _second_axis(ax, params)
@@ -69,7 +70,7 @@ def _chart_axes(chart, params, title, alpha=1.0):
 LOSES, REGAINS, ALONG = "#b2182b", "#2166ac", "0.25"  # boundary colours (see `_boundary_lines`)
 
 
-def _boundary_lines(ax, chart) -> bool:
+def _boundary_lines(ax, grid) -> bool:
     """The regions' boundary (the zero contour of the signed growth rate, the very edge the
     regions are filled to: unbroken along flat edges and round tips), each piece coloured by
     the direction of the crossing as V grows (the sign of the rate's V-derivative there), or
@@ -79,7 +80,7 @@ def _boundary_lines(ax, chart) -> bool:
     from contourpy import contour_generator
     from matplotlib.collections import LineCollection
 
-    V, ls, signed, neutral_rows = _signed_growth(chart)
+    V, ls, signed, neutral_rows = grid  # `_signed_growth` of the chart
     if V.size < 2 or ls.size < 2:
         return False
     field = np.where(neutral_rows[:, None], np.nan, signed)
@@ -102,11 +103,12 @@ def _boundary_lines(ax, chart) -> bool:
     return ALONG in colours
 
 
-def chart_figure(chart, boundaries, params, title=""):
+def chart_figure(chart, params, title=""):
     """Stable/unstable regions over (V, l), their boundary coloured by the crossing's direction,
     and the line l = a."""
-    fig, ax = _chart_axes(chart, params, title)
-    flat = _boundary_lines(ax, chart)
+    grid = _signed_growth(chart)
+    fig, ax = _chart_axes(chart, params, title, grid=grid)
+    flat = _boundary_lines(ax, grid)
     symbol = axis_symbol_unit(params)[0]
     handles = [
         Patch(facecolor=STABLE_COLOUR, edgecolor="0.5", label="stable"),
@@ -417,7 +419,7 @@ def _hopf_ends(ax, section) -> set[str]:
                 continue
             ax.plot([V_hopf, at["V"]], [0.0, at["psi_max"]], color="k", lw=0.9, ls=":")
             ends.append((float(V_hopf), crit))
-    for crit in {c for _, c in ends}:
+    for crit in sorted({c for _, c in ends}):  # a fixed order: where markers overlap, the same one is on top
         V = [v for v, c in ends if c == crit]
         ax.plot(V, np.zeros(len(V)), color=CRITICALITY_STYLE.get(crit, CRITICALITY_STYLE["neutral"])[0], **HOPF_MARKER)
     ax.set_ylim(bottom=0.0)
@@ -649,15 +651,13 @@ def section_chart_figure(chart, folds, params, title="", linear=None):
 
 def _draw_section_bands(ax, chart, ls):
     """The bistable band and the two-stable-cycles domain joined between neighbouring sections
-    whose intervals match (`_join`, without the half-way tips of unmatched ones); the right
-    edge of a bistable band is carried on into the unstable region, which is drawn over it,
-    so that the band meets the exact boundary."""
+    whose intervals match (`_join`, without the half-way tips of unmatched ones). A bistable
+    band ends where its sections' Hopf points are; between sections the unstable region, drawn
+    over it, is the linear chart's own outline."""
     sections = {l: sec.sort_values("V") for l, sec in chart.groupby("l")}
     for name in ("bistable", "two_stable_cycles"):
         colour = DOMAIN_STYLE[name][0]
         spans = [_intervals(sections[l]["V"].to_numpy(), sections[l]["domain"].to_numpy() == name) for l in ls]
-        if name == "bistable":
-            spans = [[(a, b + 0.5 * (b - a) + 0.02 * np.ptp(chart["V"])) for a, b in row] for row in spans]
         zorder = 1 if name == "bistable" else 2.5
         for k in range(len(ls) - 1):
             for quad in _join(spans[k], spans[k + 1], ls[k], ls[k + 1]):

@@ -54,8 +54,9 @@ def test_the_chart_boundary_runs_unbroken_along_the_flat_edge_of_the_low_domain(
     config = load_config(ROOT / "configs" / "paper-damped.toml")
     s = chart_settings(config, v_min=0.1, v_max=2.2, n_v=90, l_min=0.0, l_max=0.05, n_l=40)
     chart, _ = compute_chart(config.model, s, Executor(jobs=1, progress=False))
-    fig, ax = plotting._chart_axes(chart, config.model, "")
-    assert plotting._boundary_lines(ax, chart)  # a piece along V was drawn
+    grid = plotting._signed_growth(chart)
+    fig, ax = plotting._chart_axes(chart, config.model, "", grid=grid)
+    assert plotting._boundary_lines(ax, grid)  # a piece along V was drawn
     (lines,) = [c for c in ax.collections if isinstance(c, LineCollection)]
     mids = np.array([seg.mean(axis=0) for seg in lines.get_segments()])
     top = mids[(mids[:, 1] > 0.03) & (mids[:, 0] > 0.65) & (mids[:, 0] < 1.0)]

@@ -377,11 +377,8 @@ def link_folds(folds: pd.DataFrame, sections=(), max_rel_dv=0.1) -> np.ndarray:
 
 def _on_polyline(w, points, tol) -> bool:
     """Whether w lies within tol × (a segment's length) + 1e-9 of some segment of the polyline."""
-    a, ab = points[:-1], np.diff(points, axis=0)
-    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    s = np.clip(np.einsum("ij,ij->i", w - a, ab) / length2, 0.0, 1.0)
-    distance = np.linalg.norm(w - a - s[:, None] * ab, axis=1)
-    return bool(np.any(distance <= tol * np.sqrt(length2) + 1e-9))
+    distance, length = cont.segment_distances(w, points)
+    return bool(np.any(distance <= tol * length + 1e-9))
 
 
 def compute_continuation(p, hopf_table, s: ContinuationSettings, hs: HopfSettings, executor: Executor | None = None):

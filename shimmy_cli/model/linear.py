@@ -194,11 +194,11 @@ def unstable_pairs_at(p, towing_speed, caster_length) -> int:
     (`unstable_root_count`) says none; else the roots Newton finds (`characteristic_roots`),
     at least half the certified count (a pair counts once). Where a root lies on the axis, the
     roots Newton finds."""
-    found = sum(1 for r in characteristic_roots(p, towing_speed, caster_length) if r.real > 0)
     certified = unstable_root_count(p, towing_speed, caster_length)
-    if certified is None:
-        return found
-    return 0 if certified == 0 else max(found, (certified + 1) // 2)
+    if certified == 0:
+        return 0
+    found = sum(1 for r in characteristic_roots(p, towing_speed, caster_length) if r.real > 0)
+    return found if certified is None else max(found, (certified + 1) // 2)
 
 
 def unstable_pair_counts(p, caster_length, speeds) -> np.ndarray:

@@ -39,6 +39,7 @@ __all__ = [
     "Inadmissible",
     "Status",
     "continue_branch",
+    "segment_distances",
     "tangent_at",
 ]
 
@@ -284,11 +285,18 @@ def _sphere_newton(curve: _Scaled, centre, h, w0, o: ContinuationOptions, avoid=
     return None
 
 
+def segment_distances(w, points) -> tuple[np.ndarray, np.ndarray]:
+    """(distance from w to each segment of the polyline through points (rows), each segment's
+    length)."""
+    a, ab = points[:-1], np.diff(points, axis=0)
+    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    s = np.clip(np.einsum("ij,ij->i", w - a, ab) / length2, 0.0, 1.0)
+    return np.linalg.norm(w - a - s[:, None] * ab, axis=1), np.sqrt(length2)
+
+
 def _distance_to_polyline(w, points):
     """Distance from w to the polyline through points (rows)."""
-    a, ab = points[:-1], np.diff(points, axis=0)
-    s = np.clip(np.einsum("ij,ij->i", w - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0.0, 1.0)
-    return float(np.min(np.linalg.norm(w - a - s[:, None] * ab, axis=1)))
+    return float(np.min(segment_distances(w, points)[0]))
 
 
 def _pass_corner(curve: _Scaled, past, t, o: ContinuationOptions):

@@ -223,7 +223,7 @@ def _compute(model, settings, inputs, executor):
 def _draw(config, out, inputs, name):
     from ..plotting import chart_figure
 
-    return chart_figure(out["chart"], out["boundaries"], config.model, title=f"Linear stability chart: {config.name}")
+    return chart_figure(out["chart"], config.model, title=f"Linear stability chart: {config.name}")
 
 
 STAGE = Stage(
