@@ -211,7 +211,7 @@ def label(run: Run):
     from .analysis.labels import domain_areas, summary
 
     out, cont, chart = run.stages([("label", run.overrides["labels"])], also=("continue", "chart"))
-    s = summary(out["labels"], out["branch_checks"], cont["branches"])
+    s = summary(out["labels"], out["branch_checks"], cont["branches"], out["section_chart"])
     reports.label_summary(run.config.name + _origin(out), s, domain_areas(out["section_chart"]), run.config.model)
     _window_notes(run, cont, chart)
     _report_written(out.paths)

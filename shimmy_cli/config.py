@@ -757,7 +757,9 @@ class LabelSettings(_Settings):
     periods is more than 10 margins from 1; a growth factor per period below 1 - margin is
     stable, above 1 + margin unstable, in between undecided. sample: simulated points per stretch of equal
     topology label (besides every Floquet/topology disagreement). n_v: speeds per section of
-    the nonlinear chart.
+    the nonlinear chart. confirm_periods: where two distinct stable cycles coexist with an
+    unstable rectilinear motion, the simulator runs this many periods from each and the domain
+    `two_stable_cycles` stays only where they end on different attractors.
     """
 
     sample: int = setting(1, help="Simulated points per stretch of equal topology label.", minimum=0, below=101)
@@ -772,6 +774,9 @@ class LabelSettings(_Settings):
         below=0.5,
     )
     n_v: int = setting(1301, help="Speeds per section of the sections' nonlinear chart.", minimum=2, below=1_000_001)
+    confirm_periods: int = setting(
+        60, help="Periods the simulator runs from each of two stable cycles to confirm them.", minimum=10, below=100_001
+    )
 
 
 def label_settings(config: Config | None = None, **overrides) -> LabelSettings:

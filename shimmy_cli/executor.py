@@ -81,7 +81,7 @@ class Executor:
         # still imports prints no traceback of the worker's, and the parent never drops it.
         with parallel_config(backend="loky", initializer=_ignore_sigint):
             with sigint_held():
-                pending = Parallel(n_jobs=self.jobs, return_as="generator")(delayed(func)(it) for it in items)
+                pending = Parallel(n_jobs=self.jobs, return_as="generator", max_nbytes=None)(delayed(func)(it) for it in items)
         if not description:
             return lambda: list(pending)
         return lambda: self._collect(pending, len(items), description)

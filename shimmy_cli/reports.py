@@ -93,6 +93,8 @@ def label_summary(name, s, areas, model):
         more = len(s["disagreement_places"]) - 8
         typer.echo(f"Floquet vs topology disagree at {places}" + (f" and {more} more" if more > 0 else ""))
     typer.echo("verdicts from: " + ", ".join(f"{k} {v}" for k, v in s["verdict_sources"].items()))
+    for l, lo, hi, note in s.get("merged_cycles", []):
+        typer.echo(f"{coordinate(model, l, 4)}, V = {lo:.4g}-{hi:.4g} m/s: {note}")
     typer.echo(f"domain areas [{area_unit(model)}]: " + ", ".join(f"{k} {v:.4g}" for k, v in areas.items()))
 
 

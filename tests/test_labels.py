@@ -74,10 +74,29 @@ def test_unstable_pair_counts_match_the_argument_principle(damped, speed):
     assert 2 * counts[1] == count_roots_right_of(p, speed, l, re_min=1e-3, n=100_000)
 
 
+def test_cycles_of_equal_amplitude_and_period_are_told_apart_by_their_orbits():
+    """Two stretches with the same ψ_max and period are one cycle only if their orbits agree
+    (harmonic content, whatever the phase or the mirror image)."""
+    t = np.arange(64) / 64
+    one = 0.01 * np.sin(2 * np.pi * t)
+    other = 0.0093 * np.sin(2 * np.pi * t) + 0.001 * np.sin(6 * np.pi * t)  # a third harmonic of 10 %
+    rows = dict(V=[0.5, 0.6], kind="regular", psi_max=0.01, T=0.15, point=[0, 1])
+    b = pd.concat([pd.DataFrame(dict(branch_id=k, **rows)) for k in (0, 1)], ignore_index=True)
+    stable, V = np.ones(4, dtype=bool), np.array([0.55])
+    shifted_mirror = -np.roll(one, 17)
+    same = {(0, 0): one, (0, 1): one, (1, 0): shifted_mirror, (1, 1): shifted_mirror}
+    apart = {(0, 0): one, (0, 1): one, (1, 0): other, (1, 1): other}
+    shapes = {k: lstage.orbit_shape(v) for k, v in same.items()}
+    assert list(lstage.stable_cycle_count(b, stable, V, shapes)) == [1]
+    shapes = {k: lstage.orbit_shape(v) for k, v in apart.items()}
+    assert list(lstage.stable_cycle_count(b, stable, V, shapes)) == [2]
+    assert list(lstage.stable_cycle_count(b, stable, V)) == [1]  # ψ_max and T alone cannot tell
+
+
 @pytest.fixture(scope="module")
-def labelled(damped):
+def labelled_inputs(damped):
     """Sections of paper-damped at l = 0.15 m (one branch through a fold) and l = 0.25 m
-    (two branches, one in the low-speed lobe), with Floquet multipliers and labels."""
+    (two branches, one in the low-speed lobe), with Floquet multipliers."""
     p, s = damped.model, continuation_settings(damped)
     rows, orbit_frames = [], []
     for l in (0.15, 0.25):
@@ -86,10 +105,53 @@ def labelled(damped):
         orbit_frames += o
     branches, orbits = pd.DataFrame(rows, columns=cstage.BRANCH_COLUMNS), pd.concat(orbit_frames, ignore_index=True)
     floquet = fstage.compute_floquet(p, branches, orbits, s.intervals, s.degree, Executor(jobs=2, progress=False))
+    return branches, orbits, floquet, (s.v_min, s.v_max)
+
+
+@pytest.fixture(scope="module")
+def labelled(damped, labelled_inputs):
+    """The sections of `labelled_inputs` labelled: (branches, labels, chart, checks)."""
+    branches, orbits, floquet, window = labelled_inputs
     labels, chart, checks = lstage.compute_labels(
-        p, [0.15, 0.25], branches, orbits, floquet, label_settings(), (s.v_min, s.v_max), Executor(jobs=2, progress=False)
+        damped.model, [0.15, 0.25], branches, orbits, floquet, label_settings(), window, Executor(jobs=2, progress=False)
     )
     return branches, labels, chart, checks
+
+
+def test_a_cycle_counted_twice_is_merged_by_the_simulator(damped, labelled_inputs):
+    """l = 0.15 m with its branch carried twice, the copy's orbits 8 % larger (as a branch that
+    retraced another's cycles off by more than the amplitude tolerance): the labels see two
+    stable cycles where the rectilinear motion is unstable; the simulator, started on both,
+    ends on one attractor, so the domain is `unstable`, with a note saying why."""
+    branches, orbits, floquet, window = labelled_inputs
+    at = np.isclose(branches["l"], 0.15)
+    b, o, f = branches[at], orbits[np.isclose(orbits["l"], 0.15)], floquet[np.isclose(floquet["l"], 0.15)]
+    copy = b.assign(branch_id=b["branch_id"] + 10, psi_max=1.08 * b["psi_max"])
+    o_copy = o.assign(branch_id=o["branch_id"] + 10, psi=1.08 * o["psi"], Omega=1.08 * o["Omega"])
+    task = lstage.LabelTask(
+        damped.model,
+        0.15,
+        pd.concat([b, copy], ignore_index=True),
+        pd.concat([o, o_copy], ignore_index=True),
+        pd.concat([f, f.assign(branch_id=f["branch_id"] + 10)], ignore_index=True),
+        label_settings(n_v=60),
+        window,
+    )
+    verdicts = {j.key: None for j in lstage.section_judgements(task)}  # topology and Floquet decide
+    _, chart, _, cycle_checks = lstage.label_section(task, verdicts)
+    assert (chart["domain"] == "two_stable_cycles").sum() >= 3 and len(cycle_checks) == 1
+    found = [lstage.simulated_attractors(c) for c in cycle_checks]
+    assert found[0][0] == 1 and "merged" in found[0][1]
+    merged = lstage.apply_cycle_checks(chart, cycle_checks, found)
+    assert "two_stable_cycles" not in set(merged["domain"])
+    was = chart["domain"] == "two_stable_cycles"
+    assert (merged.loc[was, "domain"] == "unstable").all() and (merged.loc[was, "note"] != "").all()
+    assert (merged.loc[~was] == chart.loc[~was]).all().all()  # nothing else changed
+    # two attractors confirmed keep the domain
+    kept = lstage.apply_cycle_checks(chart, cycle_checks, [(2, "")])
+    assert (kept["domain"] == chart["domain"]).all()
+    (l, lo, hi, note), *_ = lstage.merged_cycles(merged)
+    assert l == 0.15 and lo == merged.loc[was, "V"].min() and "merged" in note
 
 
 def test_topology_and_verdict_agree_with_the_simulator_on_every_sampled_point(labelled):

@@ -12,8 +12,11 @@ Three indicators per branch point:
   neutral). It decides
   disagreements; it is undecided near 1.
 
-The sections' nonlinear chart: V, l, domain (stable, unstable, bistable, two_stable_cycles);
-the branch checks: each branch end on a Hopf point against that point's criticality.
+The sections' nonlinear chart: V, l, domain (stable, unstable, bistable, two_stable_cycles),
+the number of distinct stable cycles (compared by ψ_max, period and harmonic content), and a
+note where two stable cycles were merged: `two_stable_cycles` is written only where the
+simulator, started on each cycle, stays on different attractors. The branch checks: each
+branch end on a Hopf point against that point's criticality.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ COLUMNS = [
     "verdict_source",
 ]
 CHART_COLUMNS = ["V", "l", "domain", "stable_cycles", "unstable_pairs"]
+SECTION_CHART_COLUMNS = [*CHART_COLUMNS, "note"]  # note: why two stable cycles were merged
 DOMAINS = ("stable", "unstable", "bistable", "two_stable_cycles")
 
 
@@ -119,42 +123,80 @@ def stable_segments(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[fl
     return out
 
 
-def stable_pieces(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple[float, float, float, float, float, float]]:
-    """(V0, V1, ψ_max0, ψ_max1, T0, T1) of every stable piece of branch at one caster length
-    [m/s, rad, s] (the segments of `stable_segments`, with their cycles' amplitude and period)."""
+def stable_pieces(branches: pd.DataFrame, stable: np.ndarray) -> list[tuple]:
+    """(V0, V1, ψ_max0, ψ_max1, T0, T1, branch_id, point0, point1) of every stable piece of
+    branch at one caster length [m/s, rad, s] (the segments of `stable_segments`, with their
+    cycles' amplitude and period, and the branch points at their ends)."""
     out = []
-    for _, b in branches.assign(_stable=stable).groupby("branch_id"):
+    for bid, b in branches.assign(_stable=stable).groupby("branch_id"):
         V, amp, T = b["V"].to_numpy(), b["psi_max"].to_numpy(), b["T"].to_numpy()
-        out += [(V[i], V[i + 1], amp[i], amp[i + 1], T[i], T[i + 1]) for i in _stable_steps(b, b["_stable"].to_numpy())]
+        pt = b["point"].to_numpy() if "point" in b else np.arange(len(b))
+        out += [
+            (V[i], V[i + 1], amp[i], amp[i + 1], T[i], T[i + 1], bid, pt[i], pt[i + 1])
+            for i in _stable_steps(b, b["_stable"].to_numpy())
+        ]
     return out
 
 
-# Two stable stretches at one speed whose ψ_max and period agree within these (relative) are
-# one cycle: two branches that meet at a corner and go on together to one Hopf point share a
-# stretch, and a branch that zigzags in V covers a speed more than once.
-SAME_CYCLE_AMPLITUDE, SAME_CYCLE_PERIOD = 0.02, 5e-3
+# Two stable stretches at one speed whose ψ_max, period and harmonic content (`orbit_shape`)
+# agree within these (relative) are one cycle: two branches that meet at a corner and go on
+# together to one Hopf point share a stretch, a branch that zigzags in V covers a speed more
+# than once, and a branch that retraced another's cycles carries them twice.
+SAME_CYCLE_AMPLITUDE, SAME_CYCLE_PERIOD, SAME_CYCLE_SHAPE = 0.02, 5e-3, 0.02
+SHAPE_HARMONICS = 6
 
 
-def stable_cycle_count(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.ndarray) -> np.ndarray:
-    """Number of distinct stable limit cycles at each speed of V_grid, one section."""
+def orbit_shape(psi) -> np.ndarray:
+    """|c_k|, k = 1..6, the magnitudes of the Fourier coefficients of ψ over one period on its
+    uniform mesh [rad]: the orbit's harmonic content, which neither the phase of the mesh's
+    first point nor the mirror image ψ -> -ψ changes."""
+    psi = np.asarray(psi, dtype=float)
+    c = 2.0 * np.abs(np.fft.rfft(psi))[1 : SHAPE_HARMONICS + 1] / psi.size
+    return np.pad(c, (0, SHAPE_HARMONICS - c.size))
+
+
+def orbit_shapes(orbits: pd.DataFrame) -> dict:
+    """`orbit_shape` of every orbit of one section, by (branch_id, point)."""
+    groups = orbits.groupby(["branch_id", "point"], sort=False)
+    return {(int(b), int(k)): orbit_shape(o["psi"].to_numpy()) for (b, k), o in groups}
+
+
+def _same_cycle(one, other) -> bool:
+    (amp, T, shape), (a, t, sh) = one[:3], other[:3]
+    if abs(amp - a) > SAME_CYCLE_AMPLITUDE * max(amp, a) or abs(T - t) > SAME_CYCLE_PERIOD * max(T, t):
+        return False
+    if shape is None or sh is None:
+        return True
+    return bool(np.linalg.norm(shape - sh) <= SAME_CYCLE_SHAPE * max(np.linalg.norm(shape), np.linalg.norm(sh)))
+
+
+def distinct_stable_cycles(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.ndarray, shapes=None) -> list[list]:
+    """The distinct stable limit cycles at each speed of V_grid, one section: per speed a list
+    of (ψ_max, T, shape, branch_id, point), interpolated along the stable pieces, the point
+    the branch point nearest in V. shapes: `orbit_shapes` of the section (None: cycles compared
+    by ψ_max and T alone)."""
     found = [[] for _ in V_grid]
-    for V0, V1, a0, a1, T0, T1 in stable_pieces(branches, stable):
+    for V0, V1, a0, a1, T0, T1, bid, p0, p1 in stable_pieces(branches, stable):
         at = np.flatnonzero((V_grid >= min(V0, V1)) & (V_grid < max(V0, V1)))
-        w = (V_grid[at] - V0) / (V1 - V0)
-        for i, amp, T in zip(at, a0 + w * (a1 - a0), T0 + w * (T1 - T0), strict=True):
-            found[i].append((amp, T))
-    count = np.zeros(V_grid.size, dtype=int)
-    for i, cycles in enumerate(found):
+        s0, s1 = (None, None) if shapes is None else (shapes.get((int(bid), int(p0))), shapes.get((int(bid), int(p1))))
+        for i in at:
+            w = (V_grid[i] - V0) / (V1 - V0)
+            shape = None if s0 is None or s1 is None else s0 + w * (s1 - s0)
+            found[i].append((a0 + w * (a1 - a0), T0 + w * (T1 - T0), shape, int(bid), int(p0 if w < 0.5 else p1)))
+    out = []
+    for cycles in found:
         distinct = []
-        for amp, T in cycles:
-            same = any(
-                abs(amp - a) <= SAME_CYCLE_AMPLITUDE * max(amp, a) and abs(T - t) <= SAME_CYCLE_PERIOD * max(T, t)
-                for a, t in distinct
-            )
-            if not same:
-                distinct.append((amp, T))
-        count[i] = len(distinct)
-    return count
+        for c in cycles:
+            if not any(_same_cycle(c, d) for d in distinct):
+                distinct.append(c)
+        out.append(distinct)
+    return out
+
+
+def stable_cycle_count(branches: pd.DataFrame, stable: np.ndarray, V_grid: np.ndarray, shapes=None) -> np.ndarray:
+    """Number of distinct stable limit cycles at each speed of V_grid, one section
+    (`distinct_stable_cycles`)."""
+    return np.array([len(c) for c in distinct_stable_cycles(branches, stable, V_grid, shapes)], dtype=int)
 
 
 @dataclass(frozen=True)
@@ -273,7 +315,7 @@ def section_judgements(task: LabelTask) -> list[Judgement]:
 def label_section(task: LabelTask, verdicts: dict):
     """(label rows, chart rows, branch-end checks) for one caster length; verdicts: the
     simulator's on the points of `section_judgements`, by (l, branch_id, point)."""
-    l, s = task.l, task.settings
+    l = task.l
     branches = _sorted_branches(task)
     V_grid, pairs_grid, pairs_start, pairs_end = _pair_counts(task, branches)
     rows, checks = [], []
@@ -307,12 +349,98 @@ def label_section(task: LabelTask, verdicts: dict):
                     )
                 )
     labels = pd.DataFrame(rows, columns=COLUMNS)
-    cycles = stable_cycle_count(branches, labels["stable"].to_numpy(dtype=bool), V_grid) if len(labels) else np.zeros(s.n_v, int)
+    if len(labels):
+        shapes = orbit_shapes(task.orbits)
+        distinct = distinct_stable_cycles(branches, labels["stable"].to_numpy(dtype=bool), V_grid, shapes)
+    else:
+        distinct = [[] for _ in V_grid]
+    cycles = np.array([len(c) for c in distinct], dtype=int)
     chart = pd.DataFrame(
-        dict(V=V_grid, l=l, domain=domain_of(pairs_grid, cycles), stable_cycles=cycles, unstable_pairs=pairs_grid),
-        columns=CHART_COLUMNS,
+        dict(V=V_grid, l=l, domain=domain_of(pairs_grid, cycles), stable_cycles=cycles, unstable_pairs=pairs_grid, note=""),
+        columns=SECTION_CHART_COLUMNS,
     )
-    return labels, chart, checks
+    return labels, chart, checks, _cycle_checks(task, chart, distinct)
+
+
+@dataclass(frozen=True)
+class CycleCheck:
+    """A run of speeds of one section where the labels find two or more distinct stable cycles
+    of an unstable rectilinear motion (`two_stable_cycles`): the grid rows first..last of the
+    section's chart, the speed V [m/s] in its middle, and there each cycle's nearest branch
+    point as (branch_id, point, T [s], ψ, Ω, the tyre's own states or None)."""
+
+    params: ModelParameters
+    l: float
+    first: int
+    last: int
+    V: float
+    cycles: tuple
+    settings: LabelSettings
+
+    @property
+    def key(self):
+        return (self.l, self.first)
+
+
+def _cycle_checks(task: LabelTask, chart: pd.DataFrame, distinct: list) -> list[CycleCheck]:
+    """One `CycleCheck` per run of `two_stable_cycles` rows of a section's chart."""
+    rows = np.flatnonzero(chart["domain"].to_numpy() == "two_stable_cycles")
+    if not rows.size:
+        return []
+    groups = task.orbits.groupby(["branch_id", "point"], sort=False)
+    runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)
+    out = []
+    for run in runs:
+        mid = int(run[run.size // 2])
+        cycles = []
+        for _, T, _, bid, point in distinct[mid]:
+            o = groups.get_group((bid, point))
+            cycles.append((bid, point, float(T), o["psi"].to_numpy(), o["Omega"].to_numpy(), orbit_states(task.params, o)))
+        V = float(chart["V"].iat[mid])
+        out.append(CycleCheck(task.params, task.l, int(run[0]), int(run[-1]), V, tuple(cycles), task.settings))
+    return out
+
+
+def simulated_attractors(c: CycleCheck) -> tuple[int, str]:
+    """(number of distinct attractors, note) the simulator finds at c.V started on each of
+    c.cycles: each run goes on for `settings.confirm_periods` of its cycle's periods, and two runs
+    end on one attractor when their late amplitudes (`simulate.late_amplitude`, the last fifth)
+    are closer than half their start amplitudes' difference, or than 1 %. A run that has not
+    settled on a cycle (`simulate.classify`) confirms nothing: the note says so."""
+    s = c.settings
+    starts, ends = [], []
+    for bid, point, T, psi, Om, states in c.cycles:
+        state = sim.state_on_orbit(c.params, c.V, c.l, psi, Om, T, states=states)
+        run = sim.simulate(c.params, c.V, c.l, s.confirm_periods * T, dt=T / (len(psi) * s.substeps), state=state)
+        amp0 = float(np.max(np.abs(psi)))
+        if sim.classify(run.t, run.psi, amp0) != "cycle":
+            return 1, f"not confirmed by the simulator: the run from branch {bid} point {point} did not settle on a cycle"
+        starts.append(amp0)
+        ends.append(sim.late_amplitude(run.t, run.psi))
+    found = []  # (start, end) of one run per attractor
+    for a0, a in zip(starts, ends, strict=True):
+        if not any(abs(a - e) <= max(0.5 * abs(a0 - s0), 0.01 * max(a, e)) for s0, e in found):
+            found.append((a0, a))
+    if len(found) == len(c.cycles):
+        return len(found), ""
+    late = ", ".join(f"{a:.4g}" for a in ends)
+    n = len(found)
+    said = f"the simulator from each ends on {n} attractor(s) (late ψ_max {late} rad)"
+    return n, f"{len(c.cycles)} stable cycles merged into {n}: {said}"
+
+
+def apply_cycle_checks(chart: pd.DataFrame, checks: list[CycleCheck], found: list) -> pd.DataFrame:
+    """The sections' chart with every `CycleCheck`'s rows set to the simulator's count of
+    attractors (`simulated_attractors`) and its note."""
+    chart = chart.copy()
+    for c, (n, note) in zip(checks, found, strict=True):
+        rows = (chart["l"] == c.l).to_numpy().nonzero()[0][c.first : c.last + 1]
+        chart.iloc[rows, chart.columns.get_loc("stable_cycles")] = n
+        chart.iloc[rows, chart.columns.get_loc("note")] = note
+        at = chart.iloc[rows]
+        named = domain_of(at["unstable_pairs"].to_numpy(), at["stable_cycles"].to_numpy())
+        chart.iloc[rows, chart.columns.get_loc("domain")] = named
+    return chart
 
 
 CHECK_COLUMNS = ["l", "branch_id", "end_criticality", "consistent"]
@@ -336,10 +464,14 @@ def compute_labels(p: ModelParameters, sections, branches, orbits, floquet, s: L
     verdicts = {j.key: v for j, v in zip(jobs, found, strict=True)}
     parts = executor.map(functools.partial(label_section, verdicts=verdicts), tasks, "labels", cost=lambda t: len(t.branches))
     labels = pd.concat([part[0] for part in parts], ignore_index=True) if parts else pd.DataFrame(columns=COLUMNS)
+    chart = pd.concat([part[1] for part in parts], ignore_index=True)
+    # two stable cycles only where the simulator, started on each, stays on different attractors
+    cycle_checks = [c for part in parts for c in part[3]]
+    found = executor.map(simulated_attractors, cycle_checks, "two-cycle checks", cost=lambda c: 1.0 / c.V)
+    chart = apply_cycle_checks(chart, cycle_checks, found)
     labels = labels.astype({"stable_topology": bool, "stable": bool})
     for col in ("stable_floquet", "stable_simulation"):
         labels[col] = labels[col].astype("boolean")
-    chart = pd.concat([part[1] for part in parts], ignore_index=True)
     checks = pd.DataFrame([c for part in parts for c in part[2]], columns=CHECK_COLUMNS)
     return labels, chart, checks
 
@@ -358,8 +490,20 @@ def domain_areas(chart: pd.DataFrame) -> dict:
     return out
 
 
-def summary(labels: pd.DataFrame, checks: pd.DataFrame, branches: pd.DataFrame) -> dict:
-    """What each indicator labelled and where topology and Floquet disagreed."""
+def merged_cycles(chart: pd.DataFrame) -> list[tuple[float, float, float, str]]:
+    """(l, V_low, V_high, note) of every run of a section's chart where two stable cycles were
+    merged (`simulated_attractors`)."""
+    if "note" not in chart:
+        return []
+    out = []
+    for (l, note), g in chart[chart["note"].fillna("") != ""].groupby(["l", "note"], sort=False):
+        out.append((float(l), float(g["V"].min()), float(g["V"].max()), str(note)))
+    return out
+
+
+def summary(labels: pd.DataFrame, checks: pd.DataFrame, branches: pd.DataFrame, chart: pd.DataFrame | None = None) -> dict:
+    """What each indicator labelled, where topology and Floquet disagreed, and (chart: the
+    sections' chart) where two stable cycles were merged."""
     f = labels["stable_floquet"]
     both = f.notna()
     dis = labels[both & (f != labels["stable_topology"])]
@@ -378,4 +522,5 @@ def summary(labels: pd.DataFrame, checks: pd.DataFrame, branches: pd.DataFrame) 
         verdict_sources=labels["verdict_source"].value_counts().to_dict(),
         branch_ends_checked=len(checks),
         branch_ends_consistent=int(checks["consistent"].sum()) if len(checks) else 0,
+        merged_cycles=[] if chart is None else merged_cycles(chart),
     )
