@@ -82,6 +82,32 @@ def _rows() -> list[tuple[str, str, str, str]]:
                 "5x",
             )
         )
+    if d := _load("multiplier_order"):
+        torque = ", ".join(
+            f"a = {t['a']} m, l = {t['l']} m, r = {t['r']} rad: {t['order']} (steps {'/'.join(map(str, t['step_orders']))})"
+            for t in d["torque"]
+        )
+        rows.append(
+            (
+                "`bench_multiplier_order.py`",
+                "convergence order of the contact torque for a prescribed ψ = r sin(2πt/T), N = 30-960",
+                torque,
+                "",
+            )
+        )
+        for s in d["sections"]:
+            per_point = "; ".join(
+                f"V {r['V']:.3f}: " + " → ".join(f"{e:.1e}" for e in r["trivial_error"] if e is not None) for r in s["points"]
+            )
+            rows.append(
+                (
+                    "`bench_multiplier_order.py`",
+                    f"trivial multiplier's distance from 1 on {'/'.join(map(str, d['intervals']))} intervals, "
+                    f"{s['config']} l = {s['l']} m",
+                    f"median fitted order {s['median_trivial_order']}; {per_point}",
+                    "",
+                )
+            )
     if d := _load("nonlinear_chart"):
         refinement = ", ".join(f"{r['sections']}: {r['bistable_area']}" for r in d["refinement"])
         rows.append(

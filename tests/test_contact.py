@@ -293,3 +293,25 @@ def test_read_only_histories_use_the_warmed_kernels(damped):
     contact_jacobian.torque_delay_jacobian(p, V, l, psi, T)
     sim.state_on_orbit(p, V, l, psi, psi, T)
     assert {name: len(f.signatures) for name, f in vars(kernels).items() if hasattr(f, "signatures")} == compiled
+
+
+@pytest.mark.parametrize("amplitude", [2e-3, 0.02])
+def test_the_periodic_torque_converges_at_second_order_on_a_smooth_history(damped, amplitude):
+    """For a prescribed ψ = r sin(2πt/T) the contact torque on N mesh points converges like
+    N^-2 against a mesh 8x finer (tips exact at mesh instants, the clamped line between them
+    integrated exactly: the trapezoid's order), with a thin rear sliding zone and with one over
+    much of the patch, on a caster that is not the paper's (a = 0.07 m, l = 0.15 m). (Closer to
+    l = a, at l = 0.08 m, the small amplitude's order is irregular, 1.2-1.8 between meshes:
+    benchmarks/bench_multiplier_order.py.)"""
+    p = replace(damped.model, a=0.07)
+    V, l, T = 0.3, 0.15, 0.2
+
+    def torque(n):
+        t = np.arange(n) / n
+        return contact.periodic_integrals(p, V, l, amplitude * np.sin(2 * np.pi * t), T)[0]
+
+    meshes = np.array([40, 80, 160, 320])
+    ref = torque(8 * meshes[-1])
+    errors = [np.max(np.abs(torque(n) - ref[:: 8 * meshes[-1] // n])) for n in meshes]
+    order = -np.polyfit(np.log(meshes), np.log(errors), 1)[0]
+    assert 1.7 < order < 2.5
