@@ -15,7 +15,7 @@ import numpy as np
 import typer
 
 from . import reports
-from .config import caster_plane, load_config, simulation_settings, treadmill_settings
+from .config import base_model, caster_plane, load_config, simulation_settings, treadmill_settings
 from .errors import ShimmyInputError
 from .options import INTERRUPTED, Run, check_writable_folder, computing_command, interrupt_told, user_errors
 
@@ -135,6 +135,32 @@ def curves(
         _report_written(fold_run.paths)
         reports.domains(run.config.name + _origin(domain_run), domain_run, run.config.model)
         _report_written(domain_run.paths)
+
+
+@computing_command(app, tables=("fit",), upstream=False)
+def fit(run: Run):
+    """Fit model parameters to treadmill measurements: the free parameters (--free NAME, any
+    [model] key) that make the model's onset speeds (exact loss of stability) and decay
+    speeds (the fold of the limit cycles below it) match the measured ones, by weighted least
+    squares within bounds, with standard errors, 95 % intervals and the correlation matrix; a
+    parameter the speeds cannot identify (mu, Fz) is said so and kept at its start.
+
+    Writes fit.parquet (parameter, start, estimate, std_error, ci_low, ci_high, identified,
+    unit, note), fit_residuals.parquet, fit_correlation.parquet, fit_curve.parquet, fitted.toml
+    (the config with the estimates, for every other command) and fit.png. docs/fit.md."""
+    from .config import fit_settings
+    from .fitting import run_fit
+    from .measurements import read_measurements
+
+    s = fit_settings(run.config, **run.overrides["fit"])
+    if not s.measurements:
+        raise ShimmyInputError("--measurements FILE: the measurements to fit are missing")
+    s.free_bounds(base_model(run.config.model))  # refused before any work
+    read_measurements(s.measurements, s.speed_unit)
+    check_writable_folder(run.out, "--out")
+    result, paths = run_fit(run.config, s, run.out, not run.no_cache, None if run.quiet else lambda m: typer.echo(m, err=True))
+    reports.fit(run.config, result)
+    _report_written(paths)
 
 
 @computing_command(app, tables=("design",), upstream=False)

@@ -36,6 +36,7 @@ TABLES = (
     "floquet",
     "labels",
     "compare",
+    "fit",
     "treadmill",
     "design",
 )
@@ -277,11 +278,17 @@ def _validate_grid(s, name: _Namer, what: str, lo: str, hi: str, n: str):
 
 
 def _convert(label: str, kind: str, value):
-    """value as the field's kind (str, int, float, tuple of floats); label names it."""
+    """value as the field's kind (str, int, float, tuple of floats or of strings); label names it."""
     if kind == "str":
         if not isinstance(value, str):
             raise ShimmyInputError(f"{label} must be a string")
         return value
+    if kind.startswith("tuple[str"):
+        if value is None:
+            return None
+        if not isinstance(value, (list, tuple)) or not value or not all(isinstance(v, str) for v in value):
+            raise ShimmyInputError(f"{label} must be a non-empty list of strings")
+        return tuple(value)
     if kind.startswith("tuple"):
         if value is None:
             return None
@@ -792,6 +799,66 @@ class CompareSettings(_Settings):
     speed_unit: str = setting("ms", help="Unit of the file's speeds: ms (m/s) or kmh (km/h).")
 
 
+@dataclass(frozen=True)
+class FitSettings(_Settings):
+    """`shimmy fit`: the measurement file (as compare's) and the unit of its speeds, the free
+    parameters (any [model] key), bounds NAME=LOW:HIGH in their units (default: the model's
+    physical ranges), the number of starting points and the seed of their draws."""
+
+    measurements: str = setting("", help="Measurement file (.csv or .parquet): l, V_onset, V_decay.", default_text="none")
+    speed_unit: str = setting("ms", help="Unit of the file's speeds: ms (m/s) or kmh (km/h).")
+    free: tuple[str, ...] | None = setting(
+        None, help="A parameter to fit (any [model] key, e.g. a or b_t); repeat for several.", default_text="none"
+    )
+    bound: tuple[str, ...] | None = setting(
+        None,
+        help="Bounds of a free parameter as NAME=LOW:HIGH in its unit; repeat for several.",
+        default_text="the model's physical range",
+    )
+    starts: int = setting(
+        3, help="Starting points of the least squares (the config's values, then draws within 10 %).", minimum=1, below=101
+    )
+    seed: int = setting(0, help="Seed of the starting points' draws.", minimum=0, below=2**31)
+
+    def free_bounds(self, base) -> dict:
+        """{name: (low, high)} of every free parameter, checked against the model's keys."""
+        keys = list(base.as_dict())
+        free = list(self.free or ())
+        if not free:
+            raise ShimmyInputError("--free NAME: name at least one parameter to fit (e.g. --free a --free b_t)")
+        for n in free:
+            if n not in keys:
+                raise ShimmyInputError(
+                    f"--free {n}: no such model parameter{did_you_mean(n, keys)} (parameters: {', '.join(keys)})"
+                )
+        if len(set(free)) < len(free):
+            raise ShimmyInputError(f"--free {next(n for n in free if free.count(n) > 1)} is given twice")
+        ranges = base.RANGES
+        out = {n: (float(ranges[n][0]), float(ranges[n][1])) for n in free}
+        for text in self.bound or ():
+            name, _, span = text.partition("=")
+            low, _, high = span.partition(":")
+            try:
+                lo, hi = float(low), float(high)
+            except ValueError:
+                raise ShimmyInputError(f"--bound {text}: must be NAME=LOW:HIGH with numbers, e.g. a=0.02:0.08") from None
+            if name not in out:
+                raise ShimmyInputError(f"--bound {text}: {name!r} is not a free parameter (free: {', '.join(free)})")
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ShimmyInputError(f"--bound {text}: LOW must be below HIGH, both finite")
+            out[name] = (lo, hi)
+        for n in free:
+            v = float(getattr(base, n))
+            lo, hi = out[n]
+            if not lo <= v <= hi:
+                raise ShimmyInputError(f"--free {n}: its start {v:g} (the config's) lies outside its bounds [{lo:g}, {hi:g}]")
+        return out
+
+
+def fit_settings(config: Config | None = None, **overrides) -> FitSettings:
+    return _settings(FitSettings, "fit", config, overrides)[0]
+
+
 def compare_settings(config: Config | None = None, **overrides) -> CompareSettings:
     s, name = _settings(CompareSettings, "compare", config, overrides)
     _require(bool(s.measurements), "a measurement file is needed (--measurements FILE, or [compare] measurements in the config)")
@@ -876,6 +943,7 @@ SETTINGS = {
     "floquet": (FloquetSettings, floquet_settings),
     "labels": (LabelSettings, label_settings),
     "compare": (CompareSettings, compare_settings),
+    "fit": (FitSettings, fit_settings),
     "treadmill": (TreadmillSettings, treadmill_settings),
     "design": (DesignSettings, design_settings),
 }

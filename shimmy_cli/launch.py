@@ -21,7 +21,7 @@ from .processes import DEFAULT_JOBS, MAIN_PID_VARIABLE, sigint_held
 # the commands that take --jobs (tests/test_executor.py checks this against the CLI); `run`,
 # whose steps take it, is decided apart
 WORKER_COMMANDS = frozenset(
-    {"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "treadmill", "design"}
+    {"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "fit", "treadmill", "design"}
 )
 PRELOAD = ["shimmy_cli.preload"]
 

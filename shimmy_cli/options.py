@@ -30,6 +30,8 @@ from .processes import DEFAULT_JOBS
 
 def _base_type(f):
     kind = str(f.type).split(" ")[0].split("|")[0].strip()
+    if kind.startswith("tuple[str"):
+        return list[str]
     if kind.startswith("tuple"):
         return list[float]
     return {"float": float, "int": int, "str": str}[kind]

@@ -788,3 +788,63 @@ def design_figure(table, settings, value, unit, name=""):
     fig.suptitle(f"Safe {settings.parameter} for every V in {settings.v_min:g}-{settings.v_max:g} m/s: {name}")
     fig.tight_layout()
     return fig
+
+
+def _broken(V, jump=0.1):
+    """The onset speeds with a gap where neighbours differ by more than `jump` (relative): the
+    lowest onset moves to another tongue there, and a line across would be no curve of the model."""
+    V = np.asarray(V, dtype=float).copy()
+    apart = np.abs(np.diff(V)) > jump * np.minimum(V[:-1], V[1:])
+    V[1:][apart] = np.nan
+    return V
+
+
+def fit_figure(result, name=""):
+    """Measured against fitted onset and decay speeds over the caster length: the measurements
+    (with their standard deviations where the file has them), the fitted model solid, the
+    start model dashed (onsets as curves, decays at the measured caster lengths)."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    res, curve = result.residuals, result.curve
+    colours = {"onset": "#d62728", "decay": "#1f77b4"}
+    ax.plot(curve["l"], _broken(curve["V_onset_fit"]), color=colours["onset"], lw=1.6, label="onset, fitted model")
+    ax.plot(curve["l"], _broken(curve["V_onset_start"]), color=colours["onset"], lw=1.2, ls="--", label="onset, start model")
+    decays = res[res["quantity"] == "decay"].groupby("l", as_index=False)[["model_start", "model_fit"]].first()
+    ax.plot(
+        decays["l"], decays["model_fit"], color=colours["decay"], lw=1.6, marker="s", ms=4, label="decay (fold), fitted model"
+    )
+    ax.plot(
+        decays["l"],
+        decays["model_start"],
+        color=colours["decay"],
+        lw=1.2,
+        ls="--",
+        marker="s",
+        ms=4,
+        mfc="none",
+        label="decay (fold), start model",
+    )
+    for q, marker in (("onset", "o"), ("decay", "v")):
+        rows = res[res["quantity"] == q]
+        err = rows["std"].to_numpy() if rows["std"].notna().all() else None
+        ax.errorbar(
+            rows["l"],
+            rows["measured"],
+            yerr=err,
+            fmt=marker,
+            color=colours[q],
+            mfc="white",
+            ms=5,
+            capsize=2,
+            ls="none",
+            label=f"{q}, measured",
+        )
+    ax.set_xlabel("caster length l [m]")
+    ax.set_ylabel("towing speed V [m/s]")
+    fitted = ", ".join(
+        f"{r.parameter} = {r.estimate:.4g}" + (f" ± {r.std_error:.2g}" if r.identified else " (not identified)")
+        for r in result.parameters.itertuples()
+    )
+    ax.set_title(f"shimmy fit {name}: {fitted}", fontsize=9)
+    _legend_outside(ax, ax.get_legend_handles_labels()[0])
+    fig.tight_layout()
+    return fig

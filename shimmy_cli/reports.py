@@ -113,3 +113,19 @@ def design(config, s, table):
             ]
             parts.append(f"{kind} " + ("; ".join(shown) or "nowhere in the window"))
         typer.echo(f"  l = {l:.4g} m: " + " | ".join(parts))
+
+
+def fit(config, result):
+    """The fitted parameters as lines: estimate ± standard error [95 % interval], or why not."""
+    typer.echo(f"fit {config.name}: weighted RMS of the residuals {result.rms:.3g}")
+    for r in result.parameters.itertuples():
+        unit = f" {r.unit}" if r.unit and r.unit != "1" else ""
+        if r.identified:
+            typer.echo(
+                f"  {r.parameter} = {r.estimate:.5g} ± {r.std_error:.2g}{unit}  (95 %: {r.ci_low:.5g} to {r.ci_high:.5g};"
+                f" start {r.start:.5g})" + (f"  {r.note}" if r.note else "")
+            )
+        else:
+            typer.echo(f"  {r.parameter}: {r.note} (kept at {r.start:.5g}{unit})")
+    for note in result.notes:
+        typer.echo(f"note: {note}")

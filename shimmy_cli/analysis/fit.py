@@ -1,0 +1,430 @@
+"""Parameters from treadmill measurements (`shimmy fit`): weighted least squares on the measured
+onset and decay speeds, with standard errors, intervals and what the data cannot identify.
+
+The model's onset at a caster length l is the exact loss-of-stability speed (`linear.onset_speed`,
+no grid); its decay the fold of the limit cycles below it: at the start found on a section
+(the branch born at the onset's Hopf point, its lowest fold), then at every new parameter value
+solved directly from the last fold cycle as the turning point of the cycles in V
+(`kink_folds.fold_on_line`); where that fails, the section again. Where the onset is
+supercritical the cycles have no fold below it: the decay is the onset (no hysteresis).
+
+Residuals (measured - model) / std, std from the file's `_std` columns (else 1 and the errors
+scaled by the residuals' own variance). scipy's trust-region reflective least squares within
+bounds, from several starts. Identifiability (`unidentified`): a parameter whose doubling moves
+the model's speeds by less than 1 mm/s, or with weight in a direction of the scaled Jacobian
+whose singular value is below IDENTIFIED_RATIO of the largest, is `identified = False` and held
+at its start (speeds alone cannot tell mu or F_z: onsets do not move with them, folds by
+~1e-5 relative for a doubling, through the yaw angle's geometry only). Intervals: the
+linearised ones, est ± 1.96 standard errors (the profile likelihood is not computed yet).
+Units: SI, speeds m/s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from ..model import linear
+from ..model.parameters import ModelParameters
+
+IDENTIFIED_RATIO = 1e-4  # a singular value below this share of the largest: a direction the data do not see
+NULL_WEIGHT = 0.1  # a parameter with more than this weight in such a direction is not identified
+FOLD_TOL = 1e-5  # relative tolerance in Ω(0) of the fold's turning point (V to ~1e-10)
+PARAMETER_COLUMNS = ["parameter", "start", "estimate", "std_error", "ci_low", "ci_high", "identified", "unit", "note"]
+RESIDUAL_COLUMNS = ["l", "run", "quantity", "measured", "std", "model_start", "model_fit", "residual"]
+Z95 = 1.959964  # two-sided 95 % normal quantile
+
+
+@dataclass
+class SpeedModel:
+    """The model's onset and decay speeds [m/s] at caster lengths `ls` [m] for values x of the
+    free parameters `names` (the rest from `base`); continuation settings `cont` (mesh, speed
+    window) and Hopf settings `hopf` for the sections. Keeps each caster length's last fold
+    cycle to start the next solve from; `notes` collects what happened on the way."""
+
+    base: ModelParameters
+    names: tuple
+    ls: tuple
+    cont: object
+    hopf: object
+    folds: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    evaluations: int = 0
+    onset_range: dict = field(default_factory=dict)  # l -> (lowest, highest) onset met [m/s]
+
+    def params(self, x) -> ModelParameters:
+        return replace(self.base, **{n: float(v) for n, v in zip(self.names, x, strict=True)})
+
+    def onset(self, p, l) -> float:
+        return linear.onset_speed(p, l, self.cont.v_min, self.cont.v_max)
+
+    def speeds(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(onsets, decays) at each caster length [m/s]; nan where the model has none."""
+        self.evaluations += 1
+        p = self.params(x)
+        onsets = np.array([self.onset(p, l) for l in self.ls])
+        for l, V in zip(self.ls, onsets, strict=True):
+            if np.isfinite(V):
+                lo, hi = self.onset_range.get(l, (V, V))
+                self.onset_range[l] = (min(lo, V), max(hi, V))
+        decays = np.array([self.decay(p, l, V) for l, V in zip(self.ls, onsets, strict=True)])
+        return onsets, decays
+
+    def decay(self, p, l, onset) -> float:
+        if not np.isfinite(onset):
+            return float("nan")
+        if self.folds.get(l) is not None:
+            V = self._fold_from(p, l, *self.folds[l])
+            if V is not None and V <= onset * (1 + 1e-6):
+                return V
+        elif l in self.folds and self._criticality(p, l, onset) == "super":
+            return float(onset)  # still no fold: the section is not solved again
+        return self._fold_of_section(p, l, onset)
+
+    def _criticality(self, p, l, onset) -> str:
+        """The Hopf point's criticality at the onset ('' where none is found there)."""
+        from .branches import hopf_points_at
+
+        near = [h for h in hopf_points_at(p, l, None, self.cont, self.hopf) if abs(h[0] - onset) <= 1e-6 * onset]
+        return str(near[0][3]) if near else ""
+
+    def note(self, l, text):
+        """One note per caster length (the latest)."""
+        self.notes = [n for n in self.notes if not n.startswith(f"l = {l:g} m:")] + [f"l = {l:g} m: {text}"]
+
+    def _fold_from(self, p, l, u, V0):
+        """The fold's speed from the last fold cycle u at V0, or None."""
+        from ..model import kink_folds as kf
+        from ..numerics.collocation import PeriodicMesh
+
+        orbits = kf.Orbits(p, PeriodicMesh(self.cont.intervals, self.cont.degree))
+        try:
+            found = kf.fold_on_line(orbits, kf.LineProblem(orbits, (V0, l), (1.0, 0.0)), u, tol=FOLD_TOL)
+        except (np.linalg.LinAlgError, ValueError):
+            found = None
+        if found is None:
+            return None
+        u, V = found[0], float(found[1])
+        self.folds[l] = (u, V)
+        return V
+
+    def _fold_of_section(self, p, l, onset) -> float:
+        """The section at l: the lowest fold of the branch born at the onset's Hopf point
+        (the onset where it has none: a supercritical onset)."""
+        from .branches import BRANCH_COLUMNS, SectionTask, continue_section, hopf_points_at
+
+        rows, frames = continue_section(SectionTask(p, l, tuple(hopf_points_at(p, l, None, self.cont, self.hopf)), self.cont))
+        b = pd.DataFrame(rows, columns=BRANCH_COLUMNS)
+        born = b[np.isclose(b["V_hopf_start"], onset, rtol=1e-6, atol=0)]
+        folds = born[(born["kind"] == "fold") & (born["V"] <= onset)]
+        if folds.empty:
+            self.folds[l] = None
+            self.note(l, f"no fold below the onset {onset:.4g} m/s (supercritical there): decay = onset")
+            return float(onset)
+        row = folds.loc[folds["V"].idxmin()]
+        orbits = pd.concat(frames, ignore_index=True)
+        o = orbits[(orbits["branch_id"] == row["branch_id"]) & (orbits["point"] == row["point"])]
+        u = np.concatenate([o["Omega"].to_numpy(), o["psi"].to_numpy(), [row["T"]]])
+        V = self._fold_from(p, l, u, float(row["V"]))
+        return float(row["V"]) if V is None else V
+
+
+@dataclass(frozen=True)
+class FitData:
+    """Measured rows: caster length l [m], run label, onset and decay speeds [m/s] and their
+    standard deviations (1 where the file has none: `weighted` False)."""
+
+    l: np.ndarray
+    run: np.ndarray
+    onset: np.ndarray
+    decay: np.ndarray
+    onset_std: np.ndarray
+    decay_std: np.ndarray
+    weighted: bool
+
+    @classmethod
+    def from_table(cls, m: pd.DataFrame) -> FitData:
+        n = len(m)
+        weighted = "V_onset_std" in m and "V_decay_std" in m
+        std = {c: m[c].to_numpy(float) if c in m else np.ones(n) for c in ("V_onset_std", "V_decay_std")}
+        for c, v in std.items():
+            if weighted and not np.all(v > 0):
+                raise ValueError(f"column {c} must be positive to weigh the fit")
+        run = m["run"].astype(str).to_numpy() if "run" in m else np.full(n, "")
+        return cls(
+            m["l"].to_numpy(float),
+            run,
+            m["V_onset"].to_numpy(float),
+            m["V_decay"].to_numpy(float),
+            std["V_onset_std"],
+            std["V_decay_std"],
+            weighted,
+        )
+
+    @property
+    def lengths(self) -> tuple:
+        return tuple(sorted({float(v) for v in np.round(self.l, 12)}))
+
+    def model_at_rows(self, ls, values) -> np.ndarray:
+        index = {l: i for i, l in enumerate(ls)}
+        return np.array([values[index[float(v)]] for v in np.round(self.l, 12)])
+
+
+def residuals(data: FitData, ls, onsets, decays) -> np.ndarray:
+    """Weighted residuals (measured - model) / std: the onsets, then the decays."""
+    r_on = (data.onset - data.model_at_rows(ls, onsets)) / data.onset_std
+    r_de = (data.decay - data.model_at_rows(ls, decays)) / data.decay_std
+    return np.concatenate([r_on, r_de])
+
+
+MISSING = 10.0  # weighted residual where the model has no onset or fold (outside its window)
+
+
+def _residual_function(model: SpeedModel, data: FitData):
+    def f(x):
+        r = residuals(data, model.ls, *model.speeds(x))
+        return np.where(np.isfinite(r), r, MISSING)
+
+    return f
+
+
+def jacobian(f, x, scale, rel=1e-4) -> np.ndarray:
+    """Central differences of f at x, step rel × scale per parameter."""
+    cols = []
+    for j in range(x.size):
+        h = rel * scale[j]
+        e = np.zeros(x.size)
+        e[j] = h
+        cols.append((f(x + e) - f(x - e)) / (2 * h))
+    return np.column_stack(cols)
+
+
+UNSEEN_SPEED = 1e-3  # m/s: a parameter doubled that moves the model speeds by less than this (in all) is not seen
+
+
+def unidentified(J, scale, std) -> np.ndarray:
+    """Mask of the parameters the data cannot identify: those whose doubling moves the
+    model's speeds by less than UNSEEN_SPEED (J's rows are weighted by 1/std [1/(m/s)]), and
+    those with weight above NULL_WEIGHT in a right singular vector of J·diag(scale) whose
+    singular value is below IDENTIFIED_RATIO of the largest (tied to another parameter)."""
+    Js = J * scale
+    unseen = np.linalg.norm(Js * std[:, None], axis=0) < UNSEEN_SPEED
+    _, sv, Vt = np.linalg.svd(Js[:, ~unseen], full_matrices=True) if (~unseen).any() else (None, np.zeros(0), np.zeros((0, 0)))
+    out = unseen.copy()
+    if sv.size:
+        sv = np.concatenate([sv, np.zeros(Vt.shape[0] - sv.size)])
+        weak = sv < IDENTIFIED_RATIO * sv.max()
+        if weak.any():
+            out[~unseen] = np.any(np.abs(Vt[weak]) > NULL_WEIGHT, axis=0)
+    return out
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """parameters (PARAMETER_COLUMNS), residual rows (RESIDUAL_COLUMNS), the correlation matrix
+    (rows and columns the free parameters), the estimates by name, the weighted RMS, notes and
+    the onset curves of the start and the fitted model (`onset_curve`)."""
+
+    parameters: pd.DataFrame
+    residuals: pd.DataFrame
+    correlation: pd.DataFrame
+    estimates: dict
+    rms: float
+    notes: list
+    curve: pd.DataFrame
+
+
+def fit_parameters(
+    base: ModelParameters, measured: pd.DataFrame, free, bounds: dict, cont, hopf, starts=3, seed=0, units=None, progress=None
+) -> FitResult:
+    """The weighted least-squares fit of the `free` parameters of `base` to the measurements
+    (`measurements.read_measurements`'s table). bounds: {name: (low, high)}; starts: the
+    number of starting points (the config's values, then draws within ±10 % of them);
+    progress(message): called between starts."""
+    from scipy.optimize import least_squares
+
+    data = FitData.from_table(measured)
+    names = tuple(free)
+    x_start = np.array([float(getattr(base, n)) for n in names])
+    lower = np.array([bounds[n][0] for n in names])
+    upper = np.array([bounds[n][1] for n in names])
+    scale = np.maximum(np.abs(x_start), 1e-3 * (upper - lower))
+    model = SpeedModel(base, names, data.lengths, cont, hopf)
+    f = _residual_function(model, data)
+    r_start = f(x_start)
+    start_speeds = (model.speeds(x_start), dict(model.folds))
+
+    std = np.concatenate([data.onset_std, data.decay_std])
+    hidden = unidentified(jacobian(f, x_start, scale), scale, std)
+    fit_idx = np.flatnonzero(~hidden)
+    x_best = x_start.copy()
+    if fit_idx.size:
+
+        def f_sub(y):
+            x = x_start.copy()
+            x[fit_idx] = y
+            return f(x)
+
+        rng = np.random.default_rng(seed)
+        candidates = [x_start[fit_idx]]
+        for _ in range(max(starts, 1) - 1):
+            y = x_start[fit_idx] * (1 + rng.uniform(-0.1, 0.1, fit_idx.size))
+            candidates.append(np.clip(y, lower[fit_idx], upper[fit_idx]))
+        best = None
+        for k, y0 in enumerate(candidates):
+            if progress:
+                progress(f"start {k + 1} of {len(candidates)}")
+            y0 = np.clip(y0, lower[fit_idx] + 1e-12 * scale[fit_idx], upper[fit_idx] - 1e-12 * scale[fit_idx])
+            r = least_squares(
+                f_sub,
+                y0,
+                bounds=(lower[fit_idx], upper[fit_idx]),
+                x_scale=scale[fit_idx],
+                diff_step=1e-5,
+                method="trf",
+                xtol=1e-10,
+                ftol=1e-10,
+                gtol=1e-10,
+                max_nfev=100,
+            )
+            if best is None or r.cost < best.cost:
+                best = r
+        x_best[fit_idx] = best.x
+    r_fit = f(x_best)
+    J = jacobian(f, x_best, scale)
+    hidden |= unidentified(J, scale, std)
+    n_res, n_free = r_fit.size, int((~hidden).sum())
+    dof = max(n_res - n_free, 1)
+    s2 = 1.0 if data.weighted else float(r_fit @ r_fit) / dof
+    cov = np.full((len(names), len(names)), np.nan)
+    if n_free:
+        Ji = J[:, ~hidden]
+        try:
+            cov_i = s2 * np.linalg.inv(Ji.T @ Ji)
+            idx = np.flatnonzero(~hidden)
+            cov[np.ix_(idx, idx)] = cov_i
+        except np.linalg.LinAlgError:
+            hidden[:] = True
+    se = np.sqrt(np.diag(cov))
+    rows = []
+    units = units or {}
+    for j, n in enumerate(names):
+        if hidden[j]:
+            note = _hidden_note(n, names, hidden)
+            rows.append(
+                dict(
+                    parameter=n,
+                    start=x_start[j],
+                    estimate=x_start[j],
+                    std_error=np.nan,
+                    ci_low=np.nan,
+                    ci_high=np.nan,
+                    identified=False,
+                    unit=units.get(n, ""),
+                    note=note,
+                )
+            )
+            continue
+        lo, hi = x_best[j] - Z95 * se[j], x_best[j] + Z95 * se[j]
+        note = ""
+        if lo < lower[j] or hi > upper[j]:
+            note = "the linearised interval reaches a bound: clipped to it"
+            lo, hi = max(lo, lower[j]), min(hi, upper[j])
+        if np.isclose(x_best[j], lower[j]) or np.isclose(x_best[j], upper[j]):
+            note = "the estimate sits on a bound"
+        rows.append(
+            dict(
+                parameter=n,
+                start=x_start[j],
+                estimate=x_best[j],
+                std_error=se[j],
+                ci_low=lo,
+                ci_high=hi,
+                identified=True,
+                unit=units.get(n, ""),
+                note=note,
+            )
+        )
+    params = pd.DataFrame(rows, columns=PARAMETER_COLUMNS)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    correlation = pd.DataFrame(corr, columns=list(names)).assign(parameter=list(names))[["parameter", *names]]
+    (on0, de0), _ = start_speeds
+    on1, de1 = model.speeds(x_best)
+    res_rows = []
+    for q, meas, std, m0, m1 in (
+        ("onset", data.onset, data.onset_std, on0, on1),
+        ("decay", data.decay, data.decay_std, de0, de1),
+    ):
+        m0r, m1r = data.model_at_rows(model.ls, m0), data.model_at_rows(model.ls, m1)
+        for i in range(len(data.l)):
+            res_rows.append(
+                dict(
+                    l=data.l[i],
+                    run=data.run[i],
+                    quantity=q,
+                    measured=meas[i],
+                    std=std[i] if data.weighted else np.nan,
+                    model_start=m0r[i],
+                    model_fit=m1r[i],
+                    residual=meas[i] - m1r[i],
+                )
+            )
+    res = pd.DataFrame(res_rows, columns=RESIDUAL_COLUMNS)
+    notes = _final_notes(model, on1, de1)
+    bias = res[res["quantity"] == "onset"]["residual"]
+    if len(bias) > 1:
+        notes.append(
+            f"measured onsets lie {bias.mean():+.4f} ± {bias.std(ddof=1) / np.sqrt(len(bias)):.4f} m/s from the fitted model's "
+            "(a treadmill detects an onset late: a positive mean is its protocol's lag)"
+        )
+    rms = float(np.sqrt(np.mean(r_fit**2)))
+    del r_start
+    curve = onset_curve(model, x_start, x_best)
+    return FitResult(params, res, correlation, dict(zip(names, map(float, x_best), strict=True)), rms, notes, curve)
+
+
+CURVE_POINTS = 41
+
+
+def onset_curve(model: SpeedModel, x_start, x_fit) -> pd.DataFrame:
+    """The onset speed of the start and the fitted model on CURVE_POINTS caster lengths over
+    the measured span (widened by a tenth; one length: ±10 %): l, V_onset_start, V_onset_fit."""
+    lo, hi = min(model.ls), max(model.ls)
+    pad = 0.1 * (hi - lo) if hi > lo else 0.1 * lo
+    ls = np.linspace(max(lo - pad, 1e-4), hi + pad, CURVE_POINTS)
+    p0, p1 = model.params(x_start), model.params(x_fit)
+    return pd.DataFrame(dict(l=ls, V_onset_start=[model.onset(p0, l) for l in ls], V_onset_fit=[model.onset(p1, l) for l in ls]))
+
+
+TONGUE_JUMP = 1.25  # onsets met at one caster length over this ratio apart: another tongue was met
+
+
+def _final_notes(model: SpeedModel, onsets, decays) -> list[str]:
+    """What the fitted model says at each caster length where it is not a plain onset and
+    fold: no loss of stability in the window, a supercritical onset (decay = onset), an onset
+    that moved to another tongue between iterates."""
+    out = []
+    for l, on, de in zip(model.ls, onsets, decays, strict=True):
+        if not np.isfinite(on):
+            out.append(f"l = {l:g} m: the fitted model does not lose stability in the speed window")
+        elif de == on:
+            out.append(f"l = {l:g} m: no fold below the onset {on:.4g} m/s (supercritical there): decay = onset")
+        lo, hi = model.onset_range.get(l, (on, on))
+        if hi > TONGUE_JUMP * lo:
+            out.append(
+                f"l = {l:g} m: the onset moved between tongues during the fit ({lo:.4g} to {hi:.4g} m/s); "
+                f"at the estimate {on:.4g} m/s"
+            )
+    return out
+
+
+def _hidden_note(name, names, hidden) -> str:
+    others = [n for n, h in zip(names, hidden, strict=True) if h and n != name]
+    why = {
+        "mu": "onset and fold speeds do not depend on mu (amplitudes scale with mu Fz)",
+        "Fz": "onset and fold speeds do not depend on Fz (amplitudes scale with mu Fz)",
+    }.get(name, "the measured speeds do not change with it independently of the other free parameters")
+    return "not identified: " + why + (f"; tied to {', '.join(others)}" if others else "")

@@ -1,0 +1,113 @@
+"""`shimmy fit`: parameters recovered from synthetic measurements of a caster that is not the
+paper's (a = 0.045 m, b_t = 0.5 N m s), intervals that hold the truth, and the parameters speeds
+cannot identify said so."""
+
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from shimmy_cli.analysis import fit
+from shimmy_cli.cli import app
+from shimmy_cli.config import continuation_settings, hopf_settings, load_config
+
+LENGTHS = (0.15, 0.18)
+BOUNDS = {"a": (0.01, 0.1), "b_t": (0.0, 5.0), "mu": (0.1, 3.0), "Fz": (1.0, 500.0)}
+
+
+@pytest.fixture(scope="module")
+def truth(damped):
+    """The true caster, its exact onsets (the characteristic function's crossings) and its
+    decays (the folds of its sections' cycles, found by continuation), and the settings."""
+    p = replace(damped.model, a=0.045, b_t=0.5)
+    cs, hs = continuation_settings(damped), hopf_settings(damped)
+    speeds = fit.SpeedModel(p, (), LENGTHS, cs, hs).speeds(())
+    return p, speeds, cs, hs
+
+
+def _measured(speeds, runs=1, noise=0.0, seed=1):
+    onsets, decays = speeds
+    rng = np.random.default_rng(seed)
+    rows = [
+        dict(l=l, V_onset=on + noise * rng.standard_normal(), V_decay=de + noise * rng.standard_normal(), run=str(k))
+        for k in range(runs)
+        for l, on, de in zip(LENGTHS, onsets, decays, strict=True)
+    ]
+    out = pd.DataFrame(rows)
+    if noise:
+        out["V_onset_std"] = out["V_decay_std"] = noise
+    return out
+
+
+def test_the_truth_is_recovered_without_noise_from_a_start_15_percent_off(truth):
+    p, speeds, cs, hs = truth
+    onsets, decays = speeds
+    assert np.all(decays < onsets)  # subcritical onsets: a fold below each
+    start = replace(p, a=1.15 * p.a, b_t=0.85 * p.b_t)
+    r = fit.fit_parameters(start, _measured(speeds), ("a", "b_t"), BOUNDS, cs, hs, starts=1)
+    est = r.parameters.set_index("parameter")
+    assert est["identified"].all()
+    assert est.loc["a", "estimate"] == pytest.approx(p.a, rel=5e-3)
+    assert est.loc["b_t", "estimate"] == pytest.approx(p.b_t, rel=5e-3)
+    assert r.residuals["residual"].abs().max() < 1e-4
+
+
+def test_the_truth_lies_inside_the_95_percent_intervals_with_noise(truth):
+    p, speeds, cs, hs = truth
+    start = replace(p, a=0.9 * p.a, b_t=1.15 * p.b_t)
+    r = fit.fit_parameters(start, _measured(speeds, runs=3, noise=0.01), ("a", "b_t"), BOUNDS, cs, hs, starts=1)
+    est = r.parameters.set_index("parameter")
+    for name in ("a", "b_t"):
+        assert est.loc[name, "ci_low"] <= getattr(p, name) <= est.loc[name, "ci_high"]
+        assert 0 < est.loc[name, "std_error"] < 0.2 * getattr(p, name)
+    corr = r.correlation.set_index("parameter")
+    assert corr.loc["a", "a"] == pytest.approx(1.0) and -1 < corr.loc["a", "b_t"] < 1
+
+
+def test_mu_and_Fz_are_not_identified_by_speeds(truth):
+    """Onset and fold speeds do not move with mu or F_z (the amplitudes scale with mu F_z):
+    each alone, and both together, are reported as not identified and kept at their start."""
+    p, speeds, cs, hs = truth
+    for free in (("mu",), ("mu", "Fz")):
+        r = fit.fit_parameters(p, _measured(speeds), free, BOUNDS, cs, hs, starts=1)
+        assert not r.parameters["identified"].any()
+        assert (r.parameters["estimate"] == r.parameters["start"]).all()
+        assert r.parameters["note"].str.contains("not identified").all()
+
+
+def test_the_fit_command_writes_a_config_every_command_reads(tmp_path, damped, truth):
+    p, speeds, _, _ = truth
+    config = tmp_path / "start.toml"
+    config.write_text(damped.path.read_text().replace("b_t = 0.61", "b_t = 0.5").replace("a = 0.05 ", "a = 0.045 "))
+    assert load_config(config).model.b_t == 0.5
+    measured = tmp_path / "m.csv"
+    _measured(speeds).to_csv(measured, index=False)
+    out = tmp_path / "out"
+    args = ["fit", "--config", str(config), "--measurements", str(measured), "--out", str(out), "--quiet"]
+    result = CliRunner().invoke(app, [*args, "--free", "mu"])
+    assert result.exit_code == 0, result.output
+    assert "not identified" in result.output
+    for name in (
+        "fit.parquet",
+        "fit_residuals.parquet",
+        "fit_correlation.parquet",
+        "fit_curve.parquet",
+        "fitted.toml",
+        "fit.png",
+    ):
+        assert (out / name).is_file()
+    fitted = load_config(out / "fitted.toml")
+    assert fitted.model.mu == p.mu and fitted.model.a == pytest.approx(0.045)
+    # refusals: exit 2, one line naming the bad value, nothing written
+    for bad, said in (
+        (["--free", "tyre_size"], "tyre_size"),
+        (["--free", "a", "--bound", "a=0.1"], "a=0.1"),
+        (["--free", "a", "--bound", "b_t=0:1"], "b_t"),
+        (["--free", "a", "--bound", "a=0.05:0.08"], "outside its bounds"),
+        ([], "--free"),
+    ):
+        r = CliRunner().invoke(app, [*args[:-3], "--out", str(tmp_path / "bad"), *bad])
+        assert r.exit_code == 2 and said in r.output and "Traceback" not in r.output, (bad, r.output)
+        assert not (tmp_path / "bad").exists()
