@@ -295,6 +295,7 @@ def fit_parameters(
     r_fit = f(x_best)
     J = jacobian(f, x_best, scale)
     hidden |= unidentified(J, scale, std)
+    x_best[hidden] = x_start[hidden]  # what the data cannot see stays where it started
     n_res, n_free = r_fit.size, int((~hidden).sum())
     dof = max(n_res - n_free, 1)
     s2 = 1.0 if data.weighted else float(r_fit @ r_fit) / dof
@@ -308,43 +309,19 @@ def fit_parameters(
         except np.linalg.LinAlgError:
             hidden[:] = True
     se = np.sqrt(np.diag(cov))
-    rows = []
     units = units or {}
+    rows = []
     for j, n in enumerate(names):
-        if hidden[j]:
-            note = _hidden_note(n, names, hidden)
-            rows.append(
-                dict(
-                    parameter=n,
-                    start=x_start[j],
-                    estimate=x_start[j],
-                    std_error=np.nan,
-                    ci_low=np.nan,
-                    ci_high=np.nan,
-                    identified=False,
-                    unit=units.get(n, ""),
-                    note=note,
-                )
-            )
-            continue
-        lo, hi = x_best[j] - Z95 * se[j], x_best[j] + Z95 * se[j]
-        note = ""
-        if lo < lower[j] or hi > upper[j]:
-            note = "the linearised interval reaches a bound: clipped to it"
-            lo, hi = max(lo, lower[j]), min(hi, upper[j])
-        if np.isclose(x_best[j], lower[j]) or np.isclose(x_best[j], upper[j]):
-            note = "the estimate sits on a bound"
+        estimate, lo, hi, note = x_start[j], np.nan, np.nan, _hidden_note(n, names, hidden)
+        if not hidden[j]:
+            estimate, lo, hi, note = _interval(x_best[j], se[j], lower[j], upper[j])
         rows.append(
             dict(
-                parameter=n,
-                start=x_start[j],
-                estimate=x_best[j],
-                std_error=se[j],
-                ci_low=lo,
-                ci_high=hi,
-                identified=True,
-                unit=units.get(n, ""),
-                note=note,
+                zip(
+                    PARAMETER_COLUMNS,
+                    (n, x_start[j], estimate, se[j], lo, hi, not hidden[j], units.get(n, ""), note),
+                    strict=True,
+                )
             )
         )
     params = pd.DataFrame(rows, columns=PARAMETER_COLUMNS)
@@ -383,7 +360,8 @@ def fit_parameters(
     rms = float(np.sqrt(np.mean(r_fit**2)))
     del r_start
     curve = onset_curve(model, x_start, x_best)
-    return FitResult(params, res, correlation, dict(zip(names, map(float, x_best), strict=True)), rms, notes, curve)
+    estimates = dict(zip(names, params["estimate"].astype(float), strict=True))
+    return FitResult(params, res, correlation, estimates, rms, notes, curve)
 
 
 CURVE_POINTS = 41
@@ -419,6 +397,18 @@ def _final_notes(model: SpeedModel, onsets, decays) -> list[str]:
                 f"at the estimate {on:.4g} m/s"
             )
     return out
+
+
+def _interval(estimate, se, low, high):
+    """(estimate, 95 % low, high, note) of an identified parameter: est ± 1.96 se, clipped to
+    the bounds [low, high] where it reaches them (said so)."""
+    lo, hi, note = estimate - Z95 * se, estimate + Z95 * se, ""
+    if lo < low or hi > high:
+        note = "the linearised interval reaches a bound: clipped to it"
+        lo, hi = max(lo, low), min(hi, high)
+    if np.isclose(estimate, low) or np.isclose(estimate, high):
+        note = "the estimate sits on a bound"
+    return estimate, lo, hi, note
 
 
 def _hidden_note(name, names, hidden) -> str:
