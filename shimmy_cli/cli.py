@@ -150,13 +150,13 @@ def fit(run: Run):
     (the config with the estimates, for every other command) and fit.png. docs/fit.md."""
     from .config import fit_settings
     from .fitting import run_fit
-    from .measurements import read_measurements
+    from .measurements import measured_table
 
     s = fit_settings(run.config, **run.overrides["fit"])
     if not s.measurements:
         raise ShimmyInputError("--measurements FILE: the measurements to fit are missing")
     s.free_bounds(base_model(run.config.model))  # refused before any work
-    read_measurements(s.measurements, s.speed_unit)
+    measured_table(s)  # the file validated before anything runs
     check_writable_folder(run.out, "--out")
     result, paths = run_fit(run.config, s, run.out, not run.no_cache, None if run.quiet else lambda m: typer.echo(m, err=True))
     reports.fit(run.config, result)
@@ -251,7 +251,8 @@ def compare_measurements(run: Run):
     and computes the measured caster lengths they lack beside them (continuation, Floquet,
     labels; cached, not written to the folder)."""
     from .config import compare_settings
-    from .stages.compare import measured_table, summary, unit_notes
+    from .measurements import measured_table
+    from .stages.compare import summary, unit_notes
 
     settings = compare_settings(run.config, **run.overrides["compare"])
     measured_table(settings)  # the file validated before anything runs

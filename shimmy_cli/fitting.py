@@ -12,7 +12,7 @@ from pathlib import Path
 from . import store
 from .cache import cached_compute
 from .config import Config, FitSettings, base_model, continuation_settings, file_hash, hopf_settings
-from .measurements import read_measurements
+from .measurements import measured_table
 from .provenance import metadata
 
 
@@ -22,7 +22,7 @@ def run_fit(config: Config, s: FitSettings, folder, use_cache=True, report=None)
 
     base = base_model(config.model)
     bounds = s.free_bounds(base)
-    measured = read_measurements(s.measurements, s.speed_unit)
+    measured = measured_table(s)
     cont, hopf = continuation_settings(config), hopf_settings(config)
     settings = s.as_dict() | {"bounds": {k: list(v) for k, v in bounds.items()}}
     hashed = {k: v for k, v in settings.items() if k != "measurements"} | dict(continuation=cont.as_dict(), hopf=hopf.as_dict())

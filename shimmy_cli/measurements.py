@@ -15,6 +15,7 @@ Speeds in m/s, or km/h with speed_unit="kmh" (converted to m/s on reading).
 from __future__ import annotations
 
 import csv
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +125,20 @@ def read_measurements(path, speed_unit: str = "ms") -> pd.DataFrame:
         if col in out:
             out[col] = out[col] * SPEED_UNITS[speed_unit]
     return out[[c for c in REQUIRED + OPTIONAL if c in out.columns]]
+
+
+def measured_table(settings) -> pd.DataFrame:
+    """The validated measurements [m/s] of settings.measurements (in settings.speed_unit),
+    read once per file content: a command validates the file before any work and its stage
+    reads it again (compare-measurements, fit)."""
+    from .config import file_hash
+
+    return _read_once(settings.measurements, settings.speed_unit, file_hash(settings.measurements)).copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _read_once(path: str, speed_unit: str, content: str) -> pd.DataFrame:
+    return read_measurements(path, speed_unit)
 
 
 def _list(rows) -> str:

@@ -42,7 +42,7 @@ class SpeedModel:
     """The model's onset and decay speeds [m/s] at caster lengths `ls` [m] for values x of the
     free parameters `names` (the rest from `base`); continuation settings `cont` (mesh, speed
     window) and Hopf settings `hopf` for the sections. Keeps each caster length's last fold
-    cycle to start the next solve from; `notes` collects what happened on the way."""
+    cycle to start the next solve from (None: no fold there) and the range of onsets met."""
 
     base: ModelParameters
     names: tuple
@@ -50,8 +50,6 @@ class SpeedModel:
     cont: object
     hopf: object
     folds: dict = field(default_factory=dict)
-    notes: list = field(default_factory=list)
-    evaluations: int = 0
     onset_range: dict = field(default_factory=dict)  # l -> (lowest, highest) onset met [m/s]
 
     def params(self, x) -> ModelParameters:
@@ -62,7 +60,6 @@ class SpeedModel:
 
     def speeds(self, x) -> tuple[np.ndarray, np.ndarray]:
         """(onsets, decays) at each caster length [m/s]; nan where the model has none."""
-        self.evaluations += 1
         p = self.params(x)
         onsets = np.array([self.onset(p, l) for l in self.ls])
         for l, V in zip(self.ls, onsets, strict=True):
@@ -90,10 +87,6 @@ class SpeedModel:
         near = [h for h in hopf_points_at(p, l, None, self.cont, self.hopf) if abs(h[0] - onset) <= 1e-6 * onset]
         return str(near[0][3]) if near else ""
 
-    def note(self, l, text):
-        """One note per caster length (the latest)."""
-        self.notes = [n for n in self.notes if not n.startswith(f"l = {l:g} m:")] + [f"l = {l:g} m: {text}"]
-
     def _fold_from(self, p, l, u, V0):
         """The fold's speed from the last fold cycle u at V0, or None."""
         from ..model import kink_folds as kf
@@ -120,8 +113,7 @@ class SpeedModel:
         born = b[np.isclose(b["V_hopf_start"], onset, rtol=1e-6, atol=0)]
         folds = born[(born["kind"] == "fold") & (born["V"] <= onset)]
         if folds.empty:
-            self.folds[l] = None
-            self.note(l, f"no fold below the onset {onset:.4g} m/s (supercritical there): decay = onset")
+            self.folds[l] = None  # said by `_final_notes` where it holds at the estimate
             return float(onset)
         row = folds.loc[folds["V"].idxmin()]
         orbits = pd.concat(frames, ignore_index=True)
@@ -182,12 +174,14 @@ def residuals(data: FitData, ls, onsets, decays) -> np.ndarray:
 MISSING = 10.0  # weighted residual where the model has no onset or fold (outside its window)
 
 
-def _residual_function(model: SpeedModel, data: FitData):
-    def f(x):
-        r = residuals(data, model.ls, *model.speeds(x))
-        return np.where(np.isfinite(r), r, MISSING)
+def _weighted(data: FitData, ls, speeds) -> np.ndarray:
+    """`residuals` with MISSING where the model has no onset or fold."""
+    r = residuals(data, ls, *speeds)
+    return np.where(np.isfinite(r), r, MISSING)
 
-    return f
+
+def _residual_function(model: SpeedModel, data: FitData):
+    return lambda x: _weighted(data, model.ls, model.speeds(x))
 
 
 def jacobian(f, x, scale, rel=1e-4) -> np.ndarray:
@@ -253,8 +247,7 @@ def fit_parameters(
     scale = np.maximum(np.abs(x_start), 1e-3 * (upper - lower))
     model = SpeedModel(base, names, data.lengths, cont, hopf)
     f = _residual_function(model, data)
-    r_start = f(x_start)
-    start_speeds = (model.speeds(x_start), dict(model.folds))
+    start_speeds = model.speeds(x_start)
 
     std = np.concatenate([data.onset_std, data.decay_std])
     hidden = unidentified(jacobian(f, x_start, scale), scale, std)
@@ -269,9 +262,7 @@ def fit_parameters(
 
         rng = np.random.default_rng(seed)
         candidates = [x_start[fit_idx]]
-        for _ in range(max(starts, 1) - 1):
-            y = x_start[fit_idx] * (1 + rng.uniform(-0.1, 0.1, fit_idx.size))
-            candidates.append(np.clip(y, lower[fit_idx], upper[fit_idx]))
+        candidates += [x_start[fit_idx] * (1 + rng.uniform(-0.1, 0.1, fit_idx.size)) for _ in range(max(starts, 1) - 1)]
         best = None
         for k, y0 in enumerate(candidates):
             if progress:
@@ -292,10 +283,11 @@ def fit_parameters(
             if best is None or r.cost < best.cost:
                 best = r
         x_best[fit_idx] = best.x
-    r_fit = f(x_best)
     J = jacobian(f, x_best, scale)
     hidden |= unidentified(J, scale, std)
     x_best[hidden] = x_start[hidden]  # what the data cannot see stays where it started
+    fit_speeds = model.speeds(x_best)
+    r_fit = _weighted(data, model.ls, fit_speeds)
     n_res, n_free = r_fit.size, int((~hidden).sum())
     dof = max(n_res - n_free, 1)
     s2 = 1.0 if data.weighted else float(r_fit @ r_fit) / dof
@@ -328,8 +320,7 @@ def fit_parameters(
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
     correlation = pd.DataFrame(corr, columns=list(names)).assign(parameter=list(names))[["parameter", *names]]
-    (on0, de0), _ = start_speeds
-    on1, de1 = model.speeds(x_best)
+    (on0, de0), (on1, de1) = start_speeds, fit_speeds
     res_rows = []
     for q, meas, std, m0, m1 in (
         ("onset", data.onset, data.onset_std, on0, on1),
@@ -358,7 +349,6 @@ def fit_parameters(
             "(a treadmill detects an onset late: a positive mean is its protocol's lag)"
         )
     rms = float(np.sqrt(np.mean(r_fit**2)))
-    del r_start
     curve = onset_curve(model, x_start, x_best)
     estimates = dict(zip(names, params["estimate"].astype(float), strict=True))
     return FitResult(params, res, correlation, estimates, rms, notes, curve)

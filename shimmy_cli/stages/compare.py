@@ -11,14 +11,12 @@ to the folder). Writes comparison.parquet, comparison_model.parquet and comparis
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import pandas as pd
 
 from ..analysis.labels import stable_segments
 from ..config import CompareSettings, compare_settings, file_hash
-from ..measurements import read_measurements
+from ..measurements import measured_table
 from ..model import linear
 from .base import Stage
 
@@ -135,17 +133,6 @@ def summary(comparison: pd.DataFrame) -> dict:
     out["inside_band"] = float(comparison["inside_band"].mean()) if len(comparison) else np.nan
     out["points"] = len(comparison)
     return out
-
-
-def measured_table(settings: CompareSettings) -> pd.DataFrame:
-    """The validated measurements [m/s], read once per file content (the stage's callbacks and
-    the command all ask for them)."""
-    return _read_once(settings.measurements, settings.speed_unit, file_hash(settings.measurements)).copy()
-
-
-@functools.lru_cache(maxsize=4)
-def _read_once(path: str, speed_unit: str, content: str) -> pd.DataFrame:
-    return read_measurements(path, speed_unit)
 
 
 def _known_and_missing(settings: CompareSettings, label_output):
