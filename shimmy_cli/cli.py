@@ -148,6 +148,7 @@ def fit(run: Run):
     Writes fit.parquet (parameter, start, estimate, std_error, ci_low, ci_high, identified,
     unit, note), fit_residuals.parquet, fit_correlation.parquet, fit_curve.parquet, fitted.toml
     (the config with the estimates, for every other command) and fit.png. docs/fit.md."""
+    from .analysis.fit import FitData
     from .config import fit_settings
     from .fitting import run_fit
     from .measurements import measured_table
@@ -156,7 +157,7 @@ def fit(run: Run):
     if not s.measurements:
         raise ShimmyInputError("--measurements FILE: the measurements to fit are missing")
     s.free_bounds(base_model(run.config.model))  # refused before any work
-    measured_table(s)  # the file validated before anything runs
+    FitData.from_table(measured_table(s))  # the file validated (and its weights) before anything runs
     check_writable_folder(run.out, "--out")
     result, paths = run_fit(run.config, s, run.out, not run.no_cache, None if run.quiet else lambda m: typer.echo(m, err=True))
     reports.fit(run.config, result)

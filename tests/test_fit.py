@@ -100,6 +100,25 @@ def test_the_fit_command_writes_a_config_every_command_reads(tmp_path, damped, t
         assert (out / name).is_file()
     fitted = load_config(out / "fitted.toml")
     assert fitted.model.mu == p.mu and fitted.model.a == pytest.approx(0.045)
+    zero_std = tmp_path / "zero.csv"
+    _measured(speeds).assign(V_onset_std=0.0, V_decay_std=0.01).to_csv(zero_std, index=False)
+    r = CliRunner().invoke(
+        app,
+        [
+            "fit",
+            "--config",
+            str(config),
+            "--measurements",
+            str(zero_std),
+            "--free",
+            "a",
+            "--quiet",
+            "--out",
+            str(tmp_path / "zero"),
+        ],
+    )
+    assert r.exit_code == 2 and "V_onset_std" in r.output and "Traceback" not in r.output, r.output
+    assert not (tmp_path / "zero").exists()
     # refusals: exit 2, one line naming the bad value, nothing written
     for bad, said in (
         (["--free", "tyre_size"], "tyre_size"),

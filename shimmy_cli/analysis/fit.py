@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pandas as pd
 
+from ..errors import ShimmyInputError
 from ..model import linear
 from ..model.parameters import ModelParameters
 
@@ -143,7 +144,8 @@ class FitData:
         std = {c: m[c].to_numpy(float) if c in m else np.ones(n) for c in ("V_onset_std", "V_decay_std")}
         for c, v in std.items():
             if weighted and not np.all(v > 0):
-                raise ValueError(f"column {c} must be positive to weigh the fit")
+                rows = ", ".join(str(i + 1) for i in np.flatnonzero(~(v > 0))[:5])
+                raise ShimmyInputError(f"measurements: column {c} must be positive to weigh the fit; row(s) {rows}")
         run = m["run"].astype(str).to_numpy() if "run" in m else np.full(n, "")
         return cls(
             m["l"].to_numpy(float),
