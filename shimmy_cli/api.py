@@ -23,6 +23,7 @@ from .config import Config
 from .config import load_config as _load_config
 from .errors import ShimmyInputError
 from .executor import Executor
+from .figure_formats import FIGURE_FORMATS, figure_formats
 from .stages import registry
 
 STAGES: tuple[str, ...] = tuple(registry.STAGES)
@@ -55,7 +56,7 @@ def run_stage(
     *,
     jobs: int = 1,
     use_cache: bool = True,
-    figures: bool = True,
+    figures: bool | tuple[str, ...] = True,
     upstream: bool = True,
     progress: bool = False,
     **settings,
@@ -66,14 +67,17 @@ def run_stage(
     computes in a temporary folder that is removed afterwards (no figures; the tables stay in
     memory). settings: the stage's own settings (the keys of its config table, e.g. `n_v` of
     [chart]), overriding the config. jobs: worker processes; use_cache: the joblib cache;
-    figures: draw the stage's figures; upstream=False refuses to recompute a missing or stale
-    upstream stage. Raises ValueError naming a wrong stage, setting or value.
+    figures: draw the stage's figures (True: as PNG; a tuple such as ("png", "pdf"): in those
+    formats); upstream=False refuses to recompute a missing or stale upstream stage. Raises
+    ValueError naming a wrong stage, setting or value.
     """
     if name not in registry.STAGES:
         raise ShimmyInputError(f"no stage {name!r} (stages: {', '.join(STAGES)})")
     if not isinstance(config, Config):
         config = _load_config(config)
     registry.STAGES[name].settings(config, **settings)  # a wrong setting is refused before any work
+    if not isinstance(figures, bool):
+        figures = figure_formats(",".join(figures), "figures =")
     executor = Executor(jobs=jobs, progress=progress)
     if out is None:
         with tempfile.TemporaryDirectory(prefix="shimmy-") as folder:
@@ -89,6 +93,6 @@ def _run(name, config, folder, executor, use_cache, figures, upstream, settings)
     )
     stage = registry.STAGES[name]
     tables = {table: output[table].copy() for table in stage.writes}
-    drawn = [Path(folder) / f"{fig}.{ext}" for fig in stage.figures for ext in ("png", "pdf")]
+    drawn = [Path(folder) / f"{fig}.{ext}" for fig in stage.figures for ext in FIGURE_FORMATS]
     files = [Path(p) for p in output.files.values()] + [f for f in drawn if f.is_file()]
     return StageResult(name, tables, output.meta, output.status, files)

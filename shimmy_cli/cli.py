@@ -166,7 +166,8 @@ def fit(run: Run):
     s.free_bounds(base_model(run.config.model))  # refused before any work
     FitData.from_table(measured_table(s), amplitude_table(s))  # the files validated (and weights) before any work
     check_writable_folder(run.out, "--out")
-    result, paths = run_fit(run.config, s, run.out, not run.no_cache, None if run.quiet else lambda m: typer.echo(m, err=True))
+    report = None if run.quiet else lambda m: typer.echo(m, err=True)
+    result, paths = run_fit(run.config, s, run.out, not run.no_cache, report, run.formats)
     reports.fit(run.config, result)
     _report_written(paths)
 
@@ -189,7 +190,8 @@ def design(run: Run):
     s = design_settings(run.config, **run.overrides["design"])
     folder = run.out / f"design-{s.parameter}"
     check_writable_folder(folder, "--out")
-    table, paths, _ = run_design(run.config, s, folder, run.executor, not run.no_cache, lambda m: typer.echo(m, err=True))
+    report = lambda m: typer.echo(m, err=True)  # noqa: E731
+    table, paths, _ = run_design(run.config, s, folder, run.executor, not run.no_cache, report, run.formats)
     reports.design(run.config, s, table)
     _report_written(paths)
 
@@ -364,6 +366,7 @@ def treadmill(
         noise=noise,
         export_amplitudes=export_amplitudes,
         amplitude_noise=amplitude_noise,
+        formats=run.formats,
     )
     for row in done.summary.itertuples():
         tag = f" (run {row.run})" if runs > 1 else ""

@@ -13,6 +13,7 @@ from . import store
 from .analysis.design import COLUMNS, design_rows
 from .config import Config, DesignSettings, caster_plane, chart_settings, continuation_settings, with_plane
 from .executor import Executor
+from .figure_formats import DEFAULT_FORMATS
 from .model.plane import parameter_unit
 from .provenance import metadata
 
@@ -39,10 +40,18 @@ def plane_targets(plane: Config, s: DesignSettings) -> list[tuple[str, dict]]:
     ]
 
 
-def run_design(config: Config, s: DesignSettings, folder, executor: Executor | None = None, use_cache=True, report=None):
+def run_design(
+    config: Config,
+    s: DesignSettings,
+    folder,
+    executor: Executor | None = None,
+    use_cache=True,
+    report=None,
+    formats=DEFAULT_FORMATS,
+):
     """(design table, the paths written, {l: the plane's outputs by stage}). Every plane's
     stages resolved in its own folder; design.parquet with the settings and each plane's
-    domains hash as its inputs; design.png."""
+    domains hash as its inputs; design.png (and each plane's figures) in `formats`."""
     from .stages import registry
 
     executor = executor or Executor()
@@ -52,7 +61,7 @@ def run_design(config: Config, s: DesignSettings, folder, executor: Executor | N
     for l in s.caster_lengths:
         plane = with_plane(config, parameter=s.parameter, caster_length=l)
         targets = plane_targets(plane, s)
-        outs = registry.ensure_all(targets, plane, plane_folder(folder, l), executor, use_cache, True, report)
+        outs = registry.ensure_all(targets, plane, plane_folder(folder, l), executor, use_cache, True, report, figures=formats)
         by_stage = dict(zip((t[0] for t in targets), outs, strict=True))
         planes[l] = by_stage
         tables = dict(
@@ -72,6 +81,6 @@ def run_design(config: Config, s: DesignSettings, folder, executor: Executor | N
     from .plotting import design_figure
 
     paths += store.save_figure(
-        design_figure(table, s, float(getattr(config.model, s.parameter)), unit, config.name), folder / "design"
+        design_figure(table, s, float(getattr(config.model, s.parameter)), unit, config.name), folder / "design", formats
     )
     return table, paths, planes

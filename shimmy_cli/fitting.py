@@ -2,7 +2,7 @@
 on the config, the settings and the measurement file's content, and written to the output
 folder: fit.parquet, fit_residuals.parquet, fit_correlation.parquet, fit_curve.parquet (the
 onset against l, start and fitted), fitted.toml (the start
-config with the estimates, ready for every other command) and fit.png/.pdf. docs/fit.md."""
+config with the estimates, ready for every other command) and fit.png (PDF, SVG with --formats). docs/fit.md."""
 
 from __future__ import annotations
 
@@ -12,12 +12,13 @@ from pathlib import Path
 from . import store
 from .cache import cached_compute
 from .config import Config, FitSettings, base_model, continuation_settings, file_hash, hopf_settings
+from .figure_formats import DEFAULT_FORMATS
 from .measurements import amplitude_table, measured_table
 from .provenance import metadata
 
 
-def run_fit(config: Config, s: FitSettings, folder, use_cache=True, report=None):
-    """(FitResult, the paths written). report(message): progress lines."""
+def run_fit(config: Config, s: FitSettings, folder, use_cache=True, report=None, formats=DEFAULT_FORMATS):
+    """(FitResult, the paths written). report(message): progress lines; formats: fit figure's."""
     from .analysis.fit import fit_parameters
 
     base = base_model(config.model)
@@ -61,7 +62,7 @@ def run_fit(config: Config, s: FitSettings, folder, use_cache=True, report=None)
     paths.append(fitted)
     from .plotting import fit_figure
 
-    paths += store.save_figure(fit_figure(result, config.name), folder / "fit")
+    paths += store.save_figure(fit_figure(result, config.name), folder / "fit", formats)
     return result, paths
 
 

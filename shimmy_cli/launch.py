@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import sys
 
+from .kernel_cache import KERNELS_VARIABLE, cold_note, command_groups
 from .processes import DEFAULT_JOBS, MAIN_PID_VARIABLE, sigint_held
 
 # the commands that take --jobs (tests/test_executor.py checks this against the CLI); `run`,
@@ -24,6 +25,7 @@ WORKER_COMMANDS = frozenset(
     {"chart", "hopf", "curves", "continue", "floquet", "label", "compare-measurements", "fit", "treadmill", "design"}
 )
 PRELOAD = ["shimmy_cli.preload"]
+KERNEL_COMMANDS = WORKER_COMMANDS | {"simulate", "run"}  # those that call numba kernels
 
 
 def _option(args: list[str], name: str) -> str | None:
@@ -52,8 +54,9 @@ def wants_workers(args: list[str]) -> bool:
     return jobs > 1
 
 
-def start_fork_server() -> None:
-    """Start the fork server (importing PRELOAD) and make it loky's way of starting workers.
+def start_fork_server(command: str = "") -> None:
+    """Start the fork server (importing PRELOAD and the kernels `command` uses) and make it
+    loky's way of starting workers.
     The server is born with Ctrl-C blocked and then ignores it (its workers inherit both): the
     main process gets it (held while the server starts) and ends them. joblib is imported after
     the server is started: its import is time the server already works."""
@@ -62,6 +65,7 @@ def start_fork_server() -> None:
 
     multiprocessing.set_forkserver_preload(PRELOAD)
     os.environ[MAIN_PID_VARIABLE] = str(os.getpid())  # the server ends with this process
+    os.environ[KERNELS_VARIABLE] = ",".join(command_groups(command))
     # the server's start would start multiprocessing's resource tracker, whose start unblocks
     # SIGINT and so would end the hold: started first
     resource_tracker.ensure_running()
@@ -73,10 +77,15 @@ def start_fork_server() -> None:
 
 
 def main():  # pragma: no cover - console-script entry point (tests run it as a subprocess)
+    args = sys.argv[1:]
     try:
-        if sys.platform != "win32" and wants_workers(sys.argv[1:]):
+        if args and args[0] in KERNEL_COMMANDS and "--help" not in args and "-h" not in args:
+            note = cold_note(args[0])  # a first run after a plain `pip install .` says why it is slow
+            if note:
+                sys.stderr.write(note + "\n")
+        if sys.platform != "win32" and wants_workers(args):
             try:
-                start_fork_server()
+                start_fork_server(args[0])
             except (OSError, ValueError):  # no server: loky starts the workers its own way
                 pass
         from .cli import main as run

@@ -25,6 +25,7 @@ from .config import (
     with_plane,
 )
 from .errors import ShimmyInputError, UpstreamNotCurrent
+from .figure_formats import DEFAULT_FORMATS, FIGURE_FORMATS, figure_formats
 from .processes import DEFAULT_JOBS
 
 
@@ -69,6 +70,7 @@ class Run:
     no_upstream: bool
     quiet: bool
     overrides: dict
+    formats: tuple[str, ...] = DEFAULT_FORMATS  # the figures' file formats
 
     @functools.cached_property
     def executor(self):
@@ -82,7 +84,9 @@ class Run:
         def report(message):
             typer.echo(message, err=True)
 
-        return ensure_all(targets, self.config, self.out, self.executor, not self.no_cache, not self.no_upstream, report, also)
+        return ensure_all(
+            targets, self.config, self.out, self.executor, not self.no_cache, not self.no_upstream, report, also, self.formats
+        )
 
 
 def make_executor(jobs: int = DEFAULT_JOBS, quiet: bool = False, backend: str = "loky", scheduler: str | None = None):
@@ -146,6 +150,8 @@ def _common_parameters(upstream: bool) -> list[inspect.Parameter]:
         help_text = "Refuse to recompute missing or stale upstream stages (exit 2, naming the file)."
         params.append(("no_upstream", bool, typer.Option(False, "--no-upstream", help=help_text)))
     params.append(("quiet", bool, typer.Option(False, "--quiet", help="No progress bars.")))
+    help_text = f"Figure file formats, comma-separated ({', '.join(FIGURE_FORMATS)}), e.g. png,pdf for print."
+    params.append(("formats", str, typer.Option(",".join(DEFAULT_FORMATS), "--formats", help=help_text)))
     return [inspect.Parameter(n, opt, default=d, annotation=a) for n, a, d in params]
 
 
@@ -167,6 +173,7 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), upst
         @functools.wraps(func)
         def command(**kwargs):
             config = load_config(kwargs["config"])
+            formats = figure_formats(kwargs["formats"])
             if "plane" not in tables:  # a command whose caster lengths are physical
                 config = caster_plane(config)
             overrides = {t: {p.name: _given(kwargs[p.name]) for p in ps} for t, ps in settings.items()}
@@ -186,6 +193,7 @@ def computing_command(app: typer.Typer, name: str | None = None, tables=(), upst
                 kwargs.get("no_upstream", False),
                 kwargs["quiet"],
                 overrides,
+                formats,
             )
             return func(run, **{p.name: kwargs[p.name] for p in own})
 

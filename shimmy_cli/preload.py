@@ -1,6 +1,6 @@
 """What the workers' fork server (`launch`) imports before it forks any worker: the stages, the
-figures and the numba kernels (loaded from their cache, or compiled into it), so that every
-worker starts with them. Importing this module does that work; nothing else imports it.
+figures and the numba kernels the command uses (loaded from their cache, or compiled into it),
+so that every worker starts with them. Importing this module does that work; nothing else imports it.
 
 The server ends with the main process (its workers, each holding the server alive, end with
 the server): without that, a main process killed outright would leave them all behind."""
@@ -12,10 +12,11 @@ from .processes import MAIN_PID_VARIABLE, die_with_parent
 die_with_parent(int(os.environ[MAIN_PID_VARIABLE]) if os.environ.get(MAIN_PID_VARIABLE, "").isdigit() else None)
 
 from . import plotting  # noqa: E402, F401 - matplotlib (Agg) and pyplot
+from .kernel_cache import GROUPS, KERNELS_VARIABLE  # noqa: E402
 from .model.warmup import compile_kernels  # noqa: E402
 from .stages import registry  # noqa: E402, F401 - every stage module, pandas, scipy, numba
 
-try:
-    compile_kernels()
+try:  # the kernels the command uses (launch names them): a cold cache compiles no others
+    compile_kernels(groups=os.environ.get(KERNELS_VARIABLE, ",".join(GROUPS)).split(","))
 except Exception:  # noqa: BLE001 - a worker then loads (or compiles) a kernel itself on its first call
     pass

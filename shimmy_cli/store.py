@@ -15,6 +15,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from joblib import Memory
 
+from .figure_formats import DEFAULT_FORMATS
+
 METADATA_KEY = b"shimmy"
 
 
@@ -75,8 +77,8 @@ def read_table(path) -> tuple[pd.DataFrame, dict]:
     return table.to_pandas(), (json.loads(raw) if raw else {})
 
 
-def save_figure(fig, path, formats=("png", "pdf")) -> list[Path]:
-    """Save a matplotlib figure atomically in each format: `path` plus ".png", ".pdf"."""
+def save_figure(fig, path, formats=DEFAULT_FORMATS) -> list[Path]:
+    """Save a matplotlib figure atomically in each format: `path` plus ".png" (".pdf", ".svg")."""
     from matplotlib.layout_engine import PlaceHolderLayoutEngine
 
     if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):

@@ -26,9 +26,14 @@ def test_a_stage_runs_from_a_script(tmp_path, monkeypatch):
     for row in chart.itertuples():
         assert row.stable == (count_unstable_roots(config.model, row.V, row.l) == 0), (row.V, row.l)
     assert result.metadata["settings"]["n_v"] == 9 and result.metadata["stage"] == "chart"
-    assert {f.name for f in result.files} == {"chart.parquet", "boundaries.parquet", "chart.png", "chart.pdf"}
-    # a second run reads the folder's current files; without a folder nothing is left behind
-    assert run_stage("chart", CONFIG, out=tmp_path / "out", **SMALL).status == "current"
+    assert {f.name for f in result.files} == {"chart.parquet", "boundaries.parquet", "chart.png"}
+    # a second run reads the folder's current files (drawing a format asked for that it
+    # lacks); without a folder nothing is left behind
+    again = run_stage("chart", CONFIG, out=tmp_path / "out", figures=("png", "pdf"), **SMALL)
+    assert again.status == "current" and {f.name for f in again.files} >= {"chart.png", "chart.pdf"}
+    assert (tmp_path / "out" / "chart.pdf").read_bytes().startswith(b"%PDF")
+    with pytest.raises(ValueError, match="'jpg'"):
+        run_stage("chart", CONFIG, out=tmp_path / "out", figures=("jpg",), **SMALL)
     bare = run_stage("chart", config, figures=False, **SMALL)
     assert bare.files == [] and bare.tables["chart"].equals(chart)
     # a downstream stage runs its upstream stages in the same folder

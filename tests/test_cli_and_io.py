@@ -88,13 +88,23 @@ def test_every_command_has_help():
         assert "Traceback" not in result.output
 
 
+@pytest.mark.parametrize("formats", ["jpg", "png,,pdf", "", "png;pdf"])
+def test_bad_figure_formats_exit_2_naming_them(tmp_path, formats):
+    cfg = write_config(tmp_path / "rig.toml")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(out), *SMALL, "--formats", formats])
+    assert result.exit_code == 2 and f"--formats {formats!r}" in result.output and "png, pdf, svg" in result.output
+    assert "Traceback" not in result.output and not out.exists()
+
+
 def test_chart_command_writes_files_with_metadata(tmp_path):
     cfg = write_config(tmp_path / "rig.toml")
     out = tmp_path / "out"
-    result = CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(out), *SMALL])
+    result = CliRunner().invoke(app, ["chart", "--config", str(cfg), "--out", str(out), *SMALL, "--formats", "png,PDF"])
     assert result.exit_code == 0, result.output
     for name in ("chart.parquet", "boundaries.parquet", "chart.png", "chart.pdf"):
         assert (out / name).stat().st_size > 0
+    assert (out / "chart.pdf").read_bytes().startswith(b"%PDF")
     df, meta = store.read_table(out / "chart.parquet")
     assert list(df.columns[:6]) == ["V", "l", "spectral_radius", "growth_rate", "frequency", "stable"]
     assert meta["config_hash"] == load_config(cfg).hash

@@ -100,7 +100,7 @@ def test_up_to_1_6_m_s_both_ends_are_the_tongue_tip(design):
 def test_the_design_files(design):
     """The folder holds the last run's table (up to 1.6 m/s) with its settings and units."""
     _, _, paths, wide, _ = design
-    assert [p.name for p in paths] == ["design.parquet", "design.png", "design.pdf"]
+    assert [p.name for p in paths] == ["design.parquet", "design.png"]
     back, meta = store.read_table(paths[0])
     assert list(back.columns) == ["l", "kind", "p_low", "p_high", "end_low", "end_high", "V_low", "V_high"]
     assert back.equals(wide) and meta["settings"]["v_max"] == 1.6 and meta["settings"]["unit"] == "N m s"

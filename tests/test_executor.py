@@ -80,3 +80,25 @@ def test_the_fork_server_is_started_only_where_workers_will_be(args, expected, m
     assert launch.wants_workers(args) is expected
     monkeypatch.setattr(launch.os, "cpu_count", lambda: 1)
     assert launch.wants_workers(args) is False  # --jobs is capped at the cores: no workers
+
+
+def test_a_cold_numba_cache_is_noticed_per_kernel_group(tmp_path, monkeypatch):
+    """With NUMBA_CACHE_DIR set numba looks only there: an empty one holds no kernel (the note
+    names the chart's alone for `shimmy chart`, both groups for a command using the contact
+    model); an index file of the chart's module for this Python counts as held."""
+    import sys
+
+    from shimmy_cli import kernel_cache
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert not kernel_cache.is_cached("chart") and not kernel_cache.is_cached("contact")
+    assert "(chart)" in kernel_cache.cold_note("chart")
+    assert "(chart, contact)" in kernel_cache.cold_note("continue")
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    (tmp_path / "numerics_0123abcd").mkdir()
+    (tmp_path / "numerics_0123abcd" / f"characteristic_kernels.char_value-155.{tag}.nbi").write_bytes(b"")
+    assert kernel_cache.is_cached("chart") and kernel_cache.cold_note("chart") is None
+    assert "(contact)" in kernel_cache.cold_note("hopf")
+    (tmp_path / "model_0123abcd").mkdir()
+    (tmp_path / "model_0123abcd" / "contact_kernels.follow_tips-54.py27.nbi").write_bytes(b"")  # another Python's
+    assert not kernel_cache.is_cached("contact")

@@ -167,7 +167,7 @@ def test_missing_figures_are_drawn_once_each_when_several_targets_share_them(stu
         f.unlink()
     saved = []
     real = store.save_figure
-    monkeypatch.setattr(store, "save_figure", lambda fig, path, **kw: saved.append(path.name) or real(fig, path, **kw))
+    monkeypatch.setattr(store, "save_figure", lambda fig, path, *a, **kw: saved.append(path.name) or real(fig, path, *a, **kw))
     config = load_config(study["tmp"] / "small.toml")
     label, compare = registry.ensure_all(
         [("label", {}), ("compare", dict(measurements=str(study["measured"])))], config, out, SERIAL
@@ -198,13 +198,12 @@ def test_worker_processes_draw_the_same_figures_as_the_thread(study, tmp_path, m
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_a_figure_that_fails_to_save_is_reported_from_a_worker_too(study, tmp_path, monkeypatch, jobs):
-    """A figure that cannot be written (its PDF's name taken by a folder) raises the saving
+    """A figure that cannot be written (its PNG's name taken by a folder) raises the saving
     error from ensure, whether it was drawn on the thread (jobs = 1) or by a worker process."""
     monkeypatch.setenv("SHIMMY_CACHE_DIR", str(study["cache"]))
     out = _copy(study, tmp_path)
     (out / "chart.png").unlink()
-    (out / "chart.pdf").unlink()
-    (out / "chart.pdf").mkdir()
+    (out / "chart.png").mkdir()
     config = load_config(study["tmp"] / "small.toml")
     with pytest.raises(OSError):
         registry.ensure("chart", config, out, Executor(jobs=jobs, progress=False))

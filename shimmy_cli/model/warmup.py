@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from ..kernel_cache import GROUPS
 from . import contact, contact_jacobian, linear
 from . import simulate as sim
 from .parameters import ModelParameters
@@ -22,25 +23,28 @@ from .parameters import ModelParameters
 TABLE_1 = ModelParameters(mass=5.236, J_C=0.164, lC_over_l=1.0, k=240000.0, Fz=51.3651, mu=1.0, a=0.05, b_t=0.61)
 
 
-def compile_kernels(p: ModelParameters = TABLE_1) -> float:
-    """Call every kernel once (compiling it, or loading it from the cache); returns the seconds taken."""
+def compile_kernels(p: ModelParameters = TABLE_1, groups=GROUPS) -> float:
+    """Call every kernel of the groups (`kernel_cache.GROUPS`: "chart", "contact") once,
+    compiling it or loading it from the cache; returns the seconds taken."""
     t0 = time.perf_counter()
     V, l, T = 0.7, 0.15, 0.14
-    half = 0.05 * np.cos(2 * np.pi * np.arange(20) / 40)
-    psi = np.concatenate([half, -half])  # odd over half a period, exactly
-    for sliding in (True, False):
-        contact.periodic_integrals(p, V, l, psi, T, sliding=sliding)
-    contact.periodic_integrals(p, V, l, psi, T, odd=True)
-    contact.periodic_contact(p, V, l, psi, T).integrals(p, l)  # follow_tips, segment_integrals
-    contact_jacobian.torque_jacobian(p, V, l, psi, T)
-    contact_jacobian.torque_delay_jacobian(p, V, l, psi, T)
-    sim.simulate(p, V, l, 0.05, psi0=0.05)  # the Runge-Kutta loop and its tip kernels
-    tips = contact.TipState.straight_rolling(p, 1e-3)
-    tips.advance(p, l, 0.01, 1e-3)
-    tips.torque(p, l, 0.01)
-    contact.patch_integrals(p, l, tips.x0, np.zeros(tips.x0.size))  # one instant
-    linear.spectral_data(p, V, [0.1, 0.15], [20, 20], method="fast")  # step blocks, dominant root
-    linear.semi_discretised_boundary(p, 0.5, 20.0, l, 20)  # the characteristic value
+    if "contact" in groups:
+        half = 0.05 * np.cos(2 * np.pi * np.arange(20) / 40)
+        psi = np.concatenate([half, -half])  # odd over half a period, exactly
+        for sliding in (True, False):
+            contact.periodic_integrals(p, V, l, psi, T, sliding=sliding)
+        contact.periodic_integrals(p, V, l, psi, T, odd=True)
+        contact.periodic_contact(p, V, l, psi, T).integrals(p, l)  # follow_tips, segment_integrals
+        contact_jacobian.torque_jacobian(p, V, l, psi, T)
+        contact_jacobian.torque_delay_jacobian(p, V, l, psi, T)
+        sim.simulate(p, V, l, 0.05, psi0=0.05)  # the Runge-Kutta loop and its tip kernels
+        tips = contact.TipState.straight_rolling(p, 1e-3)
+        tips.advance(p, l, 0.01, 1e-3)
+        tips.torque(p, l, 0.01)
+        contact.patch_integrals(p, l, tips.x0, np.zeros(tips.x0.size))  # one instant
+    if "chart" in groups:
+        linear.spectral_data(p, V, [0.1, 0.15], [20, 20], method="fast")  # step blocks, dominant root
+        linear.semi_discretised_boundary(p, 0.5, 20.0, l, 20)  # the characteristic value
     return time.perf_counter() - t0
 
 

@@ -4,7 +4,7 @@ Semi-discretisation of the linearised DDE on a grid; boundaries refined by root-
 the semi-discretised growth rate along each grid l and polished on the exact D(iω) = 0. A
 stability change that the grid's sign changes miss (a lobe between two grid speeds) is found
 from the exact crossings at that l and solved the same way (`inserted`).
-Writes chart.parquet, boundaries.parquet and chart.png/.pdf.
+Writes chart.parquet, boundaries.parquet and chart.png (PDF, SVG with --formats).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ lower end of the stable limit cycles reaching that speed: the fold below it, fro
 branches; the onset itself if the bifurcation there is supercritical). Reads the label and
 continuation stages; measured caster lengths its sections lack are asked of the
 graph as a side computation (continuation, Floquet, labels at those lengths; cached, not written
-to the folder). Writes comparison.parquet, comparison_model.parquet and comparison.png/.pdf.
+to the folder). Writes comparison.parquet, comparison_model.parquet and comparison.png (PDF, SVG with --formats).
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ l = a without joint damping). The semi-discretised chart is checked against the 
 chart boundary point lies on a curve, and every crossing of a curve at a chart level that
 changes stability is a chart boundary point.
 
-Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet and hopf_curves.png/.pdf.
+Writes hopf_curves.parquet, codim2.parquet, chart_check.parquet and hopf_curves.png (PDF, SVG with --formats).
 """
 
 from __future__ import annotations

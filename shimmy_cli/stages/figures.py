@@ -11,19 +11,21 @@ from pathlib import Path
 
 from .. import store
 from ..config import Config
+from ..figure_formats import DEFAULT_FORMATS, FIGURE_FORMATS
 from .base import Stage, StageOutput
 
 
 @dataclass(frozen=True)
 class FigureTask:
     """One figure to draw into `folder` with the stage's `draw` from its output (`_portable`
-    for a worker process)."""
+    for a worker process), saved in each of `formats`."""
 
     draw: Callable
     figure: str
     config: Config
     folder: Path
     out: StageOutput
+    formats: tuple[str, ...] = DEFAULT_FORMATS
 
 
 def _portable(out: StageOutput) -> StageOutput:
@@ -36,15 +38,18 @@ def _portable(out: StageOutput) -> StageOutput:
 def draw_figure(task: FigureTask) -> list[Path]:
     """Draw and save one figure (in a worker process or on a thread); the paths written."""
     fig = task.draw(task.config, task.out, task.out.inputs, task.figure)
-    return store.save_figure(fig, task.folder / task.figure)
+    return store.save_figure(fig, task.folder / task.figure, task.formats)
 
 
 class FigureScheduler:
-    """The figures of one resolution: started with `draw`, waited for with `finish`."""
+    """The figures of one resolution: started with `draw`, waited for with `finish`.
+    figures: True (the default formats), False (none drawn; old ones are still removed with
+    their tables) or the formats to write."""
 
-    def __init__(self, config: Config, folder: Path, executor, enabled: bool = True):
+    def __init__(self, config: Config, folder: Path, executor, figures: bool | tuple[str, ...] = True):
         self.config, self.folder, self.executor = config, Path(folder), executor
-        self.enabled = enabled  # False: no figure drawn (old ones are still removed with their tables)
+        self.formats = DEFAULT_FORMATS if figures is True else tuple(figures or ())
+        self.enabled = bool(self.formats)
         self._thread = None
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
@@ -54,7 +59,7 @@ class FigureScheduler:
         beside them, and the next run redraws the missing ones from the current tables."""
         for fig_name in stage.figures:
             for f in self.folder.glob(f"{fig_name}.*"):
-                if f.suffix in (".png", ".pdf"):
+                if f.suffix.lstrip(".") in FIGURE_FORMATS:
                     f.unlink()
 
     def draw(self, stage: Stage, out: StageOutput):
@@ -65,7 +70,7 @@ class FigureScheduler:
         self._drawn.add(stage.name)
         # a worker is sent the output without the tables its files hold; the thread shares them
         source = _portable(out) if self.executor.pooled else out
-        tasks = [FigureTask(stage.draw, name, self.config, self.folder, source) for name in stage.figures]
+        tasks = [FigureTask(stage.draw, name, self.config, self.folder, source, self.formats) for name in stage.figures]
         if self.executor.pooled:  # a task a figure: a stage's figures drawn side by side
             pending = self.executor.submit(draw_figure, tasks)
             self._drawing.append((out, lambda: [p for paths in pending() for p in paths]))
@@ -76,7 +81,7 @@ class FigureScheduler:
         self._drawing.append((out, lambda: [p for f in futures for p in f.result()]))
 
     def draw_missing(self, stage: Stage, out: StageOutput):
-        if any(not (self.folder / f"{n}.png").is_file() for n in stage.figures):
+        if any(not (self.folder / f"{n}.{fmt}").is_file() for n in stage.figures for fmt in self.formats):
             self.draw(stage, out)
 
     def finish(self, raise_errors=True):

@@ -41,7 +41,7 @@ class Resolver:
         self.dry = dry  # only find out what would be computed, and why (self.plan)
         self.done: dict = {}
         self.plan: dict[str, str] = {}
-        self.figures = FigureScheduler(config, self.out, executor, enabled=figures)
+        self.figures = FigureScheduler(config, self.out, executor, figures)
         self._computed: list[str] = []  # the stages computed, in order
 
     def stage(self, name: str) -> Stage:
@@ -182,14 +182,15 @@ def ensure(
     use_cache: bool = True,
     upstream: bool = True,
     report: Callable[[str], None] | None = None,
-    figures: bool = True,
+    figures: bool | tuple[str, ...] = True,
 ) -> StageOutput:
     """The outputs of stage `name` in out_dir for this config: current ones are read, missing
     or stale ones (this stage's and upstream) are computed and written.
 
     overrides: settings overrides of this stage (None values are ignored). upstream=False
     refuses (UpstreamNotCurrent) to recompute a missing or stale upstream stage. report(message)
-    is told about every upstream stage that is recomputed, and why. figures=False draws none.
+    is told about every upstream stage that is recomputed, and why. figures: True draws the
+    default formats (PNG), False none, a tuple such as ("png", "pdf") those.
     """
     return ensure_all(stages, [(name, overrides)], config, out_dir, executor, use_cache, upstream, report, figures=figures)[0]
 
@@ -204,7 +205,7 @@ def ensure_all(
     upstream: bool = True,
     report: Callable[[str], None] | None = None,
     also: tuple[str, ...] = (),
-    figures: bool = True,
+    figures: bool | tuple[str, ...] = True,
 ) -> list[StageOutput]:
     """`ensure` for several (stage, overrides) targets in turn, in one resolution: a stage
     upstream of several is resolved once, and the figures of each are drawn while the next

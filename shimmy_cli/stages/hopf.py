@@ -4,7 +4,7 @@ Reads boundaries.parquet (and chart.parquet for the figure's background). For ev
 point: the critical frequency ω and μ'(V_cr) = d Re λ / dV from the exact D, δ by first-harmonic
 balance on the nonlinear contact model, the criticality and the cone slope dψ_max/dV = -μ'/δ of
 the emerging cycles (cycles exist where sign(V - V_cr) = sign(cone_slope)). Writes hopf.parquet
-and hopf.png/.pdf.
+and hopf.png (PDF, SVG with --formats).
 """
 
 from __future__ import annotations

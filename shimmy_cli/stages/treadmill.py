@@ -21,6 +21,7 @@ from .. import store
 from ..cache import cached_compute
 from ..config import Config, TreadmillSettings
 from ..executor import Executor
+from ..figure_formats import DEFAULT_FORMATS
 from ..measurements import simulated_amplitudes, simulated_measurements
 from ..model import simulate as sim
 from ..model.parameters import ModelParameters
@@ -123,6 +124,7 @@ def run_treadmill(
     noise=0.0,
     export_amplitudes=None,
     amplitude_noise=0.05,
+    formats=DEFAULT_FORMATS,
 ):
     """Run the protocol; with export, also write the results as a measurement file (CSV) with
     Gaussian noise of std `noise` [m/s], marked in its header as simulated; with
@@ -140,7 +142,7 @@ def run_treadmill(
         store.write_table(summary, out / "treadmill.parquet", meta),
         store.write_table(steps, out / "treadmill_steps.parquet", meta),
     ]
-    paths += store.save_figure(treadmill_figure(steps, summary, s), out / "treadmill", formats=("png",))
+    paths += store.save_figure(treadmill_figure(steps, summary, s), out / "treadmill", formats)
     if export is not None:
         paths.append(export_measurements(summary.dropna(), export, noise, config, settings))
     if export_amplitudes is not None:

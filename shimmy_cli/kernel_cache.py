@@ -1,0 +1,57 @@
+"""Which numba kernels a command needs, and whether numba's on-disk cache holds them yet.
+
+Light enough for the console script to ask before anything heavy is imported. numba compiles
+a kernel on its first call and keeps the machine code in an index (`.nbi`) and data files
+next to the source (`__pycache__`), or under NUMBA_CACHE_DIR, or in the user's cache folder
+where the package's folder is not writable. After a plain `pip install .` (without `make
+setup`, which compiles them ahead) the first command compiles the kernels it uses: the chart's
+take about 30 s, the contact model's about 20 s more.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent
+GROUPS = {  # kernel group: the module that holds it
+    "chart": PACKAGE / "numerics" / "characteristic_kernels.py",
+    "contact": PACKAGE / "model" / "contact_kernels.py",
+}
+CHART_ONLY = frozenset({"chart"})  # commands whose stages use the chart's kernels alone
+KERNELS_VARIABLE = "SHIMMY_KERNELS"  # the groups the workers' fork server loads (comma-separated)
+
+
+def command_groups(command: str) -> tuple[str, ...]:
+    """The kernel groups a command uses: the chart's alone for `shimmy chart`, else all."""
+    return ("chart",) if command in CHART_ONLY else tuple(GROUPS)
+
+
+def _index_folders(module: Path) -> list[Path]:
+    """Where numba looks for the module's cache: only under NUMBA_CACHE_DIR where it is set,
+    else next to the source and in the user's cache folder (numba's subfolder there: the
+    source folder's name and a hash of its path)."""
+    subfolders = f"{module.parent.name}_*"
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return sorted(Path(os.environ["NUMBA_CACHE_DIR"]).glob(subfolders))
+    return [module.parent / "__pycache__", *sorted((Path.home() / ".cache" / "numba").glob(subfolders))]
+
+
+def is_cached(group: str) -> bool:
+    """Whether numba's cache holds kernels of the group's module for this Python (an index
+    file in any place numba looks; a kernel edited since is still counted as held)."""
+    module = GROUPS[group]
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    return any(any(folder.glob(f"{module.stem}.*.{tag}.nbi")) for folder in _index_folders(module) if folder.is_dir())
+
+
+def cold_note(command: str) -> str | None:
+    """One line for a command whose kernels are not in the cache yet (None if they are)."""
+    missing = [g for g in command_groups(command) if not is_cached(g)]
+    if not missing:
+        return None
+    return (
+        f"note: the numba kernels ({', '.join(missing)}) are not in their cache yet: this run compiles them once "
+        "(up to a minute; `python -m shimmy_cli.model.warmup` does it ahead, as `make setup` does)"
+    )
