@@ -1,6 +1,9 @@
 """Figure scheduling: a stage's figures are drawn while the next stage computes, on the
 worker processes where the executor has them (not on this process's interpreter lock, which
-the next stage's own work needs), else on one background thread."""
+the next stage's own work needs), else on one background thread. The last target's figures,
+after which nothing computes, are drawn on that thread too: matplotlib is imported there while
+this process waits for the workers' first results (`warm_up`), so that the workers' fork
+server need not import it before it forks any worker."""
 
 from __future__ import annotations
 
@@ -50,6 +53,7 @@ class FigureScheduler:
         self.config, self.folder, self.executor = config, Path(folder), executor
         self.formats = DEFAULT_FORMATS if figures is True else tuple(figures or ())
         self.enabled = bool(self.formats)
+        self.here: str | None = None  # the stage whose figures are drawn on this process's thread
         self._thread = None
         self._drawing: list = []
         self._drawn: set[str] = set()  # stages whose figures are drawn (or being drawn)
@@ -69,16 +73,27 @@ class FigureScheduler:
             return
         self._drawn.add(stage.name)
         # a worker is sent the output without the tables its files hold; the thread shares them
-        source = _portable(out) if self.executor.pooled else out
+        on_workers = self.executor.pooled and stage.name != self.here
+        source = _portable(out) if on_workers else out
         tasks = [FigureTask(stage.draw, name, self.config, self.folder, source, self.formats) for name in stage.figures]
-        if self.executor.pooled:  # a task a figure: a stage's figures drawn side by side
+        if on_workers:  # a task a figure: a stage's figures drawn side by side
             pending = self.executor.submit(draw_figure, tasks)
             self._drawing.append((out, lambda: [p for paths in pending() for p in paths]))
             return
+        futures = [self._figure_thread().submit(draw_figure, task) for task in tasks]
+        self._drawing.append((out, lambda: [p for f in futures for p in f.result()]))
+
+    def _figure_thread(self) -> ThreadPoolExecutor:
         if self._thread is None:
             self._thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figures")
-        futures = [self._thread.submit(draw_figure, task) for task in tasks]
-        self._drawing.append((out, lambda: [p for f in futures for p in f.result()]))
+        return self._thread
+
+    def warm_up(self):
+        """Import the figures' modules on the figure thread (once), where this process will
+        draw the last target's figures; called as a stage starts computing on the workers,
+        while this process mostly waits."""
+        if self.enabled and self.here is not None and self._thread is None:
+            self._figure_thread().submit(_import_plotting)
 
     def draw_missing(self, stage: Stage, out: StageOutput):
         if any(not (self.folder / f"{n}.{fmt}").is_file() for n in stage.figures for fmt in self.formats):
@@ -98,3 +113,7 @@ class FigureScheduler:
             self._thread = None
         if error is not None and raise_errors:
             raise error
+
+
+def _import_plotting():
+    from .. import plotting  # noqa: F401

@@ -109,6 +109,8 @@ class Resolver:
         elif self.dry:
             return self.done.setdefault(memo, StageOutput(name, meta, "detached", inputs=inputs))
         t0 = time.perf_counter()
+        if self.executor.pooled:
+            self.figures.warm_up()
         compute = functools.partial(stage.compute, self.config.model, settings, inputs, self.executor)
         out = StageOutput(name, meta, "computed", inputs=inputs)
         if started and stage.start is not None and not (self.use_cache and in_cache(name, meta["input_hash"])):
@@ -214,6 +216,7 @@ def ensure_all(
     resolver = Resolver(
         stages, config, out_dir, executor or Executor(), use_cache, upstream, report or (lambda msg: None), figures=figures
     )
+    resolver.figures.here = targets[-1][0] if targets else None  # nothing computes after its figures
     try:
         results = [resolver.resolve(name, _given(overrides), target=True, started=True) for name, overrides in targets]
         results += [resolver.resolve(name) for name in also]
