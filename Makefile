@@ -76,6 +76,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/bench_planes.py
 	$(BIN)/python benchmarks/bench_multiplier_order.py
 	$(BIN)/python benchmarks/bench_string_tyre.py
+	$(BIN)/python benchmarks/bench_commands.py
 	$(BIN)/python benchmarks/bench_fit_profile.py
 	$(BIN)/python benchmarks/report.py
 

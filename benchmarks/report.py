@@ -184,6 +184,37 @@ def _rows() -> list[tuple[str, str, str, str]]:
                 f"≤ {d['target_ratio']}x",
             )
         )
+    if d := _load("commands"):
+        t, b, c, k = d["tiny"], d["big"], d["continue_l015"], d["cold_cache"]
+        rows += [
+            (
+                "`bench_commands.py`",
+                "whole `shimmy chart` 4 x 2 (a subprocess, fresh folder) against the import floor (python importing numpy, "
+                "pandas, pyarrow, matplotlib.pyplot, numba), interleaved",
+                f"{t['tiny_chart']['median_s']} s against {t['import_floor']['median_s']} s: {t['ratio']}x",
+                f"≤ {t['target']}x",
+            ),
+            (
+                "`bench_commands.py`",
+                "whole `shimmy chart` 100 x 60 against an independent spectral chart (Chebyshev N = 40) as its own program, "
+                "both on 2 processes, interleaved",
+                f"{b['chart_100x60']['median_s']} s against {b['spectral_reference']['median_s']} s: {b['ratio']}x",
+                f"≤ {b['target']}x",
+            ),
+            (
+                "`bench_commands.py`",
+                "whole `shimmy continue` at l = 0.15 m of paper-damped, one job, chart and Hopf current",
+                f"{c['runs']['median_s']} s for {c['points']} points: {c['s_per_point']} s a point",
+                f"≤ {c['target_s_per_point']} s",
+            ),
+            (
+                "`bench_commands.py`",
+                "`shimmy chart` 10 x 5 with an empty numba cache (as after a plain `pip install .`) against a warm run "
+                "plus one compilation of the chart's kernels",
+                f"{k['cold_s']} s against {k['warm_s']} + {k['one_compilation_s']} s: {k['ratio']}x",
+                f"≤ {k['target']}x",
+            ),
+        ]
     return rows
 
 
