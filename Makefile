@@ -78,6 +78,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/bench_string_tyre.py
 	$(BIN)/python benchmarks/bench_commands.py
 	$(BIN)/python benchmarks/bench_fit_profile.py
+	$(BIN)/python benchmarks/bench_fit.py
 	$(BIN)/python benchmarks/report.py
 
 lint: setup

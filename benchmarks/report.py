@@ -184,6 +184,18 @@ def _rows() -> list[tuple[str, str, str, str]]:
                 f"≤ {d['target_ratio']}x",
             )
         )
+    if d := _load("fit"):
+        two, one = d["jobs_2"], d["jobs_1"]
+        rows.append(
+            (
+                "`bench_fit.py`",
+                f"whole `shimmy fit` of {', '.join(d['free'])} to the example set ({d['measurements']} onset/decay pairs and "
+                "the amplitudes), 2 worker processes against one",
+                f"{two['wall_s']} s ({two['evaluations']} model evaluations, {two['s_per_evaluation']} s each) against "
+                f"{one['wall_s']} s: {d['speedup']}x; estimates {'the same' if d['same_estimates'] else 'differ'}",
+                f"< {d['target_wall_s_2_cores']} s",
+            )
+        )
     if d := _load("commands"):
         t, b, c, k = d["tiny"], d["big"], d["continue_l015"], d["cold_cache"]
         rows += [

@@ -167,7 +167,7 @@ def fit(run: Run):
     FitData.from_table(measured_table(s), amplitude_table(s))  # the files validated (and weights) before any work
     check_writable_folder(run.out, "--out")
     report = None if run.quiet else lambda m: typer.echo(m, err=True)
-    result, paths = run_fit(run.config, s, run.out, not run.no_cache, report, run.formats)
+    result, paths = run_fit(run.config, s, run.out, not run.no_cache, report, run.formats, run.executor)
     reports.fit(run.config, result)
     _report_written(paths)
 

@@ -68,12 +68,13 @@ class Executor:
 
     def submit(self, func, items, description: str = ""):
         """Start [func(item) for item in items] on the worker processes without waiting
-        (computed at once where the executor has none: not `pooled`); returns a function that
-        waits for the results and returns them in order (with a description: a progress bar
-        while it waits)."""
+        (computed at once where the executor has none: not `pooled`, here or on the dask
+        cluster); returns a function that waits for the results and returns them in order
+        (with a description: a progress bar while it waits)."""
         items = list(items)
         if not self.pooled:
-            results = self.map(func, items, description) if description else [func(it) for it in items]
+            local = not description and self.backend != "dask"  # (dask: its cluster, without a bar)
+            results = [func(it) for it in items] if local else self.map(func, items, description)
             return lambda: results
         # Workers ignore Ctrl-C: the parent gets it, and joblib ends the workers on the way out.
         # While the call starts (and spawns) them, a Ctrl-C is held and honoured once they are
@@ -126,14 +127,14 @@ def _dask_map(func, items, scheduler):
         from distributed import Client
     except ImportError:  # pragma: no cover - a declared dependency
         raise ShimmyInputError("backend dask needs the package 'distributed'") from None
-    from joblib import parallel_config
-
     try:
         client = Client(scheduler, timeout=10)
     except OSError as exc:
         raise ShimmyInputError(f"cannot reach the dask scheduler at {scheduler!r} ({exc})") from None
-    with client, parallel_config(backend="dask"):
-        return Parallel()(delayed(func)(it) for it in items)
+    # the client's own map: joblib's dask backend runs every item in this process where the
+    # cluster has a single core (it takes one job for no parallelism)
+    with client:
+        return client.gather(client.map(func, items, pure=False))
 
 
 def check_scheduler(address: str, timeout: float = 5.0):

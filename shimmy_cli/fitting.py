@@ -17,8 +17,9 @@ from .measurements import amplitude_table, measured_table
 from .provenance import metadata
 
 
-def run_fit(config: Config, s: FitSettings, folder, use_cache=True, report=None, formats=DEFAULT_FORMATS):
-    """(FitResult, the paths written). report(message): progress lines; formats: fit figure's."""
+def run_fit(config: Config, s: FitSettings, folder, use_cache=True, report=None, formats=DEFAULT_FORMATS, executor=None):
+    """(FitResult, the paths written). report(message): progress lines; formats: the fit
+    figure's; executor: where each evaluation's caster lengths are solved (None: here)."""
     from .analysis.fit import fit_parameters
 
     base = base_model(config.model)
@@ -45,6 +46,7 @@ def run_fit(config: Config, s: FitSettings, folder, use_cache=True, report=None,
             progress=report,
             amplitudes=amplitudes,
             profile=s.profile,
+            executor=executor,
         )
 
     result, _ = cached_compute("fit", meta["input_hash"], compute, use_cache)

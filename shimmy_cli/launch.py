@@ -79,7 +79,7 @@ def start_fork_server(command: str = "") -> None:
 def main():  # pragma: no cover - console-script entry point (tests run it as a subprocess)
     args = sys.argv[1:]
     try:
-        if args and args[0] in KERNEL_COMMANDS and "--help" not in args and "-h" not in args:
+        if args and args[0] in KERNEL_COMMANDS and not {"--help", "-h", "--dry-run"} & set(args):
             note = cold_note(args[0])  # a first run after a plain `pip install .` says why it is slow
             if note:
                 sys.stderr.write(note + "\n")

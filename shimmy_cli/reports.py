@@ -128,7 +128,7 @@ def design(config, s, table):
 
 def fit(config, result):
     """The fitted parameters as lines: estimate ± standard error [95 % interval], or why not."""
-    typer.echo(f"fit {config.name}: weighted RMS of the residuals {result.rms:.3g}")
+    typer.echo(f"fit {config.name}: weighted RMS of the residuals {result.rms:.3g} ({result.evaluations} model evaluations)")
     for r in result.parameters.itertuples():
         unit = f" {r.unit}" if r.unit and r.unit != "1" else ""
         if r.identified:

@@ -27,6 +27,17 @@ def test_a_map_keeps_the_order_and_uses_the_workers():
     assert os.getpid() not in {r[0] for r in out}
 
 
+def test_a_started_map_without_a_description_goes_to_the_dask_cluster():
+    """`submit` without a progress bar (the fit's evaluations) on the dask backend runs on the
+    cluster's workers, not here."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, processes=True) as cluster:
+        ex = Executor(progress=False, backend="dask", scheduler=cluster.scheduler_address)
+        out = ex.submit(_pid_square, range(4))()
+    assert [r[1] for r in out] == [0, 1, 4, 9] and os.getpid() not in {r[0] for r in out}
+
+
 def test_a_failing_job_raises_from_its_map_and_the_executor_goes_on():
     ex = Executor(jobs=2, progress=False)
     with pytest.raises(ValueError, match="job 3 fails"):

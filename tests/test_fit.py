@@ -221,3 +221,19 @@ def test_the_fit_command_reads_amplitudes_and_refuses_bad_ones(tmp_path, damped,
         result = CliRunner().invoke(app, [*args, "--amplitudes", str(amp_file), "--out", str(tmp_path / "bad")])
         assert result.exit_code == 2 and message in result.output, result.output
         assert not (tmp_path / "bad").exists()
+
+
+def test_the_caster_lengths_of_each_evaluation_on_workers_give_the_same_fit(truth, amplitudes):
+    """Each evaluation's caster lengths solved on two worker processes, their caches sent with
+    them and back (`SpeedModel.predict`): the same estimates, errors and residuals as here."""
+    from shimmy_cli.executor import Executor
+
+    p, speeds, cs, hs = truth
+    start = replace(p, mu=1.15 * p.mu, b_t=1.1 * p.b_t)
+    args = (start, _weighted_speeds(speeds), ("b_t", "mu"), BOUNDS, cs, hs)
+    here = fit.fit_parameters(*args, starts=1, amplitudes=amplitudes, profile="off")
+    pooled = fit.fit_parameters(*args, starts=1, amplitudes=amplitudes, profile="off", executor=Executor(jobs=2, progress=False))
+    for column in ("estimate", "std_error", "ci_low", "ci_high"):
+        np.testing.assert_allclose(pooled.parameters[column], here.parameters[column], rtol=1e-12)
+    np.testing.assert_allclose(pooled.residuals["model_fit"], here.residuals["model_fit"], rtol=1e-12)
+    assert pooled.notes == here.notes

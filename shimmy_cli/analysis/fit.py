@@ -60,6 +60,8 @@ class SpeedModel:
     onset_range: dict = field(default_factory=dict)  # l -> (lowest, highest) onset met [m/s]
     points: tuple = ()  # (l, V) of the measured amplitudes
     cycles: dict = field(default_factory=dict)  # (l, V) -> the last stable cycle solved there
+    executor: object = None  # where the caster lengths of an evaluation go (None: all here)
+    evaluations: int = 0  # calls of predict
 
     def params(self, x) -> ModelParameters:
         return replace(self.base, **{n: float(v) for n, v in zip(self.names, x, strict=True)})
@@ -80,7 +82,37 @@ class SpeedModel:
 
     def predict(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(onsets, decays) at each caster length [m/s] and the amplitude [rad] at each of
-        `points`; nan where the model has none."""
+        `points`; nan where the model has none. With an executor each caster length is one
+        task (its caches go with it and come back: what each length solves depends on its
+        own earlier solves alone, so the numbers are those of an evaluation here)."""
+        self.evaluations += 1
+        if self.executor is None or len(self.ls) < 2:
+            return self._predict(x)
+        parts = self.executor.submit(_predict_at, [(self._at(l), x) for l in self.ls])()
+        onsets, decays, amplitudes = np.empty(len(self.ls)), np.empty(len(self.ls)), np.full(len(self.points), np.nan)
+        for i, (l, (predicted, folds, onset_range, cycles)) in enumerate(zip(self.ls, parts, strict=True)):
+            self.folds |= folds
+            self.onset_range |= onset_range
+            self.cycles |= cycles
+            onsets[i], decays[i] = predicted[0][0], predicted[1][0]
+            amplitudes[[k for k, pt in enumerate(self.points) if pt[0] == l]] = predicted[2]
+        return onsets, decays, amplitudes
+
+    def _at(self, l) -> SpeedModel:
+        """The model at caster length l alone, with its caches there (a worker's task)."""
+        return SpeedModel(
+            self.base,
+            self.names,
+            (l,),
+            self.cont,
+            self.hopf,
+            folds={k: v for k, v in self.folds.items() if k == l},
+            onset_range={k: v for k, v in self.onset_range.items() if k == l},
+            points=tuple(pt for pt in self.points if pt[0] == l),
+            cycles={k: v for k, v in self.cycles.items() if k[0] == l},
+        )
+
+    def _predict(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = self.params(x)
         onsets, decays = self.speeds(x)
         return onsets, decays, np.array([self.amplitude(p, l, V) for l, V in self.points])
@@ -192,6 +224,12 @@ class SpeedModel:
         u = np.concatenate([o["Omega"].to_numpy(), o["psi"].to_numpy(), [row["T"]]])
         V = self._fold_from(p, l, u, float(row["V"]))
         return float(row["V"]) if V is None else V
+
+
+def _predict_at(item):
+    """(prediction, folds, onset range, cycles) of a one-length model (`SpeedModel._at`) at x."""
+    model, x = item
+    return model._predict(x), model.folds, model.onset_range, model.cycles
 
 
 def peak_amplitude(orbit, u) -> float:
@@ -343,6 +381,7 @@ class FitResult:
     rms: float
     notes: list
     curve: pd.DataFrame
+    evaluations: int = 0  # the model's evaluations (every caster length and amplitude point each)
 
 
 def fit_parameters(
@@ -358,13 +397,15 @@ def fit_parameters(
     progress=None,
     amplitudes: pd.DataFrame | None = None,
     profile: str = "check",
+    executor=None,
 ) -> FitResult:
     """The weighted least-squares fit of the `free` parameters of `base` to the measurements
     (`measurements.read_measurements`'s table) and, where given, the measured amplitudes
     (`measurements.read_amplitudes`'). bounds: {name: (low, high)}; starts: the number of
     starting points (the config's values, then draws within ±10 % of them); progress(message):
     called between starts; profile (a weighted fit only): "check" the linearised intervals and
-    say where they are unreliable, "auto" take those from the profile likelihood, "off"."""
+    say where they are unreliable, "auto" take those from the profile likelihood, "off";
+    executor: each evaluation's caster lengths on its workers (the same numbers as here)."""
     from scipy.optimize import least_squares
 
     data = FitData.from_table(measured, amplitudes)
@@ -373,7 +414,7 @@ def fit_parameters(
     lower = np.array([bounds[n][0] for n in names])
     upper = np.array([bounds[n][1] for n in names])
     scale = np.maximum(np.abs(x_start), 1e-3 * (upper - lower))
-    model = SpeedModel(base, names, data.lengths, cont, hopf, points=data.points)
+    model = SpeedModel(base, names, data.lengths, cont, hopf, points=data.points, executor=executor)
     f = _residual_function(model, data)
     start_speeds = model.predict(x_start)
 
@@ -509,7 +550,7 @@ def fit_parameters(
     rms = float(np.sqrt(np.mean(r_fit**2)))
     curve = onset_curve(model, x_start, x_best)
     estimates = dict(zip(names, params["estimate"].astype(float), strict=True))
-    return FitResult(params, res, correlation, estimates, rms, notes, curve)
+    return FitResult(params, res, correlation, estimates, rms, notes, curve, model.evaluations)
 
 
 UNRELIABLE = (
