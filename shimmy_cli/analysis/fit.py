@@ -381,7 +381,7 @@ class FitResult:
     rms: float
     notes: list
     curve: pd.DataFrame
-    evaluations: int = 0  # the model's evaluations (every caster length and amplitude point each)
+    evaluations: int = 0  # calls of the model at a parameter value (all caster lengths and amplitude points each)
 
 
 def fit_parameters(
