@@ -77,7 +77,7 @@ def run_stage(
         config = _load_config(config)
     registry.STAGES[name].settings(config, **settings)  # a wrong setting is refused before any work
     if not isinstance(figures, bool):
-        figures = figure_formats(",".join(figures), "figures =")
+        figures = figure_formats(figures, "figures =")
     executor = Executor(jobs=jobs, progress=progress)
     if out is None:
         with tempfile.TemporaryDirectory(prefix="shimmy-") as folder:

@@ -694,10 +694,13 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
     _draw_domains(ax, chart)
     m = model.sort_values("l")
     # markers too: a model speed at one caster length alone (its neighbours outside the sections'
-    # window) is no line; a kind the model has nowhere gets no legend entry
-    for col, colour, label in (("V_onset_model", "#b2182b", "model onset"), ("V_decay_model", "#2166ac", "model decay (fold)")):
+    # window) is no line; the decay's hollow and larger, so that an onset next to it shows; not
+    # clipped at the window's edge; a kind the model has nowhere gets no legend entry
+    kinds = (("V_onset_model", "#b2182b", "model onset", "o", 3), ("V_decay_model", "#2166ac", "model decay (fold)", "s", 6))
+    for col, colour, label, marker, size in kinds:
         if np.isfinite(m[col]).any():
-            ax.plot(m[col], m["l"], "-o", color=colour, lw=1, ms=3, label=label)
+            hollow = dict(mfc="none") if marker == "s" else {}
+            ax.plot(m[col], m["l"], "-" + marker, color=colour, lw=1, ms=size, label=label, clip_on=False, **hollow)
     ax.plot(comparison["V_onset"].to_numpy(), comparison["l"].to_numpy(), "+", color="#b2182b", ms=7, label="measured onset")
     ax.plot(comparison["V_decay"].to_numpy(), comparison["l"].to_numpy(), "x", color="#2166ac", ms=6, label="measured decay")
     _hold_points(ax, comparison[["V_onset", "V_decay"]].to_numpy(float))

@@ -49,6 +49,8 @@ def floquet_notes(out, model):
 
 def domains(name, run, model):
     """The curve-based chart's areas beside the sections', and what the user should know."""
+    from .model.kink_folds import FoldKind  # (numba: loaded by the stages this report follows)
+
     unit = area_unit(model)
     areas, faces, joins = run["domain_areas"], run["domain_faces"], run["fold_joins"]
     shown = areas[(areas["area"] > 0) | (areas["area_sections"] > 0)]
@@ -68,7 +70,7 @@ def domains(name, run, model):
     if len(voted):
         typer.echo(f"  section samples inside a face that agree with its label: at least {100 * voted['agreement'].min():.1f} %")
     for j in joins.itertuples():
-        if j.end != "small":  # FoldKind.SMALL: the corrector stopped short, the chord is a guess
+        if j.end != FoldKind.SMALL:  # the corrector stopped short: the chord is a guess
             typer.echo(
                 f"  warning: fold curve {j.curve_id} stops at V = {j.V:.4g} m/s, {coordinate(model, j.l)} "
                 "(no fold found beyond); "

@@ -90,9 +90,9 @@ class FigureScheduler:
 
     def warm_up(self):
         """Import the figures' modules on the figure thread (once), where this process will
-        draw the last target's figures; called as a stage starts computing on the workers,
-        while this process mostly waits."""
-        if self.enabled and self.here is not None and self._thread is None:
+        draw the last target's figures; called as a stage starts computing, and done where
+        the workers compute it (this process then mostly waits)."""
+        if self.executor.pooled and self.enabled and self.here is not None and self._thread is None:
             self._figure_thread().submit(_import_plotting)
 
     def draw_missing(self, stage: Stage, out: StageOutput):

@@ -109,8 +109,7 @@ class Resolver:
         elif self.dry:
             return self.done.setdefault(memo, StageOutput(name, meta, "detached", inputs=inputs))
         t0 = time.perf_counter()
-        if self.executor.pooled:
-            self.figures.warm_up()
+        self.figures.warm_up()
         compute = functools.partial(stage.compute, self.config.model, settings, inputs, self.executor)
         out = StageOutput(name, meta, "computed", inputs=inputs)
         if started and stage.start is not None and not (self.use_cache and in_cache(name, meta["input_hash"])):
