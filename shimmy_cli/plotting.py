@@ -250,7 +250,9 @@ def _draw_curves(ax, curves, codim2, folds):
         part = codim2[codim2["kind"] == kind]
         if len(part):
             face = colour if kind == "degenerate_hopf" else "none"
-            ax.plot(part["V"], part["l"], marker, color=colour, ms=5, mfc=face, ls="none")
+            # the hollow marks larger, drawn after: one at a degenerate Hopf point (on the neutral
+            # line δ = 0 too) shows around its diamond
+            ax.plot(part["V"], part["l"], marker, color=colour, ms=5 if face != "none" else 8, mfc=face, ls="none")
             handles.append(Line2D([], [], marker=marker, color=colour, mfc=face, ls="none", label=label))
     return handles
 
