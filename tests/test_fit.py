@@ -237,3 +237,37 @@ def test_the_caster_lengths_of_each_evaluation_on_workers_give_the_same_fit(trut
         np.testing.assert_allclose(pooled.parameters[column], here.parameters[column], rtol=1e-12)
     np.testing.assert_allclose(pooled.residuals["model_fit"], here.residuals["model_fit"], rtol=1e-12)
     assert pooled.notes == here.notes
+
+
+def test_the_jacobian_from_the_sensitivities_agrees_with_solving_again(truth, amplitudes):
+    """The fit's Jacobian from the solved orbits (`SpeedModel.jacobian`: the implicit function
+    theorem on the onset, the folds, smooth and at a kink, and the cycles) against central
+    differences of the predictions solved again at shifted parameters, on the truth's caster
+    (its folds at l = 0.15 and 0.18 m turn at kinks): onsets to 1e-6, decays within 0.3 mm/s
+    and amplitudes within 0.3 % a relative change of each parameter (the identifiability
+    test's level is 1 mm/s for a doubling). The amplitudes' differences take steps of 1e-5: the
+    cycles move by events (tips that start or stop sliding) at 1e-4 in a, which such steps
+    average over; the folds' take 1e-4, above their solver's tolerance."""
+    p, speeds, cs, hs = truth
+    names = ("a", "b_t", "mu")
+    x = np.array([getattr(p, n) for n in names])
+    points = tuple(zip(amplitudes["l"], amplitudes["V"], strict=True))
+    model = fit.SpeedModel(p, names, LENGTHS, cs, hs, points=points, scale=tuple(x))
+    predicted = np.concatenate(model.predict(x))
+    J = model.jacobian(x) * x
+
+    def differences(rel):
+        cols = []
+        for j in range(x.size):
+            e = np.zeros(x.size)
+            e[j] = rel * x[j]
+            cols.append((np.concatenate(model.predict(x + e)) - np.concatenate(model.predict(x - e))) / (2 * e[j]))
+        return np.column_stack(cols) * x
+
+    n = len(LENGTHS)
+    assert np.all(np.isfinite(predicted))
+    coarse, fine = differences(1e-4), differences(1e-5)
+    np.testing.assert_allclose(J[:n], coarse[:n], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(J[n : 2 * n], coarse[n : 2 * n], rtol=0, atol=3e-4)
+    assert np.all(np.abs(J[2 * n :] - fine[2 * n :]) < 3e-3 * predicted[2 * n :, None])
+    assert np.abs(J[n : 2 * n, 2]).max() < 1e-4  # speeds do not see mu

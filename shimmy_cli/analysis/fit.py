@@ -27,6 +27,7 @@ Units: SI, speeds m/s.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -35,9 +36,15 @@ import pandas as pd
 from ..errors import ShimmyInputError
 from ..model import linear
 from ..model.parameters import ModelParameters
+from .sensitivity import jac_option, restrict
 
 IDENTIFIED_RATIO = 1e-4  # a singular value below this share of the largest: a direction the data do not see
 NULL_WEIGHT = 0.1  # a parameter with more than this weight in such a direction is not identified
+# A fold at a kink: its cycle on the kink surface (|h| at most KINK_MARGIN, `kink_folds.kink_margin`)
+# and V's slope in A = Ω(0) there, dV/dln A, above CORNER_SLOPE × V (at a smooth minimum found to
+# FOLD_TOL in A it is ~1e-5 V): the branch turns at a corner, not at a smooth minimum.
+KINK_MARGIN = 1e-3
+CORNER_SLOPE = 1e-3
 FOLD_TOL = 1e-5  # relative tolerance in Ω(0) of the fold's turning point (V to ~1e-10)
 PARAMETER_COLUMNS = ["parameter", "start", "estimate", "std_error", "ci_low", "ci_high", "identified", "unit", "note"]
 RESIDUAL_COLUMNS = ["l", "run", "quantity", "V", "measured", "std", "model_start", "model_fit", "residual"]
@@ -62,6 +69,9 @@ class SpeedModel:
     cycles: dict = field(default_factory=dict)  # (l, V) -> the last stable cycle solved there
     executor: object = None  # where the caster lengths of an evaluation go (None: all here)
     evaluations: int = 0  # calls of predict
+    scale: tuple = ()  # each free parameter's size, for the difference steps (default max(|x|, 1e-3))
+    predicted: dict = field(default_factory=dict)  # l -> (onset, decay, amplitudes there) of the last evaluation
+    last_x: np.ndarray | None = None  # where the last evaluation was
 
     def params(self, x) -> ModelParameters:
         return replace(self.base, **{n: float(v) for n, v in zip(self.names, x, strict=True)})
@@ -85,7 +95,10 @@ class SpeedModel:
         `points`; nan where the model has none. With an executor each caster length is one
         task (its caches go with it and come back: what each length solves depends on its
         own earlier solves alone, so the numbers are those of an evaluation here)."""
+        if self.last_x is not None and np.array_equal(self.last_x, x) and len(self.predicted) == len(self.ls):
+            return self.predict_last()  # the same x again (the fit's start, then least_squares' first call)
         self.evaluations += 1
+        self.last_x = np.array(x, dtype=float)
         if self.executor is None or len(self.ls) < 2:
             return self._predict(x)
         parts = self.executor.submit(_predict_at, [(self._at(l), x) for l in self.ls])()
@@ -95,8 +108,130 @@ class SpeedModel:
             self.onset_range |= onset_range
             self.cycles |= cycles
             onsets[i], decays[i] = predicted[0][0], predicted[1][0]
-            amplitudes[[k for k, pt in enumerate(self.points) if pt[0] == l]] = predicted[2]
+            amplitudes[self._rows_at(l)] = predicted[2]
+            self.predicted[l] = (onsets[i], decays[i], predicted[2])
         return onsets, decays, amplitudes
+
+    def predict_last(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(onsets, decays, amplitudes) of the last evaluation (`predict`'s, not solved again)."""
+        onsets = np.array([self.predicted[l][0] for l in self.ls])
+        decays = np.array([self.predicted[l][1] for l in self.ls])
+        amplitudes = np.full(len(self.points), np.nan)
+        for l in self.ls:
+            amplitudes[self._rows_at(l)] = self.predicted[l][2]
+        return onsets, decays, amplitudes
+
+    def _rows_at(self, l) -> list[int]:
+        """Indices in `points` of the amplitude points at caster length l."""
+        return [k for k, pt in enumerate(self.points) if pt[0] == l]
+
+    def jacobian(self, x) -> np.ndarray:
+        """∂(onsets, decays, amplitudes)/∂x at x, rows in `predict`'s order concatenated, from
+        the orbits the evaluation at x solved (`sensitivity`; x is evaluated first where the last
+        evaluation was elsewhere). A row whose prediction is nan is zero. With an executor each
+        caster length is one task, as in `predict`."""
+        x = np.array(x, dtype=float)
+        if self.last_x is None or not np.array_equal(self.last_x, x):
+            self.predict(x)
+        n_l = len(self.ls)
+        out = np.zeros((2 * n_l + len(self.points), x.size))
+        if self.executor is None or n_l < 2:
+            parts = [self._at(l)._jacobian(x) for l in self.ls]
+        else:
+            parts = self.executor.submit(_jacobian_at, [(self._at(l), x) for l in self.ls])()
+        for i, (l, (on, de, amp)) in enumerate(zip(self.ls, parts, strict=True)):
+            out[i], out[n_l + i] = on, de
+            out[2 * n_l + np.array(self._rows_at(l), dtype=int)] = amp
+        # a prediction that ends within a difference step (an onset leaving the window) has none
+        return np.where(np.isfinite(out), out, 0.0)
+
+    def _steps(self, x) -> np.ndarray:
+        return np.asarray(self.scale, float) if len(self.scale) else np.maximum(np.abs(x), 1e-3)
+
+    def _jacobian(self, x):
+        """(onset row, decay row, amplitude rows) at this model's one caster length."""
+        from ..model import kink_folds as kf
+        from ..numerics.collocation import PeriodicMesh
+        from . import sensitivity as sens
+
+        (l,), size = self.ls, self._steps(x)
+        onset, decay, amplitudes = self.predicted[l]
+        d_onset = np.zeros(x.size)
+        if np.isfinite(onset):
+            d_onset = sens.residual_sensitivity(lambda y: np.array([self.onset(self.params(y), l)]), x, 1e-5 * size)[0]
+        mesh = PeriodicMesh(self.cont.intervals, self.cont.degree)
+        orbit = kf.Orbits(self.params(x), mesh).at(l)
+        resolved = functools.cache(lambda: self._resolved_differences(x, size))
+        fold = self.folds.get(l)
+        if not np.isfinite(decay):
+            d_decay = np.zeros(x.size)
+        elif decay == onset:  # no fold: the onset is the decay
+            d_decay = d_onset
+        elif fold is not None and fold[1] == decay:
+            try:
+                d_decay = self._fold_row(x, orbit, *fold)
+            except np.linalg.LinAlgError:  # a singular system at this fold: differences
+                d_decay = resolved()[1]
+        else:  # the fold solved is not the decay predicted (a section's fallback): differences
+            d_decay = resolved()[1]
+        d_amp, seen = np.zeros((len(self.points), x.size)), {}
+        for k, (pt, A) in enumerate(zip(self.points, amplitudes, strict=True)):
+            u = self.cycles.get(pt)
+            if not np.isfinite(A):
+                continue
+            # a point measured in several runs is solved once a run, from the last: equal to ~1e-14
+            if u is not None and abs(peak_amplitude(orbit, u) - A) <= 1e-9 * A:
+                if pt not in seen:
+                    F_theta = self._residual_sensitivity(x, orbit, u, pt[1], sens.REL_STEP * size)
+                    try:
+                        seen[pt] = sens.amplitude_sensitivity(orbit, u, pt[1], F_theta, peak_amplitude)
+                    except np.linalg.LinAlgError:  # the cycle sits on a fold: differences
+                        seen[pt] = resolved()[2][k]
+                d_amp[k] = seen[pt]
+            else:
+                d_amp[k] = resolved()[2][k]
+        return d_onset, d_decay, d_amp
+
+    def _residual_sensitivity(self, x, orbit, u, V, steps):
+        """∂F/∂x of the collocation residual at the fixed orbit u at V (`sensitivity`)."""
+        from ..model.orbit import OrbitProblem
+        from . import sensitivity as sens
+
+        l, mesh = orbit.caster_length, orbit.mesh
+        return sens.residual_sensitivity(lambda y: OrbitProblem(self.params(y), l, mesh).residual(u, V), x, steps)
+
+    def _fold_row(self, x, orbit, u, V):
+        """dV/dx of the decay's fold (u, V): at a smooth minimum of V over A = Ω(0), or at a kink
+        (its cycle on the kink surface and V's slope in A not small: see CORNER_SLOPE)."""
+        from ..model import kink_folds as kf
+        from . import sensitivity as sens
+
+        p, l, N = self.params(x), orbit.caster_length, orbit.N
+        split = kf.split_between_zones(p, u, V, l, N)
+        h, h_grad, _ = kf.kink_margin(p, u, V, l, N, split, gradient=True)
+        size = self._steps(x)
+        h_theta = sens.residual_sensitivity(
+            lambda y: np.array([kf.kink_margin(self.params(y), u, V, l, N, split)]), x, sens.REL_STEP * size
+        )[0]
+        F_theta = self._residual_sensitivity(x, orbit, u, V, sens.one_sided_steps(sens.REL_STEP * size, h, h_theta))
+        d_V, slope = sens.smooth_fold_sensitivity(orbit, u, V, F_theta)
+        if abs(h) <= KINK_MARGIN and abs(slope * u[0]) > CORNER_SLOPE * V:
+            d_V = sens.kink_fold_sensitivity(orbit, u, V, F_theta, h_grad, h_theta)
+        return d_V
+
+    def _resolved_differences(self, x, steps):
+        """(onset row, decay row, amplitude rows) by central differences of this caster length's
+        predictions, each side solved again on a copy of the caches (the fallback where no solved
+        orbit gives the derivative)."""
+        on, de, amp = [], [], []
+        for j in range(x.size):
+            e = np.zeros(x.size)
+            e[j] = 1e-5 * steps[j]
+            (o1, d1, a1), (o0, d0, a0) = (self._at(self.ls[0])._predict(x + s * e) for s in (1.0, -1.0))
+            on.append((o1[0] - o0[0]) / (2 * e[j]))
+            de.append((d1[0] - d0[0]) / (2 * e[j]))
+            amp.append((a1 - a0) / (2 * e[j]))
+        return np.array(on), np.array(de), np.column_stack(amp) if self.points else np.zeros((0, x.size))
 
     def _at(self, l) -> SpeedModel:
         """The model at caster length l alone, with its caches there (a worker's task)."""
@@ -110,12 +245,18 @@ class SpeedModel:
             onset_range={k: v for k, v in self.onset_range.items() if k == l},
             points=tuple(pt for pt in self.points if pt[0] == l),
             cycles={k: v for k, v in self.cycles.items() if k[0] == l},
+            scale=self.scale,
+            predicted={k: v for k, v in self.predicted.items() if k == l},
         )
 
     def _predict(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = self.params(x)
         onsets, decays = self.speeds(x)
-        return onsets, decays, np.array([self.amplitude(p, l, V) for l, V in self.points])
+        solved = {pt: self.amplitude(p, *pt) for pt in dict.fromkeys(self.points)}  # a point of several runs once
+        amplitudes = np.array([solved[pt] for pt in self.points])
+        for i, l in enumerate(self.ls):
+            self.predicted[l] = (onsets[i], decays[i], amplitudes[self._rows_at(l)])
+        return onsets, decays, amplitudes
 
     def amplitude(self, p, l, V) -> float:
         """ψ_max [rad] of the stable cycle at (V, l) on the branch above the fold (`folds[l]`,
@@ -226,6 +367,12 @@ class SpeedModel:
         return float(row["V"]) if V is None else V
 
 
+def _jacobian_at(item):
+    """`SpeedModel._jacobian` of a one-length model (`SpeedModel._at`) at x."""
+    model, x = item
+    return model._jacobian(x)
+
+
 def _predict_at(item):
     """(prediction, folds, onset range, cycles) of a one-length model (`SpeedModel._at`) at x."""
     model, x = item
@@ -330,8 +477,31 @@ def _weighted(data: FitData, ls, speeds) -> np.ndarray:
     return np.where(np.isfinite(r), r, MISSING)
 
 
-def _residual_function(model: SpeedModel, data: FitData):
-    return lambda x: _weighted(data, model.ls, model.predict(x))
+@dataclass
+class Residuals:
+    """The weighted residuals as a function of the free parameters (`_weighted`), with their
+    Jacobian from the model's sensitivities (`SpeedModel.jacobian`): zero rows where the model
+    has no onset, fold or cycle (a constant MISSING there)."""
+
+    model: SpeedModel
+    data: FitData
+
+    def __call__(self, x) -> np.ndarray:
+        return _weighted(self.data, self.model.ls, self.model.predict(x))
+
+    def jac(self, x) -> np.ndarray:
+        m, data = self.model, self.data
+        J = m.jacobian(x)
+        n_l = len(m.ls)
+        on, de = (data.model_at_rows(m.ls, J[k * n_l : (k + 1) * n_l]) for k in (0, 1))
+        measured, std = data.amplitude_rows()
+        rows = np.vstack([on / data.onset_std[:, None], de / data.decay_std[:, None], J[2 * n_l :] / std[:, None]])
+        finite = np.isfinite(residuals(data, m.ls, *m.predict_last()))
+        return np.where(finite[:, None], -rows, 0.0)
+
+
+def _residual_function(model: SpeedModel, data: FitData) -> Residuals:
+    return Residuals(model, data)
 
 
 def jacobian(f, x, scale, rel=1e-4) -> np.ndarray:
@@ -414,23 +584,18 @@ def fit_parameters(
     lower = np.array([bounds[n][0] for n in names])
     upper = np.array([bounds[n][1] for n in names])
     scale = np.maximum(np.abs(x_start), 1e-3 * (upper - lower))
-    model = SpeedModel(base, names, data.lengths, cont, hopf, points=data.points, executor=executor)
+    model = SpeedModel(base, names, data.lengths, cont, hopf, points=data.points, executor=executor, scale=tuple(scale))
     f = _residual_function(model, data)
     start_speeds = model.predict(x_start)
 
     amp_measured, amp_std = data.amplitude_rows()
     std = np.concatenate([data.onset_std, data.decay_std, amp_std])
     unseen = np.concatenate([np.full(2 * len(data.l), UNSEEN_SPEED), UNSEEN_AMPLITUDE * amp_measured])
-    hidden = unidentified(jacobian(f, x_start, scale), scale, std, unseen)
+    hidden = unidentified(f.jac(x_start), scale, std, unseen)
     fit_idx = np.flatnonzero(~hidden)
     x_best = x_start.copy()
     if fit_idx.size:
-
-        def f_sub(y):
-            x = x_start.copy()
-            x[fit_idx] = y
-            return f(x)
-
+        f_sub = restrict(f, x_start, fit_idx)
         rng = np.random.default_rng(seed)
         candidates = [x_start[fit_idx]]
         candidates += [x_start[fit_idx] * (1 + rng.uniform(-0.1, 0.1, fit_idx.size)) for _ in range(max(starts, 1) - 1)]
@@ -444,6 +609,7 @@ def fit_parameters(
                 y0,
                 bounds=(lower[fit_idx], upper[fit_idx]),
                 x_scale=scale[fit_idx],
+                jac=jac_option(f_sub),
                 diff_step=1e-5,
                 method="trf",
                 xtol=1e-10,
@@ -454,10 +620,11 @@ def fit_parameters(
             if best is None or r.cost < best.cost:
                 best = r
         x_best[fit_idx] = best.x
-    J = jacobian(f, x_best, scale)
+    J = f.jac(x_best)
     hidden |= unidentified(J, scale, std, unseen)
     x_best[hidden] = x_start[hidden]  # what the data cannot see stays where it started
     fit_speeds = model.predict(x_best)
+    J = f.jac(x_best)  # at x_best as it stands (its unidentified parameters back at their start)
     r_fit = _weighted(data, model.ls, fit_speeds)
     n_res, n_free = r_fit.size, int((~hidden).sum())
     dof = max(n_res - n_free, 1)
@@ -570,11 +737,7 @@ def _profiled_intervals(f, x_best, hidden, cov, s2, chi2_min, lower, upper, scal
     if not idx.size or not np.all(np.isfinite(cov[np.ix_(idx, idx)])):
         return {}
 
-    def f_id(y):
-        x = x_best.copy()
-        x[idx] = y
-        return f(x)
-
+    f_id = restrict(f, x_best, idx)
     cov_i, out = cov[np.ix_(idx, idx)], {}
     for k, j in enumerate(idx):
         if linear_is_reliable(f_id, x_best[idx], k, cov_i, s2, chi2_min):

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .sensitivity import jac_option, restrict
+
 Z95_SQUARED = 1.959964**2
 LINEARITY_TOL = 0.25  # relative misfit of the linear model's Δχ² at the interval's ends that calls for the profile
 MAX_WIDENING = 4  # the search for a profile end doubles its step at most this many times
@@ -46,11 +48,9 @@ def profile(f, x_best, j, value, others_start, lower, upper, scale):
 
     others = np.array([k for k in range(x_best.size) if k != j], dtype=int)
 
-    def g(y):
-        x = x_best.copy()
-        x[j] = value
-        x[others] = y
-        return f(x)
+    x_fixed = x_best.copy()
+    x_fixed[j] = value
+    g = restrict(f, x_fixed, others)
 
     if not others.size:
         return _chi2(g, np.zeros(0)), others_start
@@ -60,6 +60,7 @@ def profile(f, x_best, j, value, others_start, lower, upper, scale):
         y0,
         bounds=(lower[others], upper[others]),
         x_scale=scale[others],
+        jac=jac_option(g),
         diff_step=1e-5,
         method="trf",
         max_nfev=PROFILE_EVALUATIONS,
