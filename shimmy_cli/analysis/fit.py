@@ -72,6 +72,7 @@ class SpeedModel:
     scale: tuple = ()  # each free parameter's size, for the difference steps (default max(|x|, 1e-3))
     predicted: dict = field(default_factory=dict)  # l -> (onset, decay, amplitudes there) of the last evaluation
     last_x: np.ndarray | None = None  # where the last evaluation was
+    kinks: dict = field(default_factory=dict)  # l -> x_split [m] of its fold at a kink (None: a smooth fold)
 
     def params(self, x) -> ModelParameters:
         return replace(self.base, **{n: float(v) for n, v in zip(self.names, x, strict=True)})
@@ -103,8 +104,9 @@ class SpeedModel:
             return self._predict(x)
         parts = self.executor.submit(_predict_at, [(self._at(l), x) for l in self.ls])()
         onsets, decays, amplitudes = np.empty(len(self.ls)), np.empty(len(self.ls)), np.full(len(self.points), np.nan)
-        for i, (l, (predicted, folds, onset_range, cycles)) in enumerate(zip(self.ls, parts, strict=True)):
+        for i, (l, (predicted, folds, onset_range, cycles, kinks)) in enumerate(zip(self.ls, parts, strict=True)):
             self.folds |= folds
+            self.kinks |= kinks
             self.onset_range |= onset_range
             self.cycles |= cycles
             onsets[i], decays[i] = predicted[0][0], predicted[1][0]
@@ -192,30 +194,30 @@ class SpeedModel:
                 d_amp[k] = resolved()[2][k]
         return d_onset, d_decay, d_amp
 
-    def _residual_sensitivity(self, x, orbit, u, V, steps):
+    def _residual_sensitivity(self, x, orbit, u, V, steps, sides=None):
         """∂F/∂x of the collocation residual at the fixed orbit u at V (`sensitivity`)."""
         from ..model.orbit import OrbitProblem
         from . import sensitivity as sens
 
         l, mesh = orbit.caster_length, orbit.mesh
-        return sens.residual_sensitivity(lambda y: OrbitProblem(self.params(y), l, mesh).residual(u, V), x, steps)
+        return sens.residual_sensitivity(lambda y: OrbitProblem(self.params(y), l, mesh).residual(u, V), x, steps, sides)
 
     def _fold_row(self, x, orbit, u, V):
         """dV/dx of the decay's fold (u, V): at a smooth minimum of V over A = Ω(0), or at a kink
-        (its cycle on the kink surface and V's slope in A not small: see CORNER_SLOPE)."""
+        (`fold_kind`), the steps in x kept on the fold cycle's side of the kink surface."""
         from ..model import kink_folds as kf
         from . import sensitivity as sens
 
-        p, l, N = self.params(x), orbit.caster_length, orbit.N
-        split = kf.split_between_zones(p, u, V, l, N)
-        h, h_grad, _ = kf.kink_margin(p, u, V, l, N, split, gradient=True)
+        split, h, h_grad = fold_kind(orbit, u, V, any_fold=True)
+        l, N = orbit.caster_length, orbit.N
         size = self._steps(x)
         h_theta = sens.residual_sensitivity(
             lambda y: np.array([kf.kink_margin(self.params(y), u, V, l, N, split)]), x, sens.REL_STEP * size
         )[0]
-        F_theta = self._residual_sensitivity(x, orbit, u, V, sens.one_sided_steps(sens.REL_STEP * size, h, h_theta))
-        d_V, slope = sens.smooth_fold_sensitivity(orbit, u, V, F_theta)
-        if abs(h) <= KINK_MARGIN and abs(slope * u[0]) > CORNER_SLOPE * V:
+        steps, sides = sens.one_sided_steps(sens.REL_STEP * size, h, h_theta)
+        F_theta = self._residual_sensitivity(x, orbit, u, V, steps, sides)
+        d_V, _ = sens.smooth_fold_sensitivity(orbit, u, V, F_theta)
+        if self.kinks.get(l) is not None:
             d_V = sens.kink_fold_sensitivity(orbit, u, V, F_theta, h_grad, h_theta)
         return d_V
 
@@ -247,6 +249,7 @@ class SpeedModel:
             cycles={k: v for k, v in self.cycles.items() if k[0] == l},
             scale=self.scale,
             predicted={k: v for k, v in self.predicted.items() if k == l},
+            kinks={k: v for k, v in self.kinks.items() if k == l},
         )
 
     def _predict(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -332,11 +335,18 @@ class SpeedModel:
         return str(near[0][3]) if near else ""
 
     def _fold_from(self, p, l, u, V0):
-        """The fold's speed from the last fold cycle u at V0, or None."""
+        """The fold's speed from the last fold cycle u at V0, or None: where that fold was at a
+        kink, Newton on its kink system (F = 0, h = 0) while the branch still turns there; else
+        the least V over the cycles near u (`kink_folds.fold_on_line`)."""
         from ..model import kink_folds as kf
         from ..numerics.collocation import PeriodicMesh
 
         orbits = kf.Orbits(p, PeriodicMesh(self.cont.intervals, self.cont.degree))
+        if self.kinks.get(l) is not None:
+            found = self._kink_fold(orbits, l, u, V0, self.kinks[l])
+            if found is not None:
+                self.folds[l] = found
+                return found[1]
         try:
             found = kf.fold_on_line(orbits, kf.LineProblem(orbits, (V0, l), (1.0, 0.0)), u, tol=FOLD_TOL)
         except (np.linalg.LinAlgError, ValueError):
@@ -345,7 +355,30 @@ class SpeedModel:
             return None
         u, V = found[0], float(found[1])
         self.folds[l] = (u, V)
+        self.kinks[l] = fold_kind(orbits.at(l), u, V)[0]
         return V
+
+    def _kink_fold(self, orbits, l, u, V0, split):
+        """(u, V) of the fold at a kink by Newton on F = 0, h = 0 from (u, V0) (x_split fixed), or
+        None where it does not converge, the cycle collapses or the branch no longer turns at the
+        kink there (`kink_folds.side_tangents`)."""
+        from ..model import kink_folds as kf
+        from ..numerics.newton import NewtonOptions, newton
+
+        problem = kf.KinkFoldProblem(orbits, split, self.cont.v_min, self.cont.v_max, 0.0)
+        try:
+            r = newton(
+                lambda z: problem.residual(z, l),
+                lambda z: problem.jacobian(z, l)[0],
+                np.append(u, V0),
+                NewtonOptions(tol=1e-10, max_iter=8, stall=2),
+            )
+            if not r.converged or orbits.at(l).amplitude(r.x[:-1]) < 0.5 * orbits.at(l).amplitude(u):
+                return None
+            behind, ahead = kf.side_tangents(problem, r.x, l)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        return (r.x[:-1], float(r.x[-1])) if behind * ahead < 0 else None
 
     def _fold_of_section(self, p, l, onset) -> float:
         """The section at l: the lowest fold of the branch born at the onset's Hopf point
@@ -367,6 +400,23 @@ class SpeedModel:
         return float(row["V"]) if V is None else V
 
 
+def fold_kind(orbit, u, V, any_fold=False):
+    """(x_split [m] or None, h, ∂h/∂(u, V)) of the fold cycle u at V: x_split where the fold is
+    at a kink (its cycle on the kink surface, |h| ≤ KINK_MARGIN, and V's slope in A = Ω(0)
+    there, from the bordered system, above CORNER_SLOPE × V: the branch turns at a corner), None
+    for a smooth fold; any_fold: x_split either way (the kink margin's, for its derivatives)."""
+    from ..model import kink_folds as kf
+    from .sensitivity import smooth_fold_sensitivity
+
+    p, l, N = orbit.params, orbit.caster_length, orbit.N
+    split = kf.split_between_zones(p, u, V, l, N)
+    h, h_grad, _ = kf.kink_margin(p, u, V, l, N, split, gradient=True)
+    at_kink = (
+        abs(h) <= KINK_MARGIN and abs(smooth_fold_sensitivity(orbit, u, V, np.zeros((u.size, 0)))[1] * u[0]) > CORNER_SLOPE * V
+    )
+    return (split if at_kink or any_fold else None), h, h_grad
+
+
 def _jacobian_at(item):
     """`SpeedModel._jacobian` of a one-length model (`SpeedModel._at`) at x."""
     model, x = item
@@ -374,9 +424,9 @@ def _jacobian_at(item):
 
 
 def _predict_at(item):
-    """(prediction, folds, onset range, cycles) of a one-length model (`SpeedModel._at`) at x."""
+    """(prediction, folds, onset range, cycles, kinks) of a one-length model (`SpeedModel._at`) at x."""
     model, x = item
-    return model._predict(x), model.folds, model.onset_range, model.cycles
+    return model._predict(x), model.folds, model.onset_range, model.cycles, model.kinks
 
 
 def peak_amplitude(orbit, u) -> float:

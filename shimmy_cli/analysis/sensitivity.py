@@ -23,25 +23,38 @@ import numpy as np
 REL_STEP = 1e-6  # central-difference step in θ of a residual at a fixed orbit, relative to the parameter's size
 
 
-def residual_sensitivity(problem_at, x, steps) -> np.ndarray:
-    """∂r/∂x (len(r), len(x)) by central differences of problem_at(x) -> r (a residual at a
-    fixed orbit) at x ± steps_j e_j."""
+def residual_sensitivity(problem_at, x, steps, sides=None) -> np.ndarray:
+    """∂r/∂x (len(r), len(x)) by differences of problem_at(x) -> r (a residual at a fixed
+    orbit): central at x ± steps_j e_j, or one-sided towards sides_j (±1) where sides_j ≠ 0."""
     cols = []
     for j in range(x.size):
         e = np.zeros(x.size)
         e[j] = steps[j]
-        cols.append((problem_at(x + e) - problem_at(x - e)) / (2 * steps[j]))
+        side = 0.0 if sides is None else float(sides[j])
+        if side:
+            cols.append((problem_at(x + side * e) - problem_at(x)) / (side * steps[j]))
+        else:
+            cols.append((problem_at(x + e) - problem_at(x - e)) / (2 * steps[j]))
     return np.column_stack(cols)
 
 
-def one_sided_steps(steps, h, h_theta) -> np.ndarray:
-    """The difference steps shortened so that the kink margin h (its derivative h_theta) keeps
-    its sign: F is non-smooth across h = 0, and its change in θ must be that of the side whose
-    Jacobian F_u is used (a difference across the kink mixes the sides' slopes)."""
+ON_THE_KINK = 1e-9  # |h| below this: the fold cycle is on the kink surface itself (solved there)
+
+
+def one_sided_steps(steps, h, h_theta) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, sides) for the change of F in θ at a fold cycle with kink margin h (∂h/∂θ =
+    h_theta): F is non-smooth across h = 0, and its change must be that of the side whose
+    Jacobian F_u is used (a difference across the kink mixes the sides' slopes). Off the
+    surface, central differences with steps short enough that h keeps its sign; on it (a
+    cycle solved there), one-sided differences in the direction that keeps h's sign."""
     steps = np.asarray(steps, float)
+    h_theta = np.asarray(h_theta, float)
+    if abs(h) < ON_THE_KINK:
+        side_of_h = 1.0 if h > 0 else -1.0
+        return steps, side_of_h * np.sign(h_theta)
     with np.errstate(divide="ignore"):
         limit = np.where(h_theta != 0, 0.5 * abs(h) / np.abs(h_theta), np.inf)
-    return np.maximum(np.minimum(steps, limit), 1e-9 * steps)
+    return np.maximum(np.minimum(steps, limit), 1e-9 * steps), np.zeros(steps.size)
 
 
 def amplitude_sensitivity(orbit, u, V, F_theta, peak) -> np.ndarray:
