@@ -44,6 +44,7 @@ NULL_WEIGHT = 0.1  # a parameter with more than this weight in such a direction 
 # and V's slope in A = Ω(0) there, dV/dln A, above CORNER_SLOPE × V (at a smooth minimum found to
 # FOLD_TOL in A it is ~1e-5 V): the branch turns at a corner, not at a smooth minimum.
 KINK_MARGIN = 1e-3
+PREDICTED_ITERATIONS = 6  # Newton from a cycle predicted along its tangent; beyond, from the last cycle
 CORNER_SLOPE = 1e-3
 FOLD_TOL = 1e-5  # relative tolerance in Ω(0) of the fold's turning point (V to ~1e-10)
 PARAMETER_COLUMNS = ["parameter", "start", "estimate", "std_error", "ci_low", "ci_high", "identified", "unit", "note"]
@@ -73,6 +74,7 @@ class SpeedModel:
     predicted: dict = field(default_factory=dict)  # l -> (onset, decay, amplitudes there) of the last evaluation
     last_x: np.ndarray | None = None  # where the last evaluation was
     kinks: dict = field(default_factory=dict)  # l -> x_split [m] of its fold at a kink (None: a smooth fold)
+    tangents: dict = field(default_factory=dict)  # (l, V) -> (x, u, du/dx) of the cycle there (`jacobian`)
 
     def params(self, x) -> ModelParameters:
         return replace(self.base, **{n: float(v) for n, v in zip(self.names, x, strict=True)})
@@ -138,10 +140,11 @@ class SpeedModel:
         n_l = len(self.ls)
         out = np.zeros((2 * n_l + len(self.points), x.size))
         if self.executor is None or n_l < 2:
-            parts = [self._at(l)._jacobian(x) for l in self.ls]
+            parts = [_jacobian_at((self._at(l), x)) for l in self.ls]
         else:
             parts = self.executor.submit(_jacobian_at, [(self._at(l), x) for l in self.ls])()
-        for i, (l, (on, de, amp)) in enumerate(zip(self.ls, parts, strict=True)):
+        for i, (l, ((on, de, amp), tangents)) in enumerate(zip(self.ls, parts, strict=True)):
+            self.tangents |= tangents
             out[i], out[n_l + i] = on, de
             out[2 * n_l + np.array(self._rows_at(l), dtype=int)] = amp
         # a prediction that ends within a difference step (an onset leaving the window) has none
@@ -186,7 +189,8 @@ class SpeedModel:
                 if pt not in seen:
                     F_theta = self._residual_sensitivity(x, orbit, u, pt[1], sens.REL_STEP * size)
                     try:
-                        seen[pt] = sens.amplitude_sensitivity(orbit, u, pt[1], F_theta, peak_amplitude)
+                        seen[pt], du = sens.amplitude_sensitivity(orbit, u, pt[1], F_theta, peak_amplitude)
+                        self.tangents[pt] = (x.copy(), u, du)
                     except np.linalg.LinAlgError:  # the cycle sits on a fold: differences
                         seen[pt] = resolved()[2][k]
                 d_amp[k] = seen[pt]
@@ -250,9 +254,11 @@ class SpeedModel:
             scale=self.scale,
             predicted={k: v for k, v in self.predicted.items() if k == l},
             kinks={k: v for k, v in self.kinks.items() if k == l},
+            tangents={k: v for k, v in self.tangents.items() if k[0] == l},
         )
 
     def _predict(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self.last_x = np.array(x, dtype=float)  # where the cycles' tangents predict from
         p = self.params(x)
         onsets, decays = self.speeds(x)
         solved = {pt: self.amplitude(p, *pt) for pt in dict.fromkeys(self.points)}  # a point of several runs once
@@ -263,7 +269,8 @@ class SpeedModel:
 
     def amplitude(self, p, l, V) -> float:
         """ψ_max [rad] of the stable cycle at (V, l) on the branch above the fold (`folds[l]`,
-        set by `speeds`): Newton at V from the last cycle there, else the branch followed
+        set by `speeds`): Newton at V from the cycle predicted along its tangent (`jacobian`'s),
+        else from the last cycle there, else the branch followed
         from the fold cycle up to V. nan where there is none (no fold, V below it, the branch
         ends first)."""
         from ..model import kink_folds as kf
@@ -271,6 +278,13 @@ class SpeedModel:
 
         orbit = kf.Orbits(p, PeriodicMesh(self.cont.intervals, self.cont.degree)).at(l)
         last = self.cycles.get((l, V))
+        tangent = self.tangents.get((l, V))
+        if tangent is not None and self.last_x is not None:  # the cycle predicted along its tangent
+            x0, u0, du = tangent
+            u, ok = orbit.solve(V, u0 + du @ (self.last_x - x0), tol=self.cont.newton_tol, max_iter=PREDICTED_ITERATIONS)
+            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(u0):
+                self.cycles[(l, V)] = u
+                return peak_amplitude(orbit, u)
         if last is not None:
             u, ok = orbit.solve(V, last, tol=self.cont.newton_tol)
             if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(last):
@@ -418,9 +432,9 @@ def fold_kind(orbit, u, V, any_fold=False):
 
 
 def _jacobian_at(item):
-    """`SpeedModel._jacobian` of a one-length model (`SpeedModel._at`) at x."""
+    """(`SpeedModel._jacobian`, the cycles' tangents) of a one-length model (`SpeedModel._at`) at x."""
     model, x = item
-    return model._jacobian(x)
+    return model._jacobian(x), model.tangents
 
 
 def _predict_at(item):

@@ -57,9 +57,10 @@ def one_sided_steps(steps, h, h_theta) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(np.minimum(steps, limit), 1e-9 * steps), np.zeros(steps.size)
 
 
-def amplitude_sensitivity(orbit, u, V, F_theta, peak) -> np.ndarray:
-    """d peak(u)/dθ (n) of the cycle u at fixed V: du = -F_u⁻¹ F_θ, and peak's derivative along
-    each du by a central difference small enough that the peak's mesh node does not change."""
+def amplitude_sensitivity(orbit, u, V, F_theta, peak) -> tuple[np.ndarray, np.ndarray]:
+    """(d peak(u)/dθ (n), du/dθ (len(u), n)) of the cycle u at fixed V: du = -F_u⁻¹ F_θ, and
+    peak's derivative along each du by a central difference small enough that the peak's mesh
+    node does not change."""
     F_u = orbit.jacobian(u, V)[0]
     du = -np.linalg.solve(F_u, F_theta)
     size = max(orbit.amplitude(u), 1e-12)
@@ -71,7 +72,7 @@ def amplitude_sensitivity(orbit, u, V, F_theta, peak) -> np.ndarray:
             continue
         eps = 1e-6 * size / norm
         out[j] = (peak(orbit, u + eps * du[:, j]) - peak(orbit, u - eps * du[:, j])) / (2 * eps)
-    return out
+    return out, du
 
 
 def smooth_fold_sensitivity(orbit, u, V, F_theta) -> tuple[np.ndarray, float]:
