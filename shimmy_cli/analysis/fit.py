@@ -14,7 +14,8 @@ fold cycle up to V (the first time), then solved directly at V from the last one
 
 Residuals (measured - model) / std, std from the file's `_std` columns (else 1 and the errors
 scaled by the residuals' own variance; amplitudes always carry their std). scipy's trust-region
-reflective least squares within bounds, from several starts. Identifiability (`unidentified`):
+reflective least squares within bounds, from several starts, with the Jacobian from the model's
+sensitivities at the orbits each evaluation solved (`sensitivity`). Identifiability (`unidentified`):
 a parameter whose doubling moves the model's speeds by less than 1 mm/s, or with weight in a
 direction of the scaled Jacobian whose singular value is below IDENTIFIED_RATIO of the largest,
 is `identified = False` and held at its start (speeds alone cannot tell mu or F_z: onsets do
@@ -44,8 +45,8 @@ NULL_WEIGHT = 0.1  # a parameter with more than this weight in such a direction 
 # and V's slope in A = Ω(0) there, dV/dln A, above CORNER_SLOPE × V (at a smooth minimum found to
 # FOLD_TOL in A it is ~1e-5 V): the branch turns at a corner, not at a smooth minimum.
 KINK_MARGIN = 1e-3
-PREDICTED_ITERATIONS = 6  # Newton from a cycle predicted along its tangent; beyond, from the last cycle
 CORNER_SLOPE = 1e-3
+PREDICTED_ITERATIONS = 6  # Newton from a cycle predicted along its tangent; beyond, from the last cycle
 FOLD_TOL = 1e-5  # relative tolerance in Ω(0) of the fold's turning point (V to ~1e-10)
 PARAMETER_COLUMNS = ["parameter", "start", "estimate", "std_error", "ci_low", "ci_high", "identified", "unit", "note"]
 RESIDUAL_COLUMNS = ["l", "run", "quantity", "V", "measured", "std", "model_start", "model_fit", "residual"]
@@ -558,7 +559,7 @@ class Residuals:
         J = m.jacobian(x)
         n_l = len(m.ls)
         on, de = (data.model_at_rows(m.ls, J[k * n_l : (k + 1) * n_l]) for k in (0, 1))
-        measured, std = data.amplitude_rows()
+        _, std = data.amplitude_rows()
         rows = np.vstack([on / data.onset_std[:, None], de / data.decay_std[:, None], J[2 * n_l :] / std[:, None]])
         finite = np.isfinite(residuals(data, m.ls, *m.predict_last()))
         return np.where(finite[:, None], -rows, 0.0)
@@ -566,17 +567,6 @@ class Residuals:
 
 def _residual_function(model: SpeedModel, data: FitData) -> Residuals:
     return Residuals(model, data)
-
-
-def jacobian(f, x, scale, rel=1e-4) -> np.ndarray:
-    """Central differences of f at x, step rel × scale per parameter."""
-    cols = []
-    for j in range(x.size):
-        h = rel * scale[j]
-        e = np.zeros(x.size)
-        e[j] = h
-        cols.append((f(x + e) - f(x - e)) / (2 * h))
-    return np.column_stack(cols)
 
 
 UNSEEN_SPEED = 1e-3  # m/s: a parameter doubled that moves the model speeds by less than this (in all) is not seen
