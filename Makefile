@@ -53,6 +53,7 @@ figures: setup
 	cp data/results/paper-damped/bistable_small_kick.png docs/bistable-small-kick.png
 	cp data/results/paper-damped/bistable_large_kick.png docs/bistable-large-kick.png
 	cp data/results/paper-damped/treadmill.png docs/treadmill-paper-damped.png
+	cp data/results/paper-damped/fit.png docs/fit-paper-damped.png
 	for c in $(CONFIGS); do cp data/results/$$c/design-b_t/design.png docs/design-$$c.png || exit 1; done
 
 docs: figures
