@@ -271,3 +271,27 @@ def test_the_jacobian_from_the_sensitivities_agrees_with_solving_again(truth, am
     np.testing.assert_allclose(J[n : 2 * n], coarse[n : 2 * n], rtol=0, atol=3e-4)
     assert np.all(np.abs(J[2 * n :] - fine[2 * n :]) < 3e-3 * predicted[2 * n :, None])
     assert np.abs(J[n : 2 * n, 2]).max() < 1e-4  # speeds do not see mu
+
+
+def test_a_fold_at_a_kink_solved_again_by_newton_is_the_least_speed_over_the_cycles(truth):
+    """`SpeedModel._fold_from` solves a fold at a kink again by Newton on F = 0, h = 0; at a
+    shifted parameter value that fold is the least V over the cycles near it (Brent over Ω(0),
+    `kink_folds.fold_on_line`, the other method), within 2e-7 m/s (found: 5e-9 and 2e-8), and its
+    branch still turns there."""
+    from shimmy_cli.model import kink_folds as kf
+    from shimmy_cli.numerics.collocation import PeriodicMesh
+
+    p, speeds, cs, hs = truth
+    model = fit.SpeedModel(p, ("b_t",), LENGTHS, cs, hs)
+    model.predict(np.array([p.b_t]))
+    kinked = [l for l in LENGTHS if model.kinks.get(l) is not None]
+    assert kinked  # the truth's folds turn at kinks
+    shifted = replace(p, b_t=1.02 * p.b_t)
+    orbits = kf.Orbits(shifted, PeriodicMesh(cs.intervals, cs.degree))
+    for l in kinked:
+        u, V = model.folds[l]
+        newton = model._kink_fold(orbits, l, u, V, model.kinks[l])
+        brent = kf.fold_on_line(orbits, kf.LineProblem(orbits, (V, l), (1.0, 0.0)), u, tol=fit.FOLD_TOL)
+        assert newton is not None and brent is not None
+        assert newton[1] == pytest.approx(brent[1], abs=2e-7)
+        assert abs(newton[1] - V) > 1e-4  # the fold moved with b_t
