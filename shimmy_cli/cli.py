@@ -153,7 +153,7 @@ def fit(run: Run):
 
     Writes fit.parquet (parameter, start, estimate, std_error, ci_low, ci_high, identified,
     unit, note), fit_residuals.parquet, fit_correlation.parquet, fit_curve.parquet, fitted.toml
-    (the config with the estimates, for every other command) and fit.png. docs/fit.md."""
+    (the config with the estimates, for every other command) and fit.png. docs/methods/fit.md."""
     from .analysis.fit import FitData
     from .config import fit_settings
     from .fitting import run_fit

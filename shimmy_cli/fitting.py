@@ -2,7 +2,7 @@
 on the config, the settings and the measurement file's content, and written to the output
 folder: fit.parquet, fit_residuals.parquet, fit_correlation.parquet, fit_curve.parquet (the
 onset against l, start and fitted), fitted.toml (the start
-config with the estimates, ready for every other command) and fit.png (PDF, SVG with --formats). docs/fit.md."""
+config with the estimates, ready for every other command) and fit.png (PDF, SVG with --formats). docs/methods/fit.md."""
 
 from __future__ import annotations
 
