@@ -105,17 +105,9 @@ class SpeedModel:
         self.last_x = np.array(x, dtype=float)
         if self.executor is None or len(self.ls) < 2:
             return self._predict(x)
-        parts = self.executor.submit(_predict_at, [(self._at(l), x) for l in self.ls])()
-        onsets, decays, amplitudes = np.empty(len(self.ls)), np.empty(len(self.ls)), np.full(len(self.points), np.nan)
-        for i, (l, (predicted, folds, onset_range, cycles, kinks)) in enumerate(zip(self.ls, parts, strict=True)):
-            self.folds |= folds
-            self.kinks |= kinks
-            self.onset_range |= onset_range
-            self.cycles |= cycles
-            onsets[i], decays[i] = predicted[0][0], predicted[1][0]
-            amplitudes[self._rows_at(l)] = predicted[2]
-            self.predicted[l] = (onsets[i], decays[i], predicted[2])
-        return onsets, decays, amplitudes
+        for caches in self.executor.submit(_predict_at, [(self._at(l), x) for l in self.ls])():
+            self._merge(caches)
+        return self.predict_last()
 
     def predict_last(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(onsets, decays, amplitudes) of the last evaluation (`predict`'s, not solved again)."""
@@ -144,8 +136,8 @@ class SpeedModel:
             parts = [_jacobian_at((self._at(l), x)) for l in self.ls]
         else:
             parts = self.executor.submit(_jacobian_at, [(self._at(l), x) for l in self.ls])()
-        for i, (l, ((on, de, amp), tangents)) in enumerate(zip(self.ls, parts, strict=True)):
-            self.tangents |= tangents
+        for i, (l, ((on, de, amp), caches)) in enumerate(zip(self.ls, parts, strict=True)):
+            self._merge(caches)
             out[i], out[n_l + i] = on, de
             out[2 * n_l + np.array(self._rows_at(l), dtype=int)] = amp
         # a prediction that ends within a difference step (an onset leaving the window) has none
@@ -242,21 +234,17 @@ class SpeedModel:
 
     def _at(self, l) -> SpeedModel:
         """The model at caster length l alone, with its caches there (a worker's task)."""
-        return SpeedModel(
-            self.base,
-            self.names,
-            (l,),
-            self.cont,
-            self.hopf,
-            folds={k: v for k, v in self.folds.items() if k == l},
-            onset_range={k: v for k, v in self.onset_range.items() if k == l},
-            points=tuple(pt for pt in self.points if pt[0] == l),
-            cycles={k: v for k, v in self.cycles.items() if k[0] == l},
-            scale=self.scale,
-            predicted={k: v for k, v in self.predicted.items() if k == l},
-            kinks={k: v for k, v in self.kinks.items() if k == l},
-            tangents={k: v for k, v in self.tangents.items() if k[0] == l},
-        )
+        here = {name: {k: v for k, v in getattr(self, name).items() if _length(k) == l} for name in CACHES}
+        points = tuple(pt for pt in self.points if pt[0] == l)
+        return SpeedModel(self.base, self.names, (l,), self.cont, self.hopf, points=points, scale=self.scale, **here)
+
+    def caches(self) -> dict:
+        """The caches by name (`CACHES`): what a worker's task sends back."""
+        return {name: getattr(self, name) for name in CACHES}
+
+    def _merge(self, caches: dict):
+        for name, values in caches.items():
+            getattr(self, name).update(values)
 
     def _predict(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self.last_x = np.array(x, dtype=float)  # where the cycles' tangents predict from
@@ -378,22 +366,16 @@ class SpeedModel:
         None where it does not converge, the cycle collapses or the branch no longer turns at the
         kink there (`kink_folds.side_tangents`)."""
         from ..model import kink_folds as kf
-        from ..numerics.newton import NewtonOptions, newton
+        from ..numerics.newton import NewtonOptions
 
         problem = kf.KinkFoldProblem(orbits, split, self.cont.v_min, self.cont.v_max, 0.0)
         try:
-            r = newton(
-                lambda z: problem.residual(z, l),
-                lambda z: problem.jacobian(z, l)[0],
-                np.append(u, V0),
-                NewtonOptions(tol=1e-10, max_iter=8, stall=2),
-            )
-            if not r.converged or orbits.at(l).amplitude(r.x[:-1]) < 0.5 * orbits.at(l).amplitude(u):
-                return None
-            behind, ahead = kf.side_tangents(problem, r.x, l)
+            r, turns = kf.turning_kink(problem, np.append(u, V0), l, NewtonOptions(tol=1e-10, max_iter=8, stall=2))
         except (np.linalg.LinAlgError, ValueError):
             return None
-        return (r.x[:-1], float(r.x[-1])) if behind * ahead < 0 else None
+        if not turns or orbits.at(l).amplitude(r.x[:-1]) < 0.5 * orbits.at(l).amplitude(u):
+            return None
+        return r.x[:-1], float(r.x[-1])
 
     def _fold_of_section(self, p, l, onset) -> float:
         """The section at l: the lowest fold of the branch born at the onset's Hopf point
@@ -432,16 +414,26 @@ def fold_kind(orbit, u, V, any_fold=False):
     return (split if at_kink or any_fold else None), h, h_grad
 
 
+# SpeedModel's caches, each a dict keyed by the caster length or by a tuple that starts with it;
+# a one-length model (`SpeedModel._at`) takes its length's entries and sends them back
+CACHES = ("folds", "onset_range", "cycles", "predicted", "kinks", "tangents")
+
+
+def _length(key) -> float:
+    return key[0] if isinstance(key, tuple) else key
+
+
 def _jacobian_at(item):
-    """(`SpeedModel._jacobian`, the cycles' tangents) of a one-length model (`SpeedModel._at`) at x."""
+    """(`SpeedModel._jacobian`, the caches) of a one-length model (`SpeedModel._at`) at x."""
     model, x = item
-    return model._jacobian(x), model.tangents
+    return model._jacobian(x), model.caches()
 
 
 def _predict_at(item):
-    """(prediction, folds, onset range, cycles, kinks) of a one-length model (`SpeedModel._at`) at x."""
+    """The caches (the prediction among them, `predicted`) of a one-length model at x."""
     model, x = item
-    return model._predict(x), model.folds, model.onset_range, model.cycles, model.kinks
+    model._predict(x)
+    return model.caches()
 
 
 def peak_amplitude(orbit, u) -> float:

@@ -244,6 +244,18 @@ class TurningKink(KinkFoldProblem):
         return False
 
 
+def turning_kink(problem: KinkFoldProblem, x0, l, newton_options):
+    """(the NewtonResult of F = 0, h = 0 at l from x0 = (u, V), whether the branch turns at the
+    kink there: its side tangents' V-parts of opposite signs, `side_tangents`)."""
+    from ..numerics.newton import newton
+
+    r = newton(lambda x: problem.residual(x, l), lambda x: problem.jacobian(x, l)[0], x0, newton_options)
+    if not r.converged:
+        return r, False
+    behind, ahead = side_tangents(problem, r.x, l)
+    return r, behind * ahead < 0
+
+
 def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0)):
     """The non-smooth fold curve through the section fold x0 = (u, V) at l0: Newton on the
     kink condition at l0, then continuation in l both ways until the window ('window'), a
@@ -251,14 +263,13 @@ def trace_kink_fold(problem_args: dict, x0, l0, options, directions=(1.0, -1.0))
     interpolated where the side tangent's V-part vanishes) or a failure ('end'). Returns
     (points [`FoldPoint`], message), or (None, why) where x0 is no fold at a kink.
     problem_args: the `TurningKink` fields."""
-    from ..numerics.newton import NewtonOptions, newton
+    from ..numerics.newton import NewtonOptions
 
     first = TurningKink(**problem_args)
-    start = newton(lambda x: first.residual(x, l0), lambda x: first.jacobian(x, l0)[0], x0, NewtonOptions(tol=1e-10, max_iter=15))
+    start, turns = turning_kink(first, x0, l0, NewtonOptions(tol=1e-10, max_iter=15))
     if not start.converged or abs(start.x[-1] / x0[-1] - 1) > 2e-3:
         return None, "the kink condition has no solution next to it"
-    behind, ahead = side_tangents(first, start.x, l0)
-    if behind * ahead >= 0:
+    if not turns:
         return None, "the branch does not turn at the kink there"
     pieces = []
     for d in directions:
