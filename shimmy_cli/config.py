@@ -78,6 +78,7 @@ def parse_model(table: dict, source: str = "config"):
             f"{source}: [model] tyre = {tyre!r} is no tyre model{did_you_mean(str(tyre), TYRES)} (tyres: {', '.join(TYRES)})"
         )
     cls = TYRES[tyre]
+    cls = cls.variant(table) if hasattr(cls, "variant") else cls
     keys = tuple(f.name for f in fields(cls))
     missing = [k for k in keys if k not in table]
     unknown = sorted(set(table) - set(keys))

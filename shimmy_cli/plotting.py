@@ -22,7 +22,7 @@ STABLE_COLOUR, UNSTABLE_COLOUR = "#ffffff", "#e8908a"
 def _neutral_line(params) -> list:
     """The legend handle of the model's neutral line (the brush's l = a, where no delayed torque
     acts; drawn in the (V, l) plane only)."""
-    if isinstance(params, ParameterPlane):
+    if isinstance(params, ParameterPlane) or neutral_line(params) is None:
         return []
     l, name = neutral_line(params)
     return [Line2D([], [], color="k", ls="--", lw=0.8, label=f"l = {name} = {l:g} m")]
@@ -32,7 +32,8 @@ def _second_axis(ax, params, lo=-np.inf, hi=np.inf):
     """The second axis' label (caster length, or a plane's parameter with its unit) and, in
     the (V, l) plane, the model's neutral line (l = a for the brush) where it lies within [lo, hi]."""
     ax.set_ylabel(axis_label(params))
-    if not isinstance(params, ParameterPlane) and lo <= neutral_line(params)[0] <= hi:
+    line = None if isinstance(params, ParameterPlane) else neutral_line(params)
+    if line is not None and lo <= line[0] <= hi:
         ax.axhline(neutral_line(params)[0], color="k", ls="--", lw=0.8)
 
 

@@ -373,7 +373,7 @@ def hopf_hopf_points(p: ModelParameters, curves) -> list[dict]:
 def neutral_line_points(p: ModelParameters, curves) -> list[dict]:
     """Without joint damping: the points where a Hopf curve meets the model's neutral line
     (`neutral_line`: l = a for the brush; in the (V, l) plane only)."""
-    if isinstance(p, ParameterPlane) or p.b_t > 0:
+    if isinstance(p, ParameterPlane) or p.b_t > 0 or neutral_line(p) is None:
         return []
     l = neutral_line(p)[0]
     return [

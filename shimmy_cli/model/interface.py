@@ -127,6 +127,12 @@ class StatefulCaster(NonlinearCaster, Protocol):
         perturbations that need not be periodic (the variational equation), R steps of memory."""
 
 
+def has_state_space(p) -> bool:
+    """Whether the model's linear part has the semi-discretisation's form (`linear_system`);
+    a model without (the string with a tread: a renewal equation) is charted from its exact D."""
+    return getattr(getattr(p, "base", p), "state_space_form", True)
+
+
 def has_sliding_model(p) -> bool:
     """Whether the model has the nonlinear contact δ needs (`interface.NonlinearCaster`); a
     model with a linear part only says what it lacks in `nonlinear_missing`."""
@@ -140,7 +146,8 @@ def require_sliding_model(p, what: str) -> None:
         raise ShimmyInputError(f"{what}: {getattr(base, 'nonlinear_missing', f'the {base.tyre} tyre has no sliding model')}")
 
 
-def neutral_line(p) -> tuple[float, str]:
+def neutral_line(p) -> tuple[float, str] | None:
     """(l [m], its name) of the model's neutral line, where no delayed torque acts and D does
-    not depend on V: the model's own, else l = a (the brush's: the patch's leading edge)."""
+    not depend on V: the model's own (None: it has none), else l = a (the brush's: the
+    patch's leading edge)."""
     return getattr(p, "neutral_line", (p.a, "a"))

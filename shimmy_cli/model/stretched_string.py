@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from . import string_linear
+from . import string_linear, tread_linear
 from .closed_form import ClosedFormLinear
 from .parameters import ModelParameters
 
@@ -59,3 +59,43 @@ class StretchedStringParameters(ClosedFormLinear):
     def is_neutral(self, caster_length) -> bool:
         """On the neutral line l = a + σ the characteristic function does not depend on V."""
         return abs(self.a + self.sigma - caster_length) < 1e-15
+
+    @classmethod
+    def variant(cls, keys):
+        """The class a [model] table with these keys builds: with `k_tread` the string with a
+        brush tread (`StringTreadParameters`), else the glued string."""
+        return StringTreadParameters if "k_tread" in keys else cls
+
+
+@dataclass(frozen=True)
+class StringTreadParameters(StretchedStringParameters):
+    """The stretched string as a carcass with a brush tread (docs/theory.md, "String carcass
+    with a brush tread"): the string's fields plus k_tread [N/m²], the tread's lateral stiffness
+    per unit length between carcass and ground. Tread elements enter the patch undeformed and
+    stick while their ground force stays inside the seed's parabolic limit μ p(x), else slide
+    on it. k_tread → ∞ is the glued string (`StretchedStringParameters`, config without
+    k_tread); σ → 0 the brush with the series stiffness k k_t / (k + k_t)."""
+
+    k_tread: float = float("inf")
+
+    LINEAR = tread_linear
+    state_space_form = False  # the chart counts the exact roots (`analysis.chart_exact`)
+    POSITIVE = (*StretchedStringParameters.POSITIVE, "k_tread")
+    RANGES = {**StretchedStringParameters.RANGES, "k_tread": (1.0, 1e12, "N/m^2")}
+    UNITS = {**StretchedStringParameters.UNITS, "k_tread": "N/m^2"}
+    nonlinear_missing = (
+        "the stretched string with a tread has its linear part only yet: "
+        "chart (from the exact D), hopf (criticality unknown) and curves (Hopf curves) work with it"
+    )
+
+    @property
+    def cornering_stiffness(self) -> float:
+        """-M(0) per unit slip [N/rad]: the steady side force per slip angle (`tread_linear`)."""
+        return float(tread_linear.side_force(self))
+
+    # no neutral line: with a finite tread the point entering the patch moves with the mode at
+    # every caster length, so D depends on V everywhere
+    neutral_line = None
+
+    def is_neutral(self, caster_length) -> bool:
+        return False

@@ -12,9 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..analysis.chart_exact import ExactRowTask, exact_row
 from ..analysis.chart_grid import EXACT_NOT_ASKED, EXACT_STABLE, NEUTRAL_TOL, ColumnTask, RowTask, column, refine_row
 from ..config import ChartSettings, chart_settings
 from ..executor import Executor
+from ..model.interface import has_state_space
 from ..model.parameters import ModelParameters
 from ..numerics.linking import link_nearest
 from .base import Stage
@@ -43,6 +45,8 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
     executor = executor or Executor()
     V = np.linspace(settings.v_min, settings.v_max, settings.n_v)
     ls = np.linspace(settings.l_min, settings.l_max, settings.n_l)
+    if not has_state_space(p):
+        return _exact_chart(p, settings, executor, V, ls)
     # Low speeds (long delays) cost most: start them first for load balance.
     order = np.argsort(V)
     cols = executor.map(column, [ColumnTask(p, V[j], ls, settings) for j in order], "chart grid")
@@ -68,13 +72,37 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
     )
     tasks = [RowTask(p, ls[i], V, data[i, :, 1], steps[i], settings, data[i, :, 2]) for i in range(settings.n_l)]
     rows = [r for row in executor.map(refine_row, tasks, "boundaries") for r in row]
+    return chart, _boundaries(p, rows, ls)
+
+
+def _exact_chart(p, settings, executor, V, ls):
+    """The chart of a model without a state-space form, from its exact D (`chart_exact`): no
+    spectral radius (nan), steps_per_delay 0, every point `exact`."""
+    results = executor.map(exact_row, [ExactRowTask(p, l, V, settings) for l in ls], "chart rows (exact)")
+    data = np.stack([r[0] for r in results])  # (n_l, n_v, 3)
+    LL, VV = np.meshgrid(ls, V, indexing="ij")
+    chart = pd.DataFrame(
+        dict(
+            V=VV.ravel(),
+            l=LL.ravel(),
+            spectral_radius=np.full(LL.size, np.nan),
+            growth_rate=data[..., 1].ravel(),
+            frequency=data[..., 2].ravel(),
+            stable=data[..., 0].ravel().astype(bool),
+            exact=np.ones(LL.size, dtype=bool),
+            steps_per_delay=np.zeros(LL.size, dtype=int),
+        )
+    )
+    return chart, _boundaries(p, [row for r in results for row in r[1]], ls)
+
+
+def _boundaries(p, rows, ls):
+    """The boundaries table from the rows of every caster length, linked into curves."""
     cols_b = ["l", "V", "omega", "crossing", "V_exact", "omega_exact", "steps_per_delay", "inserted"]
     b = pd.DataFrame(rows, columns=cols_b).sort_values(["l", "V"], ignore_index=True)
     b["curve_id"] = link_curves(b, p.a, l_step=ls[1] - ls[0] if ls.size > 1 else np.inf)
     b["rel_error"] = b["V"] / b["V_exact"] - 1.0
-    return chart, b[
-        ["l", "V", "omega", "crossing", "curve_id", "V_exact", "omega_exact", "rel_error", "steps_per_delay", "inserted"]
-    ]
+    return b[["l", "V", "omega", "crossing", "curve_id", "V_exact", "omega_exact", "rel_error", "steps_per_delay", "inserted"]]
 
 
 def _compute(model, settings, inputs, executor):

@@ -1,0 +1,188 @@
+"""The stretched string with a brush tread: its linear part in closed form (docs/theory.md,
+"String carcass with a brush tread").
+
+A massless carcass string (stiffness k per unit length against the rim [N/m²], relaxation
+length σ, free tails outside the patch) carries tread elements of stiffness k_t per unit length
+[N/m²] in the patch. A tread element enters at the leading edge undeformed (its tip where the
+carcass is) and then keeps its tip's ground position (no sliding: the linear part). With
+s = a - x ∈ [0, L] the distance behind the leading edge, L = 2a, d = a - l and a mode e^{λt}
+per unit ψ (c = λ/V):
+
+    y(s) = (s - d) + U e^{-cs}             tip's deflection from the rim, U = d + v(0),
+    σ² v'' - (1 + κ) v = -κ y              the carcass in the patch, κ = k_t/k,
+    v'(0) = v(0)/σ,  v'(L) = -v(L)/σ       its free tails (slopes continuous at both edges),
+    M = k [∫_0^L (d - s) v ds + σ (d + σ) v(0) - σ (a + l + σ) v(L)] = ∫ (x - l) f dx,
+
+f = k_t (y - v) the tread's ground force, and D(λ) = J_A λ² + b_t λ - M. With
+v = ρ (s - d) + κ U ξ(s) + A e^{-βs} + B e^{-β(L - s)}, ρ = κ/(1 + κ), β = √(1 + κ)/σ and
+ξ = (e^{-cs} - e^{-βs}) / (σ² (β² - c²)) (finite at c = β), the two edge conditions and the
+entry condition are three linear equations for (A, B, U). D is entire in the right half plane:
+there |e^{-cs}| ≤ 1, the carcass's response is a positive operator of norm ρ < 1, and the entry
+condition has no nonzero homogeneous solution. Rigid tread (κ → ∞): the glued string of
+`string_linear`; no relaxation (σ → 0): the brush with the series stiffness ρ k.
+Units: V [m/s], l [m], λ [1/s], D [N m].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .brush_linear import axis_solution, patch_moments, second_moment
+
+_RESONANCE = 1e-4  # |β - c| L below which ξ's integral uses the derivative at the midpoint
+
+
+def tread_ratio(p) -> float:
+    """κ = k_t / k [-]."""
+    return p.k_tread / p.k
+
+
+def _moment(c, arm, L):
+    """∫_0^L (arm - s) e^{-cs} ds = arm L g1(cL) - L² g2(cL) and its derivative in c."""
+    g1, g2, dg1, dg2 = patch_moments(c * L)
+    return arm * L * g1 - L**2 * g2, L * (arm * L * dg1 - L**2 * dg2)
+
+
+def _solve(p, c, caster_length):
+    """(A, B, U, v(0), v(L), patch ∫ (d - s) v ds) per unit ψ for an array of c [1/m]."""
+    a, s, L = p.a, p.sigma, 2.0 * p.a
+    c, l = np.broadcast_arrays(np.asarray(c, dtype=complex), np.asarray(caster_length, dtype=float))
+    d = a - l
+    kappa = tread_ratio(p)
+    rho = kappa / (1.0 + kappa)
+    beta = math.sqrt(1.0 + kappa) / s
+    EL = math.exp(-beta * L)
+    bc = beta + c
+    g1_res, _, _, _ = patch_moments((beta - c) * L)
+    eL = np.exp(-c * L)
+    xiL = eL * L * g1_res / (s**2 * bc)  # ξ(L)
+    dxiL = -c * xiL + EL / (s**2 * bc)  # ξ'(L)
+    dxi0 = 1.0 / (s**2 * bc)  # ξ'(0); ξ(0) = 0
+    shape = c.shape
+    M = np.zeros(shape + (3, 3), dtype=complex)
+    r = np.zeros(shape + (3,), dtype=complex)
+    # v'(0) - v(0)/σ = 0
+    M[..., 0, 0] = -beta - 1.0 / s
+    M[..., 0, 1] = EL * (beta - 1.0 / s)
+    M[..., 0, 2] = kappa * dxi0
+    r[..., 0] = -rho * (1.0 + d / s)
+    # v'(L) + v(L)/σ = 0
+    M[..., 1, 0] = EL * (1.0 / s - beta)
+    M[..., 1, 1] = beta + 1.0 / s
+    M[..., 1, 2] = kappa * (dxiL + xiL / s)
+    r[..., 1] = -rho * (1.0 + (L - d) / s)
+    # U - v(0) = d
+    M[..., 2, 0] = -1.0
+    M[..., 2, 1] = -EL
+    M[..., 2, 2] = 1.0
+    r[..., 2] = d / (1.0 + kappa)
+    A, B, U = np.moveaxis(np.linalg.solve(M, r[..., None])[..., 0], -1, 0)
+    v0 = -rho * d + A + B * EL
+    vL = rho * (L - d) + kappa * U * xiL + A * EL + B
+    G_c, _ = _moment(c, d, L)
+    G_b, dG_b = _moment(beta, d, L)
+    near = np.abs(beta - c) * L < _RESONANCE
+    gap = np.where(near, 1.0, beta - c)
+    _, dG_mid = _moment(np.where(near, 0.5 * (beta + c), beta), d, L)
+    divided = np.where(near, -dG_mid, (G_c - G_b) / gap)  # (G(c) - G(β)) / (β - c)
+    G_rear, _ = _moment(beta, L - d, L)
+    patch = -rho * second_moment(p, l) + kappa * U * divided / (s**2 * bc) + A * G_b - B * G_rear
+    return A, B, U, v0, vL, patch
+
+
+def torque(p, c, caster_length):
+    """M per unit ψ [N m] of a mode with c = λ/V [1/m] (array or scalar)."""
+    a, s, l = p.a, p.sigma, caster_length
+    *_, v0, vL, patch = _solve(p, c, l)
+    return p.k * (patch + s * (a - l + s) * v0 - s * (a + l + s) * vL)
+
+
+def torque_slope(p, c, caster_length):
+    """dM/dc [N m²] by a fourth-order central difference (M is analytic in c)."""
+    c = np.asarray(c, dtype=complex)
+    h = 1e-3 * (np.abs(c) + 1.0 / (2.0 * p.a))
+    f = [torque(p, c + k * h, caster_length) for k in (-2, -1, 1, 2)]
+    return (f[0] - 8.0 * f[1] + 8.0 * f[2] - f[3]) / (12.0 * h)
+
+
+def _out(lam, value):
+    return complex(value) if np.ndim(lam) == 0 else value
+
+
+def characteristic(p, lam, towing_speed, caster_length):
+    """D(λ) = J_A λ² + b_t λ - M(λ/V) [N m]."""
+    lam_a = np.asarray(lam, dtype=complex)
+    D = p.inertia(caster_length) * lam_a**2 + p.b_t * lam_a - torque(p, lam_a / towing_speed, caster_length)
+    return _out(lam, D)
+
+
+def characteristic_derivatives(p, lam, towing_speed, caster_length):
+    """(∂D/∂λ [N m s], ∂D/∂V [N s]) at fixed l."""
+    V = towing_speed
+    lam_a = np.asarray(lam, dtype=complex)
+    c = lam_a / V
+    dM = torque_slope(p, c, caster_length)
+    return _out(lam, 2.0 * p.inertia(caster_length) * lam_a + p.b_t - dM / V), _out(lam, dM * c / V)
+
+
+def axis_residual(p, phi, caster_length):
+    """(ω(φ), R(φ)) on λ = iω with V = 2aω/φ: there c = iφ/(2a), so M depends on φ alone and
+    D = -J ω² + i b_t ω + k I2 - B(φ), B = k I2 + M. With joint damping Im D = 0 fixes
+    ω = Im B / b_t and R = Re D / (k I2); without, Re D = 0 fixes ω² and R = Im B / (k (2a)³)."""
+    scalar = np.ndim(phi) == 0 and np.ndim(caster_length) == 0
+    l, L = (float(caster_length) if scalar else caster_length), 2.0 * p.a
+    c = 1j * np.asarray(phi, dtype=float) / L
+    bracket = p.k * second_moment(p, l) + torque(p, c, l)
+    if scalar:
+        bracket = complex(bracket)
+    omega, residual = axis_solution(p, l, bracket, scalar)
+    return omega, (residual if p.b_t > 0 else bracket.imag / (p.k * L**3))
+
+
+def frequency_bound(p, caster_length) -> float:
+    """An upper bound [1/s] on |λ| of every root with Re λ ≥ 0. There |e^{-cs}| ≤ 1, so with
+    m = max|s - d| the tip's |y| ≤ m + |U|, the carcass |v| ≤ ρ max|y| (its response is a
+    positive operator of norm ρ), hence |U| ≤ |d| + ρ (m + |U|), |U| ≤ (|d| + ρ m)/(1 - ρ), and
+    |M| ≤ k max|v| (∫|d - s| ds + σ (|d| + σ) + σ (a + l + σ)) = C: |D - J λ²| ≤ b_t |λ| + C."""
+    a, s, l, L = p.a, p.sigma, caster_length, 2.0 * p.a
+    d = a - l
+    kappa = tread_ratio(p)
+    rho = kappa / (1.0 + kappa)
+    m = max(abs(d), abs(L - d))
+    U = (abs(d) + rho * m) * (1.0 + kappa)
+    vmax = rho * (m + U)
+    arm = (d**2 + (L - d) ** 2) / 2.0 if 0.0 <= d <= L else abs(L * (d - a))
+    C = p.k * vmax * (arm + s * (abs(d) + s) + s * (abs(a + l) + s))
+    J = p.inertia(l)
+    return float(math.sqrt(C / J) + p.b_t / J + 1.0)
+
+
+def side_force(p):
+    """The steady side force per unit yaw angle [N/rad] at constant ψ: k ∫ v dx over the whole
+    string (the tip y(s) = s + v(0) does not depend on the caster length; l = a here)."""
+    s, L = p.sigma, 2.0 * p.a
+    kappa = tread_ratio(p)
+    beta = math.sqrt(1.0 + kappa) / s
+    A, B, U, v0, vL, _ = _solve(p, np.zeros(1), p.a)
+    g1_b = patch_moments(beta * L)[0].real
+    xi = (L - L * g1_b) / (s**2 * beta**2)  # ∫ ξ ds at c = 0
+    patch = kappa / (1.0 + kappa) * L**2 / 2.0 + kappa * U[0] * xi + (A[0] + B[0]) * L * g1_b
+    return float((p.k * (patch + s * (v0[0] + vL[0]))).real)
+
+
+def undelayed_stiffness(p, caster_length):
+    """The static torque per unit ψ, -M(0) [N m] (ψ held constant)."""
+    return float(-torque(p, 0.0, caster_length).real)
+
+
+def reference_frequency(p, caster_length):
+    """√(static stiffness / J_A) [rad/s], used to size time steps."""
+    return np.sqrt(np.abs(undelayed_stiffness(p, caster_length)) / p.inertia(caster_length))
+
+
+def state_space(p, towing_speed, caster_length):
+    """The semi-discretisation's form does not hold: the point entering the patch is an
+    algebraic functional of the whole patch (a renewal equation), not a state with a rate."""
+    raise NotImplementedError("the string with a tread has no state-space form; the chart counts the exact roots")

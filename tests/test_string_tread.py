@@ -1,0 +1,106 @@
+"""The stretched string as a carcass with a brush tread (`model.tread_linear`, config key
+k_tread): its closed-form characteristic function against the model's integral equation solved
+by quadrature, its two limits (a rigid tread: the glued string; no relaxation: the brush with
+the series stiffness), and the chart from the exact D against a direct root search."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from shimmy_cli.config import ChartSettings, parse_model
+from shimmy_cli.model import linear
+from shimmy_cli.model.parameters import ModelParameters
+from shimmy_cli.model.stretched_string import StretchedStringParameters, StringTreadParameters
+from shimmy_cli.stages.chart import compute_chart
+
+# a caster that is not the paper's: longer patch, lighter damping, another load
+BRUSH = ModelParameters(mass=4.0, J_C=0.12, lC_over_l=0.8, k=200000.0, Fz=60.0, mu=0.9, a=0.06, b_t=0.3)
+TREAD = StringTreadParameters(**BRUSH.as_dict(), sigma=0.03, k_tread=5.0e5)
+LAMBDAS = np.array([0.5 + 25j, -1.0 + 60j, 2.0 + 140j, 15.0 + 0j, -3.0 + 8j])
+
+
+def _nystrom_torque(p, lam, V, l, n=3001):
+    """M per unit ψ of the mode e^{λt} from the model's integral equation on the patch: the
+    carcass v = (1/k) ∫ g(x - x') f(x') dx' with the infinite string's kernel g = e^{-|x|/σ}/(2σ),
+    the tread's force f = k_t (y - v), the tip y = (l - x) + U e^{-λ (a - x)/V}, the entry
+    U = (a - l) + v(a); trapezoid nodes (the kernel's kink on the nodes), M = ∫ (x - l) f dx."""
+    a, s, kt, k = p.a, p.sigma, p.k_tread, p.k
+    x = np.linspace(a, -a, n)
+    w = np.full(n, x[0] - x[1])
+    w[[0, -1]] /= 2
+    G = np.exp(-np.abs(x[:, None] - x[None, :]) / s) / (2 * s) * w[None, :] / k  # v = G f
+    e = np.exp(-lam * (a - x) / V)
+    # unknowns f (n) and U: f = kt (y - G f), U - (G f)[0] = a - l
+    A = np.zeros((n + 1, n + 1), dtype=complex)
+    A[:n, :n] = np.eye(n) + kt * G
+    A[:n, n] = -kt * e
+    A[n, :n] = -G[0]
+    A[n, n] = 1.0
+    rhs = np.concatenate([kt * (l - x), [a - l]]).astype(complex)
+    f = np.linalg.solve(A, rhs)[:n]
+    return np.sum(w * (x - l) * f)
+
+
+@pytest.mark.parametrize("l", [0.03, 0.15])
+def test_the_closed_form_is_the_integral_equation_of_the_model(l):
+    """J λ² + b_t λ - D(λ) equals the torque of the integral equation solved by quadrature (a
+    route through the infinite string's Green's function, not the patch's ODE)."""
+    V = 0.9
+    closed = TREAD.inertia(l) * LAMBDAS**2 + TREAD.b_t * LAMBDAS - TREAD.characteristic(LAMBDAS, V, l)
+    # trapezoid nodes converge at second order: Richardson's extrapolation from 600 and 1200 intervals
+    coarse, fine = (np.array([_nystrom_torque(TREAD, lam, V, l, n) for lam in LAMBDAS]) for n in (601, 1201))
+    quadrature = (4 * fine - coarse) / 3
+    assert np.max(np.abs(closed - quadrature) / np.abs(closed)) < 1e-6
+
+
+def test_a_rigid_tread_is_the_glued_string_and_no_relaxation_the_series_brush():
+    V, l = 0.9, 0.1
+    glued = StretchedStringParameters(**BRUSH.as_dict(), sigma=0.03)
+    D_s = glued.characteristic(LAMBDAS, V, l) / (1 + glued.sigma * LAMBDAS / V)
+    gaps = []
+    for kt in (1e8, 1e10, 1e12):
+        rigid = dataclasses.replace(TREAD, k_tread=kt)
+        gaps.append(np.max(np.abs(rigid.characteristic(LAMBDAS, V, l) / D_s - 1)))
+    assert gaps[-1] < 2e-3 and gaps[0] / gaps[1] > 8 and gaps[1] / gaps[2] > 8  # → 0 as k_t^(-1/2)
+    for sigma in (1e-4, 1e-6):
+        short = dataclasses.replace(TREAD, sigma=sigma)
+        series = dataclasses.replace(BRUSH, k=BRUSH.k * TREAD.k_tread / (BRUSH.k + TREAD.k_tread))
+        gap = np.max(np.abs(short.characteristic(LAMBDAS, V, l) / series.characteristic(LAMBDAS, V, l) - 1))
+        assert gap < 30 * sigma
+    # the steady side force per slip angle: the glued string's 2 k (a + σ)² and the series brush's
+    assert dataclasses.replace(TREAD, k_tread=1e12).cornering_stiffness == pytest.approx(2 * BRUSH.k * 0.09**2, rel=1e-3)
+    series_k = BRUSH.k * TREAD.k_tread / (BRUSH.k + TREAD.k_tread)
+    assert dataclasses.replace(TREAD, sigma=1e-6).cornering_stiffness == pytest.approx(2 * series_k * 0.06**2, rel=1e-4)
+
+
+def test_derivatives_are_those_of_the_function():
+    V, l, lam, h = 0.9, 0.1, 0.7 + 33j, 1e-5
+    d_lam, d_V = TREAD.characteristic_derivatives(lam, V, l)
+    fd_lam = (TREAD.characteristic(lam + h, V, l) - TREAD.characteristic(lam - h, V, l)) / (2 * h)
+    fd_V = (TREAD.characteristic(lam, V + h, l) - TREAD.characteristic(lam, V - h, l)) / (2 * h)
+    assert abs(d_lam / fd_lam - 1) < 1e-7 and abs(d_V / fd_V - 1) < 1e-7
+
+
+def test_a_config_with_k_tread_builds_the_tread_model():
+    table = dict(tyre="stretched_string", **BRUSH.as_dict(), sigma=0.03)
+    assert type(parse_model(table)) is StretchedStringParameters
+    assert type(parse_model({**table, "k_tread": 5e5})) is StringTreadParameters
+    with pytest.raises(Exception, match="k_tread"):
+        parse_model({**table, "k_tread": -1.0})
+
+
+def test_the_exact_chart_agrees_with_a_root_search():
+    """The chart of the tread (no state-space form: counts and crossings of the exact D) against
+    the roots Newton finds from a grid of starts at every grid point."""
+    s = ChartSettings(v_min=0.2, v_max=2.0, n_v=10, l_min=0.02, l_max=0.3, n_l=5)
+    chart, boundaries = compute_chart(TREAD, s)
+    assert not boundaries.empty and chart["exact"].all()
+    for row in chart.itertuples():
+        roots = linear.characteristic_roots(TREAD, row.V, row.l, re_range=(-20.0, 20.0), im_max=300.0)
+        assert row.stable == (roots[0].real < 0), (row.V, row.l)
+        assert row.growth_rate == pytest.approx(roots[0].real, abs=1e-6)
+    for b in boundaries.itertuples():
+        assert abs(TREAD.characteristic(1j * b.omega, b.V, b.l)) < 1e-8 * TREAD.k * TREAD.a**3
