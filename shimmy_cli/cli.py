@@ -310,7 +310,7 @@ def simulate(
     from .stages.simulation import run_simulation
 
     cfg = caster_plane(load_config(config))
-    require_sliding_model(cfg.model, "shimmy simulate")
+    require_sliding_model(cfg.model, "shimmy simulate", need="simulator")
     settings = simulation_settings(speed, caster_length, psi0, omega0, t_end, dt, model=cfg.model)
     if out is not None and out.suffix != ".parquet":
         raise ShimmyInputError(f"--out {str(out)!r} must end in .parquet")
@@ -344,7 +344,7 @@ def treadmill(
     from .config import check_caster_lengths
     from .stages.treadmill import run_treadmill
 
-    require_sliding_model(run.config.model, "shimmy treadmill")
+    require_sliding_model(run.config.model, "shimmy treadmill", need="simulator")
     check_caster_lengths(caster_length, "--caster-length")
     settings = treadmill_settings(run.config, **run.overrides["treadmill"])
     for option, path in (("--export", export), ("--export-amplitudes", export_amplitudes)):

@@ -104,3 +104,77 @@ def test_the_exact_chart_agrees_with_a_root_search():
         assert row.growth_rate == pytest.approx(roots[0].real, abs=1e-6)
     for b in boundaries.itertuples():
         assert abs(TREAD.characteristic(1j * b.omega, b.V, b.l)) < 1e-8 * TREAD.k * TREAD.a**3
+
+
+def _crossings(p, l):
+    return linear.exact_boundaries(p, l, 0.2, 3.0)
+
+
+@pytest.mark.parametrize("sigma, k_tread, l, tol", [(0.03, 5.0e5, 0.15, 0.005), (0.015, 3.0e5, 0.2, 0.03)])
+def test_delta_is_the_small_amplitude_limit_of_the_sliding_tips(sigma, k_tread, l, tol):
+    """δ from the rear edge's sliding zone (leading order in r) against the torque's first
+    harmonic of the sliding contact itself (`tread_simulate.torque_first_harmonic`: tips with
+    their active set, ψ = r cos ωt prescribed), minus the same tips without sliding, at two
+    amplitudes: its excess over r² is linear in r, extrapolated to r = 0. The amplitudes keep
+    the sliding zone (about 2e-3 m at 1e-3 rad here) well inside the inner length σ/√(1 + κ)
+    over which the tread beside it takes up its force; the second caster's zone spans 8 tips
+    only (hence 3 %)."""
+    from shimmy_cli.model.hopf import hopf_coefficient
+    from shimmy_cli.model.tread_simulate import torque_first_harmonic
+
+    p = dataclasses.replace(TREAD, sigma=sigma, k_tread=k_tread)
+    V, w = _crossings(p, l)[0]
+    d_lam, _ = p.characteristic_derivatives(1j * w, V, l)
+    tips = []
+    for r in (2e-3, 1e-3):
+        excess = torque_first_harmonic(p, V, l, w, r, 512) - torque_first_harmonic(p, V, l, w, r, 512, sliding=False)
+        tips.append((excess / (r**2 * d_lam)).real)
+    assert hopf_coefficient(p, V, l, w) == pytest.approx(2 * tips[1] - tips[0], rel=tol)
+
+
+def _peaks(run, period):
+    k = (run.t / period).astype(int)
+    out = np.zeros(k.max() + 1)
+    np.maximum.at(out, k, np.abs(run.psi))
+    return out[:-1]
+
+
+def test_small_motions_of_the_simulator_grow_at_the_rate_of_the_rightmost_root():
+    """A kick of 1e-6 rad (a sliding zone far below the tips' spacing: linear) on both sides of
+    a boundary: the growth of the peaks per period equals e^{Re λ T} of the exact rightmost root."""
+    l = 0.15
+    V_cr, _ = _crossings(TREAD, l)[0]
+    for V in (0.95 * V_cr, 1.05 * V_cr):
+        lam = linear.characteristic_roots(TREAD, V, l)[0]
+        T = 2 * np.pi / lam.imag
+        run = TREAD.simulate(V, l, 30 * T, psi0=1e-6)
+        peaks = _peaks(run, T)
+        rate = np.polyfit(np.arange(10, peaks.size), np.log(peaks[10:]), 1)[0] / T
+        assert rate == pytest.approx(lam.real, abs=0.03 * abs(lam.real) + 0.01)
+
+
+def test_the_simulator_confirms_the_criticality_on_both_boundaries():
+    """Where δ < 0 (supercritical) a kick on the unstable side settles on a small cycle of the
+    cone's order, from above as from below; where δ > 0 (subcritical), on the stable side, a
+    kick below the cone's unstable cycle decays and one above it grows to a large cycle."""
+    from shimmy_cli.model.hopf import hopf_quantities
+    from shimmy_cli.model.simulate import late_amplitude
+
+    def _run(run):
+        return run.t, run.psi
+
+    l = 0.15
+    (V_sub, w_sub), (V_super, w_super) = _crossings(TREAD, l)
+    _, delta_super, cone_super = hopf_quantities(TREAD, V_super, l, w_super)
+    _, delta_sub, cone_sub = hopf_quantities(TREAD, V_sub, l, w_sub)
+    assert delta_super < 0 < delta_sub
+    V = 0.96 * V_super
+    r0 = cone_super * (V - V_super)
+    # kicks a factor 4 apart, half and twice the cone's amplitude, end within 30 % of each other
+    late = [late_amplitude(*_run(TREAD.simulate(V, l, 12.0, psi0=kick))) for kick in (0.5 * r0, 2 * r0)]
+    assert 0.5 * r0 < min(late) and max(late) < 2 * r0 and max(late) / min(late) < 1.3
+    # below the subcritical point the unstable cycle of the cone separates decay from growth
+    V = 0.98 * V_sub
+    r0 = cone_sub * (V - V_sub)
+    assert late_amplitude(*_run(TREAD.simulate(V, l, 8.0, psi0=0.5 * r0))) < 0.5 * r0
+    assert late_amplitude(*_run(TREAD.simulate(V, l, 8.0, psi0=2 * r0))) > 4 * r0

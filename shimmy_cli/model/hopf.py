@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .contact import periodic_integrals
-from .interface import has_sliding_model
+from .interface import has_capability
 from .linear import characteristic_derivatives, speed_sensitivity
 
 
@@ -46,7 +46,7 @@ def torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, n=No
 
 def criticality(delta: float, neutral_tol: float) -> str:
     """'sub' (δ > 0), 'super' (δ < 0), 'neutral' (|δ| ≤ neutral_tol [1/(s rad)]) or 'unknown'
-    (δ nan: a model without a sliding contact, `has_sliding_model`)."""
+    (δ nan: a model without a sliding contact, `has_capability`)."""
     if np.isnan(delta):
         return "unknown"
     if abs(delta) <= neutral_tol:
@@ -72,7 +72,7 @@ def hopf_quantities(p, towing_speed, caster_length, omega, amplitude=1e-4, tips_
     δ and the slope nan for a model without a sliding contact (its criticality 'unknown')."""
     V, l = towing_speed, caster_length
     dmu = float(speed_sensitivity(p, 1j * omega, V, l).real)
-    if not has_sliding_model(p):
+    if not has_capability(p, "hopf_coefficient"):
         return dmu, np.nan, np.nan
     delta = hopf_coefficient(p, V, l, omega, amplitude=amplitude, tips_per_patch=tips_per_patch)
     return dmu, delta, (-dmu / delta if delta != 0 else np.nan)

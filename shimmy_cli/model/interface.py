@@ -133,15 +133,30 @@ def has_state_space(p) -> bool:
     return getattr(getattr(p, "base", p), "state_space_form", True)
 
 
+# what the nonlinear stages ask of a model beyond its linear part, by the method that provides it
+CAPABILITIES = {
+    "orbits": ("periodic_torque", "periodic_rhs"),  # limit cycles: continue, floquet, label, folds
+    "simulator": ("simulate",),  # simulate, treadmill
+    "hopf_coefficient": ("harmonic_excess",),  # δ of the hopf stage
+}
+
+
+def has_capability(p, need: str) -> bool:
+    """Whether the model (a parameter plane: its base model) has what `need` names
+    (`CAPABILITIES`)."""
+    base = getattr(p, "base", p)
+    return any(hasattr(base, method) for method in CAPABILITIES[need])
+
+
 def has_sliding_model(p) -> bool:
-    """Whether the model has the nonlinear contact δ needs (`interface.NonlinearCaster`); a
-    model with a linear part only says what it lacks in `nonlinear_missing`."""
-    return hasattr(getattr(p, "base", p), "harmonic_excess")  # a parameter plane: its base model's
+    """Whether the model has the nonlinear contact of limit cycles (`interface.NonlinearCaster`:
+    the orbit's zero problem); a model without says what it lacks in `nonlinear_missing`."""
+    return has_capability(p, "orbits")
 
 
-def require_sliding_model(p, what: str) -> None:
-    """ShimmyInputError naming `what` (a command, a stage) where the model has no sliding contact."""
-    if not has_sliding_model(p):
+def require_sliding_model(p, what: str, need: str = "orbits") -> None:
+    """ShimmyInputError naming `what` (a command, a stage) where the model lacks `need`."""
+    if not has_capability(p, need):
         base = getattr(p, "base", p)
         raise ShimmyInputError(f"{what}: {getattr(base, 'nonlinear_missing', f'the {base.tyre} tyre has no sliding model')}")
 

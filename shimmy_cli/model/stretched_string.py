@@ -84,8 +84,8 @@ class StringTreadParameters(StretchedStringParameters):
     RANGES = {**StretchedStringParameters.RANGES, "k_tread": (1.0, 1e12, "N/m^2")}
     UNITS = {**StretchedStringParameters.UNITS, "k_tread": "N/m^2"}
     nonlinear_missing = (
-        "the stretched string with a tread has its linear part only yet: "
-        "chart (from the exact D), hopf (criticality unknown) and curves (Hopf curves) work with it"
+        "the stretched string with a tread has no periodic-orbit model yet: "
+        "chart, hopf (δ), curves (Hopf curves), simulate and treadmill work with it"
     )
 
     @property
@@ -99,3 +99,24 @@ class StringTreadParameters(StretchedStringParameters):
 
     def is_neutral(self, caster_length) -> bool:
         return False
+
+    # The nonlinear part: δ from the rear edge's sliding zone, and the simulator.
+    def harmonic_excess(self, towing_speed, caster_length, omega, amplitude, tips_per_patch=None, n=None):
+        """ΔM̂ [N m]: the first harmonic of the torque for ψ = r cos ωt beyond its linear part,
+        to leading order r² (`tread_linear.sliding_excess`: the rear edge's sliding zone)."""
+        return tread_linear.sliding_excess(self, towing_speed, caster_length, omega, amplitude)
+
+    def default_time_step(self, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=40):
+        from .tread_simulate import default_time_step
+
+        return default_time_step(self, towing_speed, caster_length, steps_per_period, min_steps_per_delay)
+
+    def rest_state(self, psi0, omega0, spacing):
+        from .tread_simulate import initial_state
+
+        return initial_state(self, psi0, omega0, spacing)
+
+    def simulate(self, towing_speed, caster_length, t_end, **options):
+        from .tread_simulate import simulate
+
+        return simulate(self, towing_speed, caster_length, t_end, **options)

@@ -45,8 +45,10 @@ def _moment(c, arm, L):
     return arm * L * g1 - L**2 * g2, L * (arm * L * dg1 - L**2 * dg2)
 
 
-def _solve(p, c, caster_length):
-    """(A, B, U, v(0), v(L), patch ∫ (d - s) v ds) per unit ψ for an array of c [1/m]."""
+def _solve(p, c, caster_length, yaw=1.0, rear=0.0):
+    """(A, B, U, v(0), v(L), patch ∫ (d - s) v ds) for an array of c [1/m]: per unit ψ
+    (yaw = 1, rear = 0), or per unit ground force taken off at the rear edge with ψ ≡ 0
+    (yaw = 0, rear = 1 [N]: the carcass's slope jumps by rear/(k σ²) there)."""
     a, s, L = p.a, p.sigma, 2.0 * p.a
     c, l = np.broadcast_arrays(np.asarray(c, dtype=complex), np.asarray(caster_length, dtype=float))
     d = a - l
@@ -67,20 +69,20 @@ def _solve(p, c, caster_length):
     M[..., 0, 0] = -beta - 1.0 / s
     M[..., 0, 1] = EL * (beta - 1.0 / s)
     M[..., 0, 2] = kappa * dxi0
-    r[..., 0] = -rho * (1.0 + d / s)
+    r[..., 0] = -yaw * rho * (1.0 + d / s)
     # v'(L) + v(L)/σ = 0
     M[..., 1, 0] = EL * (1.0 / s - beta)
     M[..., 1, 1] = beta + 1.0 / s
     M[..., 1, 2] = kappa * (dxiL + xiL / s)
-    r[..., 1] = -rho * (1.0 + (L - d) / s)
+    r[..., 1] = -yaw * rho * (1.0 + (L - d) / s) - rear / (p.k * s**2)
     # U - v(0) = d
     M[..., 2, 0] = -1.0
     M[..., 2, 1] = -EL
     M[..., 2, 2] = 1.0
-    r[..., 2] = d / (1.0 + kappa)
+    r[..., 2] = yaw * d / (1.0 + kappa)
     A, B, U = np.moveaxis(np.linalg.solve(M, r[..., None])[..., 0], -1, 0)
-    v0 = -rho * d + A + B * EL
-    vL = rho * (L - d) + kappa * U * xiL + A * EL + B
+    v0 = -yaw * rho * d + A + B * EL
+    vL = yaw * rho * (L - d) + kappa * U * xiL + A * EL + B
     G_c, _ = _moment(c, d, L)
     G_b, dG_b = _moment(beta, d, L)
     near = np.abs(beta - c) * L < _RESONANCE
@@ -88,15 +90,24 @@ def _solve(p, c, caster_length):
     _, dG_mid = _moment(np.where(near, 0.5 * (beta + c), beta), d, L)
     divided = np.where(near, -dG_mid, (G_c - G_b) / gap)  # (G(c) - G(β)) / (β - c)
     G_rear, _ = _moment(beta, L - d, L)
-    patch = -rho * second_moment(p, l) + kappa * U * divided / (s**2 * bc) + A * G_b - B * G_rear
+    patch = -yaw * rho * second_moment(p, l) + kappa * U * divided / (s**2 * bc) + A * G_b - B * G_rear
     return A, B, U, v0, vL, patch
 
 
-def torque(p, c, caster_length):
-    """M per unit ψ [N m] of a mode with c = λ/V [1/m] (array or scalar)."""
+def torque(p, c, caster_length, yaw=1.0, rear=0.0):
+    """M per unit ψ [N m] of a mode with c = λ/V [1/m] (array or scalar); with yaw = 0,
+    rear = 1: per unit ground force [N] taken off at the rear edge (`_solve`)."""
     a, s, l = p.a, p.sigma, caster_length
-    *_, v0, vL, patch = _solve(p, c, l)
+    *_, v0, vL, patch = _solve(p, c, l, yaw, rear)
     return p.k * (patch + s * (a - l + s) * v0 - s * (a + l + s) * vL)
+
+
+def rear_force(p, c, caster_length):
+    """The tread's ground force per unit length at the rear edge per unit ψ [N/m/rad]:
+    f(L) = k_t (y(L) - v(L)), y(L) = (L - d) + U e^{-cL}."""
+    L, d = 2.0 * p.a, p.a - caster_length
+    _, _, U, _, vL, _ = _solve(p, c, caster_length)
+    return p.k_tread * ((L - d) + U * np.exp(-c * L) - vL)
 
 
 def torque_slope(p, c, caster_length):
@@ -139,6 +150,24 @@ def axis_residual(p, phi, caster_length):
         bracket = complex(bracket)
     omega, residual = axis_solution(p, l, bracket, scalar)
     return omega, (residual if p.b_t > 0 else bracket.imag / (p.k * L**3))
+
+
+def sliding_excess(p, towing_speed, caster_length, omega, amplitude):
+    """ΔM̂ [N m] to leading order in r for ψ = r cos ωt: the first harmonic of the torque beyond
+    its linear part. Only the rear edge slides for small r (the limit μ p vanishes there, the
+    linear force f(L) = r Re(F e^{iωt}) does not): a zone of width |f(L)| / (μ p'), p' =
+    3 F_z / (2a²) the limit's slope, where the force follows the limit instead of f(L), a force
+    D = f(L) |f(L)| / (2 μ p') taken off at the edge (O(r²)). Its first harmonic is
+    D̂ = 4 r² |F| F / (3π μ p') (cos θ |cos θ| has 8/(3π)), and the tyre answers it as any
+    linear load: ΔM̂ = M_D(iω/V) D̂, M_D the torque per unit force taken off at the rear edge
+    (`torque` with yaw = 0, rear = 1). The tread beside the zone takes up part of D over the
+    inner length σ/√(1 + κ): M_D → (a + l)/√(1 + κ) as σ → 0, not the brush's (a + l), which
+    holds where the zone is wider than that length (r → 0 and σ → 0 do not commute)."""
+    c = 1j * omega / towing_speed
+    F = complex(rear_force(p, c, caster_length))
+    slope = 3.0 * p.Fz / (2.0 * p.a**2)  # p' at the rear edge [N/m²]
+    D = 4.0 * amplitude**2 * abs(F) * F / (3.0 * np.pi * p.mu * slope)
+    return complex(torque(p, c, caster_length, yaw=0.0, rear=1.0)) * D
 
 
 def frequency_bound(p, caster_length) -> float:
