@@ -184,6 +184,21 @@ def _rows() -> list[tuple[str, str, str, str]]:
                 f"≤ {d['target_ratio']}x",
             )
         )
+    if d := _load("tread_vs_brush"):
+        parts = [
+            f"{r['model'].removeprefix('paper-damped').lstrip('-') or 'brush'} l = {r['l']}: onset {r['onset']}, "
+            f"treadmill decay {r['treadmill_decay']}"
+            for r in d["rows"]
+        ]
+        rows.append(
+            (
+                "`bench_tread_vs_brush.py`",
+                "paper-damped on the string with a tread (paper-damped-tread, equal cornering stiffness) against the brush: "
+                "exact onset and the treadmill protocol's decay speed on each simulator [m/s]",
+                "; ".join(parts),
+                "",
+            )
+        )
     if d := _load("fit"):
         two, one = d["jobs_2"], d["jobs_1"]
         rows.append(

@@ -18,14 +18,19 @@ PACKAGE = Path(__file__).resolve().parent
 GROUPS = {  # kernel group: the module that holds it
     "chart": PACKAGE / "numerics" / "characteristic_kernels.py",
     "contact": PACKAGE / "model" / "contact_kernels.py",
+    "tread": PACKAGE / "model" / "tread_kernels.py",  # the string with a tread's contact
 }
+# the groups a command's workers load before any work: the brush's; the tread's load on the
+# first use of that tyre (0.6 s), which a brush study should not pay
+PRELOADED = ("chart", "contact")
 CHART_ONLY = frozenset({"chart"})  # commands whose stages use the chart's kernels alone
 KERNELS_VARIABLE = "SHIMMY_KERNELS"  # the groups the workers' fork server loads (comma-separated)
 
 
 def command_groups(command: str) -> tuple[str, ...]:
-    """The kernel groups a command uses: the chart's alone for `shimmy chart`, else all."""
-    return ("chart",) if command in CHART_ONLY else tuple(GROUPS)
+    """The kernel groups a command's workers load first: the chart's alone for `shimmy chart`,
+    else the brush's (`PRELOADED`)."""
+    return ("chart",) if command in CHART_ONLY else PRELOADED
 
 
 def _index_folders(module: Path) -> list[Path]:

@@ -141,7 +141,8 @@ def simulation_figure(series, patch, params, settings, summary):
         fontsize=9,
     )
     x = np.linspace(-params.a, params.a, 200)
-    lim = sliding_limit(params, x)
+    # the model's own limit on what its snapshot holds (the tread's deflection), else the brush's
+    lim = params.sliding_limit(x) if hasattr(params, "sliding_limit") else sliding_limit(params, x)
     ax2.plot(x * 1e3, lim * 1e3, "k--", lw=0.8, label="sliding limits s±")
     ax2.plot(x * 1e3, -lim * 1e3, "k--", lw=0.8)
     stick = patch[~patch["sliding"]]
@@ -149,7 +150,7 @@ def simulation_figure(series, patch, params, settings, summary):
     ax2.plot(stick["x"] * 1e3, stick["q"] * 1e3, ".", color="#1a9850", ms=3, label="sticking")
     ax2.plot(slide["x"] * 1e3, slide["q"] * 1e3, ".", color="#d73027", ms=3, label="sliding")
     ax2.set_xlabel("x [mm]")
-    ax2.set_ylabel("lateral deformation q [mm]")
+    ax2.set_ylabel(getattr(params, "deformation_label", "lateral deformation q [mm]"))
     ax2.set_title(f"contact patch at t = {series['t'].iloc[-1]:.3g} s", fontsize=9)
     ax2.legend(fontsize=7)
     fig.tight_layout()

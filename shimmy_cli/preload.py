@@ -13,10 +13,10 @@ from .processes import MAIN_PID_VARIABLE, die_with_parent
 
 die_with_parent(int(os.environ[MAIN_PID_VARIABLE]) if os.environ.get(MAIN_PID_VARIABLE, "").isdigit() else None)
 
-from .kernel_cache import GROUPS, KERNELS_VARIABLE  # noqa: E402
+from .kernel_cache import KERNELS_VARIABLE, PRELOADED  # noqa: E402
 from .model.warmup import compile_kernels  # noqa: E402
 
-groups = os.environ.get(KERNELS_VARIABLE, ",".join(GROUPS)).split(",")
+groups = os.environ.get(KERNELS_VARIABLE, ",".join(PRELOADED)).split(",")
 if groups == ["chart"]:  # `shimmy chart`: its workers' grid work alone (no pandas, no other stage)
     from .analysis import chart_grid  # noqa: E402, F401
 else:

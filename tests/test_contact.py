@@ -246,14 +246,14 @@ def test_the_warm_up_compiles_every_kernel_the_stages_call():
     """`make setup` compiles the kernels once (`model.warmup`): each kernel called from Python
     has a compiled signature afterwards (a kernel added and not warmed would compile in every
     worker of the first run)."""
-    from shimmy_cli.model import contact_kernels
+    from shimmy_cli.model import contact_kernels, tread_kernels
     from shimmy_cli.model.warmup import compile_kernels
     from shimmy_cli.numerics import characteristic_kernels
 
     compile_kernels()
     called = [
         (module, name)
-        for module in (contact_kernels, characteristic_kernels)
+        for module in (contact_kernels, characteristic_kernels, tread_kernels)
         for name in vars(module)
         if not name.startswith("_") and hasattr(getattr(module, name), "signatures")
     ]
@@ -267,6 +267,7 @@ def test_the_warm_up_compiles_every_kernel_the_stages_call():
         "advance_tips",
     } <= names
     assert {"step_blocks", "char_value", "dominant_root"} <= names
+    assert {"forces", "advance", "run", "torque"} <= names
     assert [name for module, name in called if not getattr(module, name).signatures] == []
 
 

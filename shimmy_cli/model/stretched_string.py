@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 from . import string_linear, tread_linear
 from .closed_form import ClosedFormLinear
 from .parameters import ModelParameters
@@ -99,6 +101,12 @@ class StringTreadParameters(StretchedStringParameters):
 
     def is_neutral(self, caster_length) -> bool:
         return False
+
+    deformation_label = "tread deflection q = f / k_tread [mm]"  # what the simulator's snapshot holds
+
+    def sliding_limit(self, x):
+        """The tread's deflection limit μ p(x) / k_t [m] (p the parabolic pressure)."""
+        return 3.0 * self.mu * self.Fz / (4.0 * self.a * self.k_tread) * np.maximum(1.0 - (np.asarray(x) / self.a) ** 2, 0.0)
 
     # The nonlinear part: δ from the rear edge's sliding zone, and the simulator.
     def harmonic_excess(self, towing_speed, caster_length, omega, amplitude, tips_per_patch=None, n=None):

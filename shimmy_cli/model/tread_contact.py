@@ -19,7 +19,7 @@ apart, are on average during the step (the torque of a step is then second order
 integrals are the trapezoid rule on them, opened by f = 0 at the leading edge (a tip enters
 there undeformed: its tip where the carcass is) and closed by f at the rear edge extrapolated
 from the last two tips, less the force a sliding zone narrower than the last interval takes
-off (`rear_deficit`). Lengths in m, forces per length in N/m.
+off (`tread_kernels._rear_deficit`). Lengths in m, forces per length in N/m.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MAX_ACTIVE_SET_ROUNDS = 60
+from . import tread_kernels as kernels
 
 
 @dataclass
@@ -100,67 +100,45 @@ class TreadPatch:
     def size(self) -> int:
         return self.x.size
 
-    def rear_value(self, f) -> float:
-        """f at the rear edge extrapolated from the last two tips [N/m]."""
-        return f[-1] + self.gap / self.spacing * (f[-1] - f[-2])
+    @property
+    def operators(self) -> tuple:
+        """What the compiled loops take (`tread_kernels`)."""
+        return (
+            self.arm,
+            self.limit,
+            self.influence,
+            self.inverse,
+            self.rear_influence,
+            self.gap,
+            self.spacing,
+            self.rear_slope,
+            self.k_tread,
+            self.sliding,
+        )
 
-    def rear_deficit(self, f) -> float:
-        """The force [N] the last interval's sliding zone takes off: the line through the
-        last tip and the extrapolated edge value against the limit there, which falls to zero at
-        the edge (its slope μ p'), integrated exactly where the zone lies inside the interval
-        (a zone narrower than a spacing, as at small amplitude); signed as the force."""
-        end = self.rear_value(f)
-        if not self.sliding or end == 0.0 or np.sign(end) != np.sign(f[-1]) and f[-1] != 0.0:
-            return 0.0
-        over_start = abs(f[-1]) - self.rear_slope * self.gap
-        over_end = abs(end)
-        if over_start >= 0.0:  # the last tip slides: its own clamp resolves the zone
-            return 0.0
-        return float(np.sign(end) * over_end**2 * self.gap / (2.0 * (over_end - over_start)))
-
-    def forces(self, y, slipping=None):
+    def forces(self, y, slipping=None, sign=None):
         """(f [N/m], slipping mask, rear deficit [N]) for tip deflections y [m]: every tip sticks
         where its force stays inside the limit, the others slide on it (an active set: the
         sliding tips' forces fixed at ±limit, the sticking ones' solved; tips move between the
-        sets until none violates its side), and the last interval's sub-spacing zone takes its
-        force off the rear edge (`rear_deficit`). slipping: the previous set, to start from."""
+        sets until none violates its side), and a sliding zone narrower than the last interval
+        takes its force off the rear edge: the line from the last tip to the extrapolated edge
+        value against the limit, which falls to zero there with slope μ p', integrated exactly
+        (`tread_kernels`). slipping, sign: the previous set and its directions, to start from."""
         n = y.size
-        slip = np.zeros(n, dtype=bool) if slipping is None or not self.sliding else slipping.copy()
-        sign = np.zeros(n)
-        rear = 0.0
-        for _ in range(MAX_ACTIVE_SET_ROUNDS):
-            f = self._solve_with(y - rear * self.rear_influence, slip, sign)
-            if not self.sliding:
-                return f, slip, 0.0
-            # the force each tip would carry sticking: beyond its limit it slides that way
-            trial = self.k_tread * (y - rear * self.rear_influence - self.influence @ f)
-            new = np.abs(trial) > self.limit
-            new_sign = np.sign(trial)
-            new_rear = self.rear_deficit(f)
-            settled = np.array_equal(new, slip) and np.array_equal(new_sign[slip], sign[slip])
-            if settled and abs(new_rear - rear) <= 1e-10 * (abs(rear) + self.rear_slope * self.spacing**2 * 1e-6):
-                return f, slip, rear
-            slip, sign, rear = new, np.where(new, new_sign, sign), new_rear
+        slip = np.zeros(n, dtype=bool) if slipping is None or not self.sliding else np.array(slipping, dtype=bool)
+        sign = np.zeros(n) if sign is None else np.array(sign, dtype=float)
+        _, limit, influence, inverse, rear_influence, gap, h, slope, kt, sliding = self.operators
+        y = np.ascontiguousarray(y, dtype=float)
+        f, rear = kernels.forces(y, slip, sign, limit, influence, inverse, rear_influence, gap, h, slope, kt, sliding)
         return f, slip, rear
 
-    def _solve_with(self, y, slip, sign):
-        """f with the sliding tips on their limits and the others sticking: (1 + k_t G)_SS f_S =
-        k_t (y_S - G_SQ f_Q) by the full inverse's Schur complement on the few sliding tips Q,
-        O(n²) for any sliding set."""
-        fixed = slip
-        f = np.where(fixed, sign * self.limit, 0.0)
-        r = self.k_tread * (y - self.influence @ f)
-        r[fixed] = 0.0
-        u = self.inverse @ r
-        if not fixed.any():
-            return u
-        q = np.flatnonzero(fixed)
-        correction = self.inverse[:, q] @ np.linalg.solve(self.inverse[np.ix_(q, q)], u[q])
-        return np.where(fixed, f, u - correction)
+    @property
+    def weight_arm(self) -> np.ndarray:
+        return self.weight * self.arm
 
     def torque(self, f, rear=0.0) -> float:
         """M = ∫ (x - l) f dx [N m], less the rear deficit's moment."""
-        return float(np.dot(self.weight * self.arm, f) - rear * self.rear_arm)
+        return float(kernels.torque(f, rear, self.weight_arm, self.rear_arm))
 
     def carcass(self, f, rear=0.0):
         """v at the tips [m]."""

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import tread_kernels as kernels
 from .simulate import Simulation
 from .tread_contact import TreadPatch
 
@@ -55,33 +56,48 @@ def _anchors_on(patch: TreadPatch, p, state: TreadState) -> np.ndarray:
 
 
 class _Stepper:
-    """The contact stepped along the patch: ground positions G, the sliding set, one step."""
+    """The contact stepped along the patch: ground positions G, the sliding set and its
+    directions, one step at a time (`tread_kernels.advance`)."""
 
     def __init__(self, p, patch: TreadPatch, G):
-        self.p, self.patch, self.G = p, patch, G
-        self.slip = None
+        self.patch, self.G = patch, np.ascontiguousarray(G, dtype=float)
+        self.slip = np.zeros(G.size, dtype=bool)
+        self.sign = np.zeros(G.size)
+        self.lead = (np.ascontiguousarray(patch.lead[0]), float(patch.lead[1]), float(patch.lead_arm))
 
     def deflection(self, psi):
         return self.G - self.patch.arm * psi
 
     def torque(self, psi):
-        f, self.slip, rear = self.patch.forces(self.deflection(psi), self.slip)
-        return self.patch.torque(f, rear), f
+        """M [N m] at yaw ψ with the tips at their stations (the sliding set carried on)."""
+        f, self.slip, rear = self.patch.forces(self.deflection(psi), self.slip, self.sign)
+        return self.patch.torque(f, rear)
 
     def advance(self, psi):
         """End of a step at yaw ψ: the tips are then half a spacing behind their stations (the
         contact solved there); the sliding ones are re-anchored on their limits, every tip
         moves one spacing back, and a new tip enters at the leading edge where the carcass is
         (its ground position (a - l) ψ + v(a)). Returns the sliding fraction."""
-        arm = self.patch.arm - self.patch.spacing / 2
-        y = self.G - arm * psi
-        f, slip, rear = self.patch.forces(y, self.slip)
-        v = self.patch.carcass(f, rear)
-        G = np.where(slip, v + f / self.patch.k_tread + arm * psi, self.G)
-        entering = self.patch.leading_carcass(f, rear) + self.patch.lead_arm * psi
-        self.G = np.concatenate([[entering], G[:-1]])
-        self.slip = np.concatenate([[False], slip[:-1]])
-        return float(slip.mean())
+        return kernels.advance(self.G, self.slip, self.sign, float(psi), self.patch.operators, *self.lead)
+
+    def run(self, psi, Om, dt, n_steps, record_every, J, b):
+        """n_steps Runge-Kutta steps of J Ω' + b Ω = M, ψ' = Ω (`tread_kernels.run`)."""
+        return kernels.run(
+            self.G,
+            self.slip,
+            self.sign,
+            float(psi),
+            float(Om),
+            float(dt),
+            int(n_steps),
+            int(record_every),
+            float(J),
+            float(b),
+            self.patch.operators,
+            self.patch.weight_arm,
+            float(self.patch.rear_arm),
+            *self.lead,
+        )
 
 
 def simulate(
@@ -105,32 +121,22 @@ def simulate(
     st = state or initial_state(p, psi0, omega0, V * dt)
     patch = TreadPatch.build(p, V * dt, l)
     stepper = _Stepper(p, patch, _anchors_on(patch, p, st))
-    J, b = p.inertia(l), p.b_t
     psi, Om = float(st.psi), float(st.Omega)
-
-    def rate(ps, om):
-        return om, (stepper.torque(ps)[0] - b * om) / J
-
-    n_rec = n_steps // record_every + 1
-    rec = np.empty((n_rec, 3))
-    rec[0] = psi, Om, 0.0
-    tell = max(1, n_steps // 100)
-    for i in range(1, n_steps + 1):
-        k1 = rate(psi, Om)
-        k2 = rate(psi + dt / 2 * k1[0], Om + dt / 2 * k1[1])
-        k3 = rate(psi + dt / 2 * k2[0], Om + dt / 2 * k2[1])
-        k4 = rate(psi + dt * k3[0], Om + dt * k3[1])
-        psi += dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        Om += dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        sliding = stepper.advance(psi)
-        if i % record_every == 0:
-            rec[i // record_every] = psi, Om, sliding
-        if on_step is not None and i % tell == 0:
-            on_step(i / n_steps)
-    t_rec = st.t + dt * record_every * np.arange(n_rec)
+    # the compiled loop runs in chunks (a multiple of record_every) so that progress can be told
+    chunk = n_steps if on_step is None else max(record_every, (n_steps // 100) // record_every * record_every)
+    pieces, done = [], 0
+    while done < n_steps:
+        m = min(chunk, n_steps - done)
+        psi, Om, rec = stepper.run(psi, Om, dt, m, record_every, p.inertia(l), p.b_t)
+        pieces.append(rec if done == 0 else rec[1:])  # a chunk's row 0 is the previous chunk's last
+        done += m
+        if on_step is not None:
+            on_step(done / n_steps)
+    rec = np.concatenate(pieces)
+    t_rec = st.t + dt * record_every * np.arange(rec.shape[0])
     final = TreadState(t=st.t + n_steps * dt, psi=psi, Omega=Om, s=p.a - patch.x, G=stepper.G.copy())
-    f, slip, _ = patch.forces(stepper.deflection(psi), stepper.slip)
-    snapshot = dict(x=patch.x.copy(), q=stepper.deflection(psi), sliding=slip.copy())
+    f, slip, _ = patch.forces(stepper.deflection(psi), stepper.slip, stepper.sign)
+    snapshot = dict(x=patch.x.copy(), q=f / p.k_tread, sliding=slip.copy())  # the tread's deflection
     return Simulation(t_rec, rec[:, 0], rec[:, 1], rec[:, 2], final, snapshot)
 
 
@@ -150,6 +156,6 @@ def torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, step
     M = np.empty(steps_per_period)
     for _ in range(periods):
         for i in range(steps_per_period):
-            M[i] = stepper.torque(middle[i])[0]
+            M[i] = stepper.torque(middle[i])
             stepper.advance(psi[(i + 1) % steps_per_period])
     return 2.0 / steps_per_period * np.sum(M * np.exp(-1j * omega * (t + dt / 2)))

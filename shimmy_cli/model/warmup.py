@@ -24,8 +24,8 @@ TABLE_1 = ModelParameters(mass=5.236, J_C=0.164, lC_over_l=1.0, k=240000.0, Fz=5
 
 
 def compile_kernels(p: ModelParameters = TABLE_1, groups=GROUPS) -> float:
-    """Call every kernel of the groups (`kernel_cache.GROUPS`: "chart", "contact") once,
-    compiling it or loading it from the cache; returns the seconds taken."""
+    """Call every kernel of the groups (`kernel_cache.GROUPS`: "chart", "contact", "tread")
+    once, compiling it or loading it from the cache; returns the seconds taken."""
     t0 = time.perf_counter()
     V, l, T = 0.7, 0.15, 0.14
     if "contact" in groups:
@@ -42,6 +42,13 @@ def compile_kernels(p: ModelParameters = TABLE_1, groups=GROUPS) -> float:
         tips.advance(p, l, 0.01, 1e-3)
         tips.torque(p, l, 0.01)
         contact.patch_integrals(p, l, tips.x0, np.zeros(tips.x0.size))  # one instant
+    if "tread" in groups:
+        from .stretched_string import StringTreadParameters
+        from .tread_simulate import torque_first_harmonic
+
+        tread = StringTreadParameters(**p.as_dict(), sigma=0.02, k_tread=5e5)
+        tread.simulate(V, l, 0.05, psi0=0.05)  # forces, advance, run
+        torque_first_harmonic(tread, V, l, 40.0, 0.01, 32, periods=1)
     if "chart" in groups:
         linear.spectral_data(p, V, [0.1, 0.15], [20, 20], method="fast")  # step blocks, dominant root
         linear.semi_discretised_boundary(p, 0.5, 20.0, l, 20)  # the characteristic value

@@ -1,0 +1,146 @@
+"""Compiled inner loops of the tread's contact (numba): the active set of sticking and sliding
+tips at one instant (`forces`), and the simulator's Runge-Kutta run over many steps (`run`),
+the arithmetic documented in `tread_contact` and `tread_simulate`. Why compiled: a step solves
+the contact five times, each a few small matrix-vector products and active-set rounds, where
+numpy's per-call overhead is most of the cost. Lengths in m, forces per length in N/m.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+MAX_ACTIVE_SET_ROUNDS = 60
+
+
+@njit(cache=True)
+def _solve_with(y, slip, sign, limit, influence, inverse, kt):
+    """f with the sliding tips on their limits and the others sticking, by the full inverse's
+    Schur complement on the sliding tips."""
+    n = y.size
+    f = np.zeros(n)
+    for j in range(n):
+        if slip[j]:
+            f[j] = sign[j] * limit[j]
+    r = kt * (y - influence @ f)
+    q = np.flatnonzero(slip)
+    for j in q:
+        r[j] = 0.0
+    u = inverse @ r
+    if q.size == 0:
+        return u
+    sub = np.empty((q.size, q.size))
+    for a in range(q.size):
+        for b in range(q.size):
+            sub[a, b] = inverse[q[a], q[b]]
+    z = np.linalg.solve(sub, u[q])
+    correction = inverse[:, q] @ z
+    for j in range(n):
+        if not slip[j]:
+            f[j] = u[j] - correction[j]
+    return f
+
+
+@njit(cache=True)
+def _rear_deficit(f, gap, spacing, rear_slope, sliding):
+    """The force [N] a sliding zone narrower than the last interval takes off the rear edge: the
+    line from the last tip to the value extrapolated at the edge, against the limit falling to
+    zero there with slope μ p' (rear_slope), integrated exactly where the last tip sticks;
+    signed as the force."""
+    end = f[-1] + gap / spacing * (f[-1] - f[-2])
+    if not sliding or end == 0.0 or (f[-1] != 0.0 and np.sign(end) != np.sign(f[-1])):
+        return 0.0
+    over_start = abs(f[-1]) - rear_slope * gap
+    if over_start >= 0.0:
+        return 0.0
+    over_end = abs(end)
+    return np.sign(end) * over_end**2 * gap / (2.0 * (over_end - over_start))
+
+
+@njit(cache=True)
+def forces(y, slip, sign, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding):
+    """(f, rear deficit) for tip deflections y; slip and sign (the sliding set, in and out)
+    are updated in place."""
+    if not sliding:
+        return _solve_with(y, slip, sign, limit, influence, inverse, kt), 0.0
+    n = y.size
+    rear = 0.0
+    f = np.zeros(n)
+    for _ in range(MAX_ACTIVE_SET_ROUNDS):
+        yr = y - rear * rear_influence
+        f = _solve_with(yr, slip, sign, limit, influence, inverse, kt)
+        trial = kt * (yr - influence @ f)
+        new_rear = _rear_deficit(f, gap, spacing, rear_slope, sliding)
+        settled = abs(new_rear - rear) <= 1e-10 * abs(rear) + 1e-300
+        for j in range(n):
+            over = abs(trial[j]) > limit[j]
+            s = np.sign(trial[j])
+            if over != slip[j] or (over and s != sign[j]):
+                settled = False
+            slip[j] = over
+            if over:
+                sign[j] = s
+        if settled:
+            return f, rear
+        rear = new_rear
+    return f, rear
+
+
+@njit(cache=True)
+def torque(f, rear, weight_arm, rear_arm):
+    """M = ∫ (x - l) f dx less the rear deficit's moment [N m]."""
+    return np.dot(weight_arm, f) - rear * rear_arm
+
+
+@njit(cache=True)
+def advance(G, slip, sign, psi, patch, lead_row, lead_rear, lead_arm):
+    """End of a step (`tread_simulate._Stepper.advance`); G, slip, sign updated in place.
+    Returns the sliding fraction."""
+    arm, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding = patch
+    shifted = arm - spacing / 2
+    y = G - shifted * psi
+    f, rear = forces(y, slip, sign, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding)
+    v = influence @ f + rear * rear_influence
+    n = G.size
+    sliding_count = 0
+    for j in range(n):
+        if slip[j]:
+            G[j] = v[j] + f[j] / kt + shifted[j] * psi
+            sliding_count += 1
+    entering = np.dot(lead_row, f) + rear * lead_rear + lead_arm * psi
+    for j in range(n - 1, 0, -1):
+        G[j] = G[j - 1]
+        slip[j] = slip[j - 1]
+        sign[j] = sign[j - 1]
+    G[0] = entering
+    slip[0] = False
+    sign[0] = 0.0
+    return sliding_count / n
+
+
+@njit(cache=True)
+def run(G, slip, sign, psi, Om, dt, n_steps, record_every, J, b, patch, weight_arm, rear_arm, lead_row, lead_rear, lead_arm):
+    """The simulator's Runge-Kutta loop (`tread_simulate.simulate`): n_steps steps; G, slip,
+    sign updated in place. Returns (ψ, Ω, records (ψ, Ω, sliding fraction) every record_every)."""
+    arm, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding = patch
+    rec = np.empty((n_steps // record_every + 1, 3))
+    rec[0, 0], rec[0, 1], rec[0, 2] = psi, Om, 0.0
+    k_psi = np.empty(4)
+    k_om = np.empty(4)
+    for i in range(1, n_steps + 1):
+        for stage in range(4):
+            h = 0.0 if stage == 0 else (dt if stage == 3 else dt / 2)
+            ps = psi + h * k_psi[stage - 1] if stage else psi
+            om = Om + h * k_om[stage - 1] if stage else Om
+            f, rear = forces(
+                G - arm * ps, slip, sign, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding
+            )
+            k_psi[stage] = om
+            k_om[stage] = (torque(f, rear, weight_arm, rear_arm) - b * om) / J
+        psi += dt / 6 * (k_psi[0] + 2 * k_psi[1] + 2 * k_psi[2] + k_psi[3])
+        Om += dt / 6 * (k_om[0] + 2 * k_om[1] + 2 * k_om[2] + k_om[3])
+        frac = advance(G, slip, sign, psi, patch, lead_row, lead_rear, lead_arm)
+        if i % record_every == 0:
+            r = i // record_every
+            rec[r, 0], rec[r, 1], rec[r, 2] = psi, Om, frac
+    return psi, Om, rec
