@@ -9,6 +9,7 @@ from shimmy_cli.cli import app
 from shimmy_cli.config import hopf_settings
 from shimmy_cli.model import brush_linear, hopf, linear
 from shimmy_cli.model import simulate as sim
+from shimmy_cli.model.parameters import ModelParameters
 from shimmy_cli.stages import hopf as hopf_stage
 
 
@@ -113,3 +114,22 @@ def test_hopf_without_chart_computes_it_first(tmp_path, damped):
 def test_hopf_bad_amplitude(damped):
     result = CliRunner().invoke(app, ["hopf", "--config", str(damped.path), "--amplitude", "0.5"])
     assert result.exit_code == 2 and "--amplitude 0.5 must be below 0.01" in result.output
+
+
+def test_delta_is_the_rear_edges_sliding_zone_in_closed_form():
+    """The brush's δ (first harmonic of the sliding tips minus the same without sliding) against
+    its small-amplitude limit written from the rear edge alone: a bristle there carries the
+    linear force F = k ((a + l) + (a - l) e^{-2aiω/V}) per unit ψ, the zone |f|/(μ p') wide
+    (p' = 3 F_z/(2a²)) takes D = f |f| / (2 μ p') off the edge, first harmonic
+    D̂ = 4 r² |F| F / (3π μ p'), torque (a + l) D̂. The tips' δ tends to it linearly in r (the
+    next order), on a caster that is not the paper's."""
+    p = ModelParameters(mass=4.0, J_C=0.12, lC_over_l=0.8, k=200000.0, Fz=60.0, mu=0.9, a=0.06, b_t=0.3)
+    l = 0.15
+    for V, w in linear.exact_boundaries(p, l, 0.1, 3.0)[:2]:
+        a, c = p.a, 1j * w / V
+        F = p.k * ((l + a) + (a - l) * np.exp(-2 * a * c))
+        D = 4 * abs(F) * F / (3 * np.pi * p.mu * 3 * p.Fz / (2 * a**2))
+        d_lam, _ = linear.characteristic_derivatives(p, 1j * w, V, l)
+        closed = ((a + l) * D / d_lam).real
+        tips = [hopf.hopf_coefficient(p, V, l, w, amplitude=r) for r in (1e-4, 1e-5)]
+        assert abs(tips[0] / closed - 1) < 0.015 and abs(tips[1] / closed - 1) < 0.002

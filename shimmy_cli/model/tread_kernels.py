@@ -144,3 +144,100 @@ def run(G, slip, sign, psi, Om, dt, n_steps, record_every, J, b, patch, weight_a
             r = i // record_every
             rec[r, 0], rec[r, 1], rec[r, 2] = psi, Om, frac
     return psi, Om, rec
+
+
+_SERIES_BELOW = 1e-4  # |z| below which g1, g2 and their derivatives use Taylor series
+
+
+@njit(cache=True)
+def _patch_moments(z):
+    """g1, g2, g1', g2' of one complex z (`brush_linear.patch_moments`)."""
+    if abs(z) < _SERIES_BELOW:
+        return (
+            1 - z / 2 + z**2 / 6 - z**3 / 24,
+            0.5 - z / 3 + z**2 / 8 - z**3 / 30,
+            -0.5 + z / 3 - z**2 / 8,
+            -1 / 3 + z / 4 - z**2 / 10,
+        )
+    e = np.exp(-z)
+    num2 = 1.0 - e * (1.0 + z)
+    return (1.0 - e) / z, num2 / z**2, (z * e - (1.0 - e)) / z**2, (z**2 * e - 2.0 * num2) / z**3
+
+
+@njit(cache=True)
+def _moment(c, arm, L):
+    """∫_0^L (arm - s) e^{-cs} ds and its derivative in c (`tread_linear._moment`)."""
+    g1, g2, dg1, dg2 = _patch_moments(c * L)
+    return arm * L * g1 - L**2 * g2, L * (arm * L * dg1 - L**2 * dg2)
+
+
+@njit(cache=True)
+def _solve3(M, r):
+    """x of M x = r for a 3 x 3 complex system by Gaussian elimination with partial pivoting
+    (M and r overwritten); nan where it is singular or not finite."""
+    for col in range(3):
+        piv = col
+        for row in range(col + 1, 3):
+            if abs(M[row, col]) > abs(M[piv, col]):
+                piv = row
+        if not abs(M[piv, col]) > 0.0:  # also nan
+            return np.nan + 0j, np.nan + 0j, np.nan + 0j
+        if piv != col:
+            for j in range(3):
+                M[col, j], M[piv, j] = M[piv, j], M[col, j]
+            r[col], r[piv] = r[piv], r[col]
+        for row in range(col + 1, 3):
+            f = M[row, col] / M[col, col]
+            for j in range(col, 3):
+                M[row, j] -= f * M[col, j]
+            r[row] -= f * r[col]
+    x2 = r[2] / M[2, 2]
+    x1 = (r[1] - M[1, 2] * x2) / M[1, 1]
+    x0 = (r[0] - M[0, 1] * x1 - M[0, 2] * x2) / M[0, 0]
+    return x0, x1, x2
+
+
+@njit(cache=True)
+def tread_modes(c, l, a, sigma, k, kt, second_moment, yaw, rear, resonance):
+    """(A, B, U, v(0), v(L), ∫ (d - s) v ds) per mode for arrays c [1/m], l [m]: the patch's
+    three linear equations of `tread_linear._solve` (documented there), one mode at a time."""
+    n = c.size
+    out = np.empty((n, 6), dtype=np.complex128)
+    L, s = 2.0 * a, sigma
+    kappa = kt / k
+    rho = kappa / (1.0 + kappa)
+    beta = np.sqrt(1.0 + kappa) / s
+    EL = np.exp(-beta * L)
+    M = np.zeros((3, 3), dtype=np.complex128)
+    r = np.zeros(3, dtype=np.complex128)
+    for i in range(n):
+        ci, d = c[i], a - l[i]
+        bc = beta + ci
+        g1_res = _patch_moments((beta - ci) * L)[0]
+        xiL = np.exp(-ci * L) * L * g1_res / (s**2 * bc)
+        dxiL = -ci * xiL + EL / (s**2 * bc)
+        M[0, 0] = -beta - 1.0 / s
+        M[0, 1] = EL * (beta - 1.0 / s)
+        M[0, 2] = kappa / (s**2 * bc)
+        r[0] = -yaw * rho * (1.0 + d / s)
+        M[1, 0] = EL * (1.0 / s - beta)
+        M[1, 1] = beta + 1.0 / s
+        M[1, 2] = kappa * (dxiL + xiL / s)
+        r[1] = -yaw * rho * (1.0 + (L - d) / s) - rear / (k * s**2)
+        M[2, 0] = -1.0
+        M[2, 1] = -EL
+        M[2, 2] = 1.0
+        r[2] = yaw * d / (1.0 + kappa)
+        A, B, U = _solve3(M, r)
+        G_c = _moment(ci, d, L)[0]
+        G_b = _moment(beta + 0j, d, L)[0]
+        if abs(beta - ci) * L < resonance:
+            divided = -_moment(0.5 * (beta + ci), d, L)[1]
+        else:
+            divided = (G_c - G_b) / (beta - ci)
+        G_rear = _moment(beta + 0j, L - d, L)[0]
+        out[i, 0], out[i, 1], out[i, 2] = A, B, U
+        out[i, 3] = -yaw * rho * d + A + B * EL
+        out[i, 4] = yaw * rho * (L - d) + kappa * U * xiL + A * EL + B
+        out[i, 5] = -yaw * rho * second_moment[i] + kappa * U * divided / (s**2 * bc) + A * G_b - B * G_rear
+    return out

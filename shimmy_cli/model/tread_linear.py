@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from . import tread_kernels as kernels
 from .brush_linear import axis_solution, patch_moments, second_moment
 
 _RESONANCE = 1e-4  # |β - c| L below which ξ's integral uses the derivative at the midpoint
@@ -48,50 +49,20 @@ def _moment(c, arm, L):
 def _solve(p, c, caster_length, yaw=1.0, rear=0.0):
     """(A, B, U, v(0), v(L), patch ∫ (d - s) v ds) for an array of c [1/m]: per unit ψ
     (yaw = 1, rear = 0), or per unit ground force taken off at the rear edge with ψ ≡ 0
-    (yaw = 0, rear = 1 [N]: the carcass's slope jumps by rear/(k σ²) there)."""
-    a, s, L = p.a, p.sigma, 2.0 * p.a
+    (yaw = 0, rear = 1 [N]: the carcass's slope jumps by rear/(k σ²) there). The three
+    equations: v'(0) - v(0)/σ = 0, v'(L) + v(L)/σ = rear-edge jump, U - v(0) = d, with
+    ξ(L) = e^{-cL} L g1((β - c) L) / (σ² (β + c)) and ξ'(L) = -c ξ(L) + e^{-βL} / (σ² (β + c)),
+    ξ'(0) = 1/(σ² (β + c)); ∫ (d - s) ξ = (G(c) - G(β)) / (σ² (β² - c²)), G the patch moment
+    (its divided difference by G' at the midpoint near c = β). Solved mode by mode in a
+    compiled loop (`tread_kernels.tread_modes`)."""
     c, l = np.broadcast_arrays(np.asarray(c, dtype=complex), np.asarray(caster_length, dtype=float))
-    d = a - l
-    kappa = tread_ratio(p)
-    rho = kappa / (1.0 + kappa)
-    beta = math.sqrt(1.0 + kappa) / s
-    EL = math.exp(-beta * L)
-    bc = beta + c
-    g1_res, _, _, _ = patch_moments((beta - c) * L)
-    eL = np.exp(-c * L)
-    xiL = eL * L * g1_res / (s**2 * bc)  # ξ(L)
-    dxiL = -c * xiL + EL / (s**2 * bc)  # ξ'(L)
-    dxi0 = 1.0 / (s**2 * bc)  # ξ'(0); ξ(0) = 0
     shape = c.shape
-    M = np.zeros(shape + (3, 3), dtype=complex)
-    r = np.zeros(shape + (3,), dtype=complex)
-    # v'(0) - v(0)/σ = 0
-    M[..., 0, 0] = -beta - 1.0 / s
-    M[..., 0, 1] = EL * (beta - 1.0 / s)
-    M[..., 0, 2] = kappa * dxi0
-    r[..., 0] = -yaw * rho * (1.0 + d / s)
-    # v'(L) + v(L)/σ = 0
-    M[..., 1, 0] = EL * (1.0 / s - beta)
-    M[..., 1, 1] = beta + 1.0 / s
-    M[..., 1, 2] = kappa * (dxiL + xiL / s)
-    r[..., 1] = -yaw * rho * (1.0 + (L - d) / s) - rear / (p.k * s**2)
-    # U - v(0) = d
-    M[..., 2, 0] = -1.0
-    M[..., 2, 1] = -EL
-    M[..., 2, 2] = 1.0
-    r[..., 2] = yaw * d / (1.0 + kappa)
-    A, B, U = np.moveaxis(np.linalg.solve(M, r[..., None])[..., 0], -1, 0)
-    v0 = -yaw * rho * d + A + B * EL
-    vL = yaw * rho * (L - d) + kappa * U * xiL + A * EL + B
-    G_c, _ = _moment(c, d, L)
-    G_b, dG_b = _moment(beta, d, L)
-    near = np.abs(beta - c) * L < _RESONANCE
-    gap = np.where(near, 1.0, beta - c)
-    _, dG_mid = _moment(np.where(near, 0.5 * (beta + c), beta), d, L)
-    divided = np.where(near, -dG_mid, (G_c - G_b) / gap)  # (G(c) - G(β)) / (β - c)
-    G_rear, _ = _moment(beta, L - d, L)
-    patch = -yaw * rho * second_moment(p, l) + kappa * U * divided / (s**2 * bc) + A * G_b - B * G_rear
-    return A, B, U, v0, vL, patch
+    flat_c = np.array(c.ravel(), dtype=complex)  # writable copies: the kernel's one signature
+    flat_l = np.array(l.ravel(), dtype=float)
+    out = kernels.tread_modes(
+        flat_c, flat_l, p.a, p.sigma, p.k, p.k_tread, second_moment(p, flat_l), float(yaw), float(rear), _RESONANCE
+    )
+    return tuple(out[:, i].reshape(shape) for i in range(6))
 
 
 def torque(p, c, caster_length, yaw=1.0, rear=0.0):
@@ -111,10 +82,12 @@ def rear_force(p, c, caster_length):
 
 
 def torque_slope(p, c, caster_length):
-    """dM/dc [N m²] by a fourth-order central difference (M is analytic in c)."""
-    c = np.asarray(c, dtype=complex)
+    """dM/dc [N m²] by a fourth-order central difference (M is analytic in c), the four
+    shifted modes solved in one call."""
+    c, l = np.broadcast_arrays(np.asarray(c, dtype=complex), np.asarray(caster_length, dtype=float))
     h = 1e-3 * (np.abs(c) + 1.0 / (2.0 * p.a))
-    f = [torque(p, c + k * h, caster_length) for k in (-2, -1, 1, 2)]
+    shifts = np.array([-2.0, -1.0, 1.0, 2.0]).reshape((4,) + (1,) * c.ndim)
+    f = torque(p, c + shifts * h, l)
     return (f[0] - 8.0 * f[1] + 8.0 * f[2] - f[3]) / (12.0 * h)
 
 
