@@ -1,10 +1,11 @@
-"""Benchmark: the stretched-string tyre's linear stages against the brush's on the same window
-(paper-damped-string against paper-damped: V 0.1-3 m/s, l 0-0.3 m).
+"""Benchmark: the stretched-string tyres' linear stages against the brush's on the same window
+(paper-damped-string and paper-damped-tread against paper-damped: V 0.1-3 m/s, l 0-0.3 m).
 
-The chart (100 x 60 grid, fast method, one process: the semi-discretisation of the extended
-state ψ, Ω, u with the rear tail's point delay, against the brush's ψ, Ω) and the Hopf curves
-(traced on the exact characteristic function; δ left out: the string has no sliding model yet,
-so the brush's δ is not part of the comparison either). Medians of three interleaved runs.
+The chart (100 x 60 grid, one process: for the glued string the semi-discretisation of the
+extended state ψ, Ω, u with the rear tail's point delay, fast method, against the brush's ψ, Ω;
+for the string with a tread, which has no state-space form, the exact chart of
+`analysis/chart_exact.py`) and the Hopf curves (traced on the exact characteristic function; δ
+left out). Medians of three interleaved runs.
 
 Run with `make benchmark`; results go to benchmarks/results/string_tyre.json (and stdout).
 """
@@ -34,7 +35,8 @@ def _timed(func):
 
 
 def main():
-    models = {name: load_config(ROOT / "configs" / f"{name}.toml").model for name in ("paper-damped", "paper-damped-string")}
+    names = ("paper-damped", "paper-damped-string", "paper-damped-tread")
+    models = {name: load_config(ROOT / "configs" / f"{name}.toml").model for name in names}
     window = hc.Window(GRID["v_min"], GRID["v_max"], GRID["l_min"], GRID["l_max"])
     executor = Executor(jobs=1)
     for p in models.values():  # compile and warm the kernels for both state dimensions
@@ -49,13 +51,13 @@ def main():
             times[name]["hopf_curves"].append(t)
             found[name] = dict(boundary_points=len(b), max_rel_error=float(np.abs(b["rel_error"]).max()), curves=len(curves))
     median = {name: {k: round(statistics.median(v), 3) for k, v in t.items()} for name, t in times.items()}
-    brush, string = median["paper-damped"], median["paper-damped-string"]
+    brush = median["paper-damped"]
     write_result(
         "string_tyre",
         dict(
             grid=GRID,
             wall_s=median,
-            ratio={k: round(string[k] / brush[k], 2) for k in brush},
+            ratio={name: {k: round(median[name][k] / brush[k], 2) for k in brush} for name in names[1:]},
             target_ratio=2.0,
             found=found,
         ),

@@ -172,22 +172,23 @@ def _rows() -> list[tuple[str, str, str, str]]:
         )
     if d := _load("string_tyre"):
         g = d["grid"]
-        rows.append(
-            (
-                "`bench_string_tyre.py`",
-                f"stretched-string tyre (paper-damped-string) against the brush (paper-damped): chart {g['n_v']} x "
-                f"{g['n_l']} and the Hopf curves on V {g['v_min']}-{g['v_max']} m/s, l {g['l_min']}-{g['l_max']} m, one core",
-                "; ".join(
-                    f"{k} {d['wall_s']['paper-damped-string'][k]} s against {d['wall_s']['paper-damped'][k]} s: {d['ratio'][k]}x"
-                    for k in d["ratio"]
-                ),
-                f"≤ {d['target_ratio']}x",
+        for name, ratio in d["ratio"].items():
+            rows.append(
+                (
+                    "`bench_string_tyre.py`",
+                    f"{'stretched-string tyre' if name.endswith('string') else 'string with a tread'} ({name}) against the "
+                    f"brush (paper-damped): chart {g['n_v']} x {g['n_l']} and the Hopf curves on V {g['v_min']}-{g['v_max']} "
+                    f"m/s, l {g['l_min']}-{g['l_max']} m, one core",
+                    "; ".join(
+                        f"{k} {d['wall_s'][name][k]} s against {d['wall_s']['paper-damped'][k]} s: {ratio[k]}x" for k in ratio
+                    ),
+                    f"≤ {d['target_ratio']}x",
+                )
             )
-        )
     if d := _load("tread_vs_brush"):
         parts = [
             f"{r['model'].removeprefix('paper-damped').lstrip('-') or 'brush'} l = {r['l']}: onset {r['onset']}, "
-            f"treadmill decay {r['treadmill_decay']}"
+            f"treadmill decay {round(r['treadmill_decay'], 3)}"
             for r in d["rows"]
         ]
         rows.append(
