@@ -92,16 +92,29 @@ def test_a_config_with_k_tread_builds_the_tread_model():
         parse_model({**table, "k_tread": -1.0})
 
 
-def test_the_exact_chart_agrees_with_a_root_search():
-    """The chart of the tread (no state-space form: counts and crossings of the exact D) against
-    the roots Newton finds from a grid of starts at every grid point."""
+def test_the_exact_chart_agrees_with_the_argument_principle():
+    """The chart of the tread (no state-space form: the count at the lowest speed changed at each
+    exact crossing, the rightmost root by Newton) against the argument principle at every grid
+    point: no root of D right of the reported growth rate (the winding of D round the
+    half-plane beyond it, up to the frequency bound), the reported exponent a root of D, and the
+    count of roots with Re λ > 0 zero exactly where the point is stable."""
+    from shimmy_cli.numerics.roots import zeros_inside
+
     s = ChartSettings(v_min=0.2, v_max=2.0, n_v=10, l_min=0.02, l_max=0.3, n_l=5)
     chart, boundaries = compute_chart(TREAD, s)
-    assert not boundaries.empty and chart["exact"].all()
+    assert not boundaries.empty and chart["exact"].all() and 0 < chart["stable"].mean() < 1
     for row in chart.itertuples():
-        roots = linear.characteristic_roots(TREAD, row.V, row.l, re_range=(-20.0, 20.0), im_max=300.0)
-        assert row.stable == (roots[0].real < 0), (row.V, row.l)
-        assert row.growth_rate == pytest.approx(roots[0].real, abs=1e-6)
+        R = 1.05 * TREAD.frequency_bound(row.l)
+
+        def D(lam, row=row):
+            return TREAD.characteristic(lam, row.V, row.l)
+
+        def beyond(x, R=R):  # the rectangle x ≤ Re λ ≤ R, |Im λ| ≤ R, counter-clockwise
+            return [x - 1j * R, R - 1j * R, R + 1j * R, x + 1j * R]
+
+        assert zeros_inside(D, beyond(row.growth_rate + 1e-4), 256) == 0, (row.V, row.l)
+        assert abs(D(complex(row.growth_rate, row.frequency))) < 1e-8 * TREAD.k * TREAD.a**3
+        assert row.stable == (zeros_inside(D, beyond(0.0), 256) == 0), (row.V, row.l)
     for b in boundaries.itertuples():
         assert abs(TREAD.characteristic(1j * b.omega, b.V, b.l)) < 1e-8 * TREAD.k * TREAD.a**3
 

@@ -56,6 +56,8 @@ class LinearCaster(Protocol):
 
     # Optional: neutral_line -> (l [m], its name), the caster length where no delayed torque acts
     # (`neutral_line` below: l = a where a model has none).
+    # Optional: polish_roots(lam0, towing_speed, caster_length, tol, max_iter) -> the roots Newton
+    # reaches from each start (nan where it fails), a compiled form of `linear.polish_roots`.
     # Optional: characteristic_parameter_derivative(name, lam, towing_speed, caster_length) -> ∂D/∂θ
     # for the parameters with a closed form, None for the others (`linear.parameter_derivative`
     # takes a central difference there).

@@ -91,7 +91,11 @@ def parameter_sensitivity(p, name: str, lam, towing_speed, caster_length):
 
 def polish_roots(p, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50) -> np.ndarray:
     """Newton's method λ ← λ - D/D_λ for D(λ) = 0 from every start in lam0 at once; each root,
-    nan where Newton does not settle (step below tol · max(1, |λ|)) within max_iter steps."""
+    nan where Newton does not settle (step below tol · max(1, |λ|)) within max_iter steps. A
+    model with its own compiled Newton (`polish_roots` method) does it there."""
+    own = getattr(p, "polish_roots", None)
+    if own is not None:
+        return own(lam0, towing_speed, caster_length, tol, max_iter)
     lam = np.array(lam0, dtype=complex).ravel()
     out = np.full(lam.shape, np.nan + 0j)
     live = np.arange(lam.size)

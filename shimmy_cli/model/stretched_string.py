@@ -95,6 +95,10 @@ class StringTreadParameters(StretchedStringParameters):
         """-M(0) per unit slip [N/rad]: the steady side force per slip angle (`tread_linear`)."""
         return float(tread_linear.side_force(self))
 
+    def polish_roots(self, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50):
+        """Newton on D from every start, compiled (`tread_linear.polish_roots`)."""
+        return tread_linear.polish_roots(self, lam0, towing_speed, caster_length, tol, max_iter)
+
     # no neutral line: with a finite tread the point entering the patch moves with the mode at
     # every caster length, so D depends on V everywhere
     neutral_line = None

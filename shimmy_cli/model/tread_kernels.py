@@ -198,46 +198,87 @@ def _solve3(M, r):
 
 
 @njit(cache=True)
-def tread_modes(c, l, a, sigma, k, kt, second_moment, yaw, rear, resonance):
-    """(A, B, U, v(0), v(L), ∫ (d - s) v ds) per mode for arrays c [1/m], l [m]: the patch's
-    three linear equations of `tread_linear._solve` (documented there), one mode at a time."""
-    n = c.size
-    out = np.empty((n, 6), dtype=np.complex128)
+def _mode(ci, l, a, sigma, k, kt, second_moment, yaw, rear, resonance, out, M, r):
+    """One mode's (A, B, U, v(0), v(L), ∫ (d - s) v ds) into out (6): the patch's three linear
+    equations of `tread_linear._solve` (documented there), in the work arrays M (3 x 3), r (3)."""
     L, s = 2.0 * a, sigma
     kappa = kt / k
     rho = kappa / (1.0 + kappa)
     beta = np.sqrt(1.0 + kappa) / s
     EL = np.exp(-beta * L)
-    M = np.zeros((3, 3), dtype=np.complex128)
-    r = np.zeros(3, dtype=np.complex128)
-    for i in range(n):
-        ci, d = c[i], a - l[i]
-        bc = beta + ci
-        g1_res = _patch_moments((beta - ci) * L)[0]
-        xiL = np.exp(-ci * L) * L * g1_res / (s**2 * bc)
-        dxiL = -ci * xiL + EL / (s**2 * bc)
-        M[0, 0] = -beta - 1.0 / s
-        M[0, 1] = EL * (beta - 1.0 / s)
-        M[0, 2] = kappa / (s**2 * bc)
-        r[0] = -yaw * rho * (1.0 + d / s)
-        M[1, 0] = EL * (1.0 / s - beta)
-        M[1, 1] = beta + 1.0 / s
-        M[1, 2] = kappa * (dxiL + xiL / s)
-        r[1] = -yaw * rho * (1.0 + (L - d) / s) - rear / (k * s**2)
-        M[2, 0] = -1.0
-        M[2, 1] = -EL
-        M[2, 2] = 1.0
-        r[2] = yaw * d / (1.0 + kappa)
-        A, B, U = _solve3(M, r)
-        G_c = _moment(ci, d, L)[0]
-        G_b = _moment(beta + 0j, d, L)[0]
-        if abs(beta - ci) * L < resonance:
-            divided = -_moment(0.5 * (beta + ci), d, L)[1]
-        else:
-            divided = (G_c - G_b) / (beta - ci)
-        G_rear = _moment(beta + 0j, L - d, L)[0]
-        out[i, 0], out[i, 1], out[i, 2] = A, B, U
-        out[i, 3] = -yaw * rho * d + A + B * EL
-        out[i, 4] = yaw * rho * (L - d) + kappa * U * xiL + A * EL + B
-        out[i, 5] = -yaw * rho * second_moment[i] + kappa * U * divided / (s**2 * bc) + A * G_b - B * G_rear
+    d = a - l
+    bc = beta + ci
+    g1_res = _patch_moments((beta - ci) * L)[0]
+    xiL = np.exp(-ci * L) * L * g1_res / (s**2 * bc)
+    dxiL = -ci * xiL + EL / (s**2 * bc)
+    M[0, 0] = -beta - 1.0 / s
+    M[0, 1] = EL * (beta - 1.0 / s)
+    M[0, 2] = kappa / (s**2 * bc)
+    r[0] = -yaw * rho * (1.0 + d / s)
+    M[1, 0] = EL * (1.0 / s - beta)
+    M[1, 1] = beta + 1.0 / s
+    M[1, 2] = kappa * (dxiL + xiL / s)
+    r[1] = -yaw * rho * (1.0 + (L - d) / s) - rear / (k * s**2)
+    M[2, 0] = -1.0
+    M[2, 1] = -EL
+    M[2, 2] = 1.0
+    r[2] = yaw * d / (1.0 + kappa)
+    A, B, U = _solve3(M, r)
+    G_c = _moment(ci, d, L)[0]
+    G_b = _moment(beta + 0j, d, L)[0]
+    if abs(beta - ci) * L < resonance:
+        divided = -_moment(0.5 * (beta + ci), d, L)[1]
+    else:
+        divided = (G_c - G_b) / (beta - ci)
+    G_rear = _moment(beta + 0j, L - d, L)[0]
+    out[0], out[1], out[2] = A, B, U
+    out[3] = -yaw * rho * d + A + B * EL
+    out[4] = yaw * rho * (L - d) + kappa * U * xiL + A * EL + B
+    out[5] = -yaw * rho * second_moment + kappa * U * divided / (s**2 * bc) + A * G_b - B * G_rear
+
+
+@njit(cache=True)
+def tread_modes(c, l, a, sigma, k, kt, second_moment, yaw, rear, resonance):
+    """(A, B, U, v(0), v(L), ∫ (d - s) v ds) per mode for arrays c [1/m], l [m] (`_mode`)."""
+    out = np.empty((c.size, 6), dtype=np.complex128)
+    M = np.empty((3, 3), dtype=np.complex128)
+    r = np.empty(3, dtype=np.complex128)
+    for i in range(c.size):
+        _mode(c[i], l[i], a, sigma, k, kt, second_moment[i], yaw, rear, resonance, out[i], M, r)
+    return out
+
+
+@njit(cache=True)
+def _torque(ci, l, a, sigma, k, kt, second_moment, resonance, buf, M, r):
+    """M per unit ψ [N m] of the mode c (`tread_linear.torque`)."""
+    _mode(ci, l, a, sigma, k, kt, second_moment, 1.0, 0.0, resonance, buf, M, r)
+    return k * (buf[5] + sigma * (a - l + sigma) * buf[3] - sigma * (a + l + sigma) * buf[4])
+
+
+@njit(cache=True)
+def newton_roots(lam0, V, l, a, sigma, k, kt, second_moment, J, b, resonance, tol, max_iter):
+    """Newton's method on D(λ) = J λ² + b λ - M(λ/V) from every start (`linear.polish_roots`),
+    dM/dc by the fourth-order central difference of `tread_linear.torque_slope`; nan where it
+    does not settle (step below tol · max(1, |λ|)) within max_iter steps."""
+    out = np.full(lam0.size, np.nan + 0j)
+    buf = np.empty(6, dtype=np.complex128)
+    M = np.empty((3, 3), dtype=np.complex128)
+    r = np.empty(3, dtype=np.complex128)
+    f = np.empty(4, dtype=np.complex128)
+    for i in range(lam0.size):
+        lam = lam0[i]
+        for _ in range(max_iter):
+            c = lam / V
+            h = 1e-3 * (abs(c) + 1.0 / (2.0 * a))
+            m = _torque(c, l, a, sigma, k, kt, second_moment, resonance, buf, M, r)
+            for j, shift in enumerate((-2.0, -1.0, 1.0, 2.0)):
+                f[j] = _torque(c + shift * h, l, a, sigma, k, kt, second_moment, resonance, buf, M, r)
+            slope = (f[0] - 8.0 * f[1] + 8.0 * f[2] - f[3]) / (12.0 * h)
+            step = -(J * lam**2 + b * lam - m) / (2.0 * J * lam + b - slope / V)
+            lam = lam + step
+            if not np.isfinite(lam):
+                break
+            if abs(step) < tol * max(1.0, abs(lam)):
+                out[i] = lam
+                break
     return out

@@ -91,6 +91,28 @@ def torque_slope(p, c, caster_length):
     return (f[0] - 8.0 * f[1] + 8.0 * f[2] - f[3]) / (12.0 * h)
 
 
+def polish_roots(p, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50):
+    """`linear.polish_roots` in one compiled loop (`tread_kernels.newton_roots`): each root
+    Newton reaches from the starts lam0, nan where it does not settle."""
+    l = float(caster_length)
+    lam = np.array(np.ravel(lam0), dtype=complex)
+    return kernels.newton_roots(
+        lam,
+        float(towing_speed),
+        l,
+        p.a,
+        p.sigma,
+        p.k,
+        p.k_tread,
+        float(second_moment(p, l)),
+        float(p.inertia(l)),
+        float(p.b_t),
+        _RESONANCE,
+        float(tol),
+        int(max_iter),
+    )
+
+
 def _out(lam, value):
     return complex(value) if np.ndim(lam) == 0 else value
 
@@ -143,17 +165,33 @@ def sliding_excess(p, towing_speed, caster_length, omega, amplitude):
     return complex(torque(p, c, caster_length, yaw=0.0, rear=1.0)) * D
 
 
+def leading_gain(p) -> float:
+    """v(0) for the tip deflection y ≡ 1 over the patch [-]: the largest share of the tips'
+    deflection the carcass passes to the leading edge (the patch's Green's function is
+    positive, so |v(0)| ≤ leading_gain · max|y| for any y), below ρ = κ/(1 + κ) by the free
+    tail's pull. From v = ρ + A e^{-βs} + B e^{-β(L - s)} and the tails' two conditions."""
+    s, L = p.sigma, 2.0 * p.a
+    kappa = tread_ratio(p)
+    rho = kappa / (1.0 + kappa)
+    beta = math.sqrt(1.0 + kappa) / s
+    E = math.exp(-beta * L)
+    A, B = np.linalg.solve([[-beta - 1.0 / s, E * (beta - 1.0 / s)], [E * (1.0 / s - beta), beta + 1.0 / s]], [rho / s, -rho / s])
+    return float(rho + A + B * E)
+
+
 def frequency_bound(p, caster_length) -> float:
     """An upper bound [1/s] on |λ| of every root with Re λ ≥ 0. There |e^{-cs}| ≤ 1, so with
-    m = max|s - d| the tip's |y| ≤ m + |U|, the carcass |v| ≤ ρ max|y| (its response is a
-    positive operator of norm ρ), hence |U| ≤ |d| + ρ (m + |U|), |U| ≤ (|d| + ρ m)/(1 - ρ), and
+    m = max|s - d| the tip's |y| ≤ m + |U|; the carcass |v| ≤ ρ max|y| (its response is a
+    positive operator of norm ρ) and at the leading edge |v(0)| ≤ g max|y| (g the
+    `leading_gain`), hence |U| ≤ |d| + g (m + |U|), |U| ≤ (|d| + g m)/(1 - g), and
     |M| ≤ k max|v| (∫|d - s| ds + σ (|d| + σ) + σ (a + l + σ)) = C: |D - J λ²| ≤ b_t |λ| + C."""
     a, s, l, L = p.a, p.sigma, caster_length, 2.0 * p.a
     d = a - l
     kappa = tread_ratio(p)
     rho = kappa / (1.0 + kappa)
+    g = leading_gain(p)
     m = max(abs(d), abs(L - d))
-    U = (abs(d) + rho * m) * (1.0 + kappa)
+    U = (abs(d) + g * m) / (1.0 - g)
     vmax = rho * (m + U)
     arm = (d**2 + (L - d) ** 2) / 2.0 if 0.0 <= d <= L else abs(L * (d - a))
     C = p.k * vmax * (arm + s * (abs(d) + s) + s * (abs(a + l) + s))
