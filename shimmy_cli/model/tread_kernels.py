@@ -256,6 +256,15 @@ def _torque(ci, l, a, sigma, k, kt, second_moment, resonance, buf, M, r):
 
 
 @njit(cache=True)
+def torque_one(c, l, a, sigma, k, kt, second_moment, resonance):
+    """M per unit ψ [N m] of one mode c (`tread_linear.torque`)."""
+    buf = np.empty(6, dtype=np.complex128)
+    M = np.empty((3, 3), dtype=np.complex128)
+    r = np.empty(3, dtype=np.complex128)
+    return _torque(c, l, a, sigma, k, kt, second_moment, resonance, buf, M, r)
+
+
+@njit(cache=True)
 def newton_roots(lam0, V, l, a, sigma, k, kt, second_moment, J, b, resonance, tol, max_iter):
     """Newton's method on D(λ) = J λ² + b λ - M(λ/V) from every start (`linear.polish_roots`),
     dM/dc by the fourth-order central difference of `tread_linear.torque_slope`; nan where it

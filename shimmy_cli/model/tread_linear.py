@@ -69,6 +69,9 @@ def torque(p, c, caster_length, yaw=1.0, rear=0.0):
     """M per unit ψ [N m] of a mode with c = λ/V [1/m] (array or scalar); with yaw = 0,
     rear = 1: per unit ground force [N] taken off at the rear edge (`_solve`)."""
     a, s, l = p.a, p.sigma, caster_length
+    if np.ndim(c) == 0 and np.ndim(l) == 0 and yaw == 1.0 and rear == 0.0:  # one mode: the tracers' case
+        l = float(l)
+        return kernels.torque_one(complex(c), l, a, s, p.k, p.k_tread, float(second_moment(p, l)), _RESONANCE)
     *_, v0, vL, patch = _solve(p, c, l, yaw, rear)
     return p.k * (patch + s * (a - l + s) * v0 - s * (a + l + s) * vL)
 

@@ -47,7 +47,9 @@ def compile_kernels(p: ModelParameters = TABLE_1, groups=GROUPS) -> float:
         from .tread_simulate import torque_first_harmonic
 
         tread = StringTreadParameters(**p.as_dict(), sigma=0.02, k_tread=5e5)
-        tread.simulate(V, l, 0.05, psi0=0.05)  # forces, advance, run
+        tread.simulate(V, l, 0.05, psi0=0.05)  # forces, advance, run; torque_one
+        tread.characteristic(np.array([1.0 + 30j]), V, l)  # tread_modes
+        tread.polish_roots(np.array([1.0 + 30j]), V, l)  # newton_roots
         torque_first_harmonic(tread, V, l, 40.0, 0.01, 32, periods=1)
     if "chart" in groups:
         linear.spectral_data(p, V, [0.1, 0.15], [20, 20], method="fast")  # step blocks, dominant root
