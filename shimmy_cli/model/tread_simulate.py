@@ -41,8 +41,9 @@ class TreadState:
 
 
 def initial_state(p, psi0: float, omega0: float, spacing: float) -> TreadState:
-    """Straight rolling (every tip on the joint's path) kicked to psi0, omega0."""
-    s = np.arange(int(np.ceil(2.0 * p.a / spacing - 1e-9))) * spacing
+    """Straight rolling (every tip on the joint's path) kicked to psi0, omega0; the tips at the
+    stations of `tread_contact.TreadPatch`."""
+    s = (np.arange(max(int(np.ceil(2.0 * p.a / spacing - 0.5 - 1e-9)), 3)) + 0.5) * spacing
     return TreadState(t=0.0, psi=float(psi0), Omega=float(omega0), s=s, G=np.zeros(s.size))
 
 
@@ -142,10 +143,11 @@ def simulate(
 
 def torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, steps_per_period, periods=4, sliding=True):
     """M̂ = (2/T) ∫ M e^{-iωt} dt [N m] of the torque for the prescribed ψ = r cos ωt, over the
-    last of `periods` periods (the tips have renewed and the carcass's memory decayed by then),
-    on tips V T / steps_per_period apart."""
+    last of `periods` periods, at least three patch transits 2a/V after the start (the tips have
+    renewed and the carcass's memory has decayed by then), on tips V T / steps_per_period apart."""
     V, l = float(towing_speed), float(caster_length)
     T = 2.0 * np.pi / omega
+    periods = max(int(periods), int(np.ceil(3.0 * p.delay(V) / T)) + 1)
     dt = T / steps_per_period
     patch = TreadPatch.build(p, V * dt, l, sliding=sliding)
     t = np.arange(steps_per_period) * dt
