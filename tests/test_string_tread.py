@@ -6,6 +6,7 @@ the series stiffness), and the chart from the exact D against a direct root sear
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -191,3 +192,49 @@ def test_the_simulator_confirms_the_criticality_on_both_boundaries():
     r0 = cone_sub * (V - V_sub)
     assert late_amplitude(*_run(TREAD.simulate(V, l, 8.0, psi0=0.5 * r0))) < 0.5 * r0
     assert late_amplitude(*_run(TREAD.simulate(V, l, 8.0, psi0=2 * r0))) > 4 * r0
+
+
+def test_the_tread_config_runs_the_commands_it_has_and_refuses_the_others(tmp_path):
+    """configs/paper-damped-tread.toml: chart, hopf (δ known, both criticalities at l = 0.15 m)
+    and simulate run; continue and label exit 2 naming what is missing, writing nothing."""
+    from typer.testing import CliRunner
+
+    from shimmy_cli import store
+    from shimmy_cli.cli import app
+
+    root = Path(__file__).resolve().parents[1]
+    config, out = str(root / "configs" / "paper-damped-tread.toml"), tmp_path / "out"
+
+    def cli(*args):
+        return CliRunner().invoke(app, list(args))
+
+    grid = ["--v-min", "0.5", "--v-max", "1.2", "--n-v", "8", "--l-min", "0.13", "--l-max", "0.2", "--n-l", "3"]
+    res = cli("chart", "--config", config, "--out", str(out), "--quiet", *grid)
+    assert res.exit_code == 0, res.output
+    res = cli("hopf", "--config", config, "--out", str(out), "--quiet")
+    assert res.exit_code == 0, res.output
+    hopf, _ = store.read_table(out / "hopf.parquet")
+    assert set(hopf["criticality"]) == {"sub", "super"} and np.isfinite(hopf["delta"]).all()
+    sim = tmp_path / "sim.parquet"
+    res = cli(
+        "simulate",
+        "--config",
+        config,
+        "--speed",
+        "0.8",
+        "--caster-length",
+        "0.2",
+        "--psi0",
+        "0.01",
+        "--t-end",
+        "2",
+        "--out",
+        str(sim),
+        "--quiet",
+    )
+    assert res.exit_code == 0 and sim.exists(), res.output
+    before = sorted(p.name for p in out.iterdir())
+    for command in (["continue", "--section", "0.15"], ["label"]):
+        res = cli(command[0], "--config", config, "--out", str(out), *command[1:])
+        assert res.exit_code == 2 and "no periodic-orbit model" in res.output and "Traceback" not in res.output
+        assert sorted(p.name for p in out.iterdir()) == before
