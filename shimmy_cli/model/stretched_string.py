@@ -118,10 +118,12 @@ class StringTreadParameters(StretchedStringParameters):
         to leading order r² (`tread_linear.sliding_excess`: the rear edge's sliding zone)."""
         return tread_linear.sliding_excess(self, towing_speed, caster_length, omega, amplitude)
 
-    def default_time_step(self, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=40):
-        from .tread_simulate import default_time_step
+    def default_time_step(self, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=None):
+        """The simulator's step (`tread_simulate.default_time_step`: 80 tips per patch by default)."""
+        from .tread_simulate import MIN_STEPS_PER_DELAY, default_time_step
 
-        return default_time_step(self, towing_speed, caster_length, steps_per_period, min_steps_per_delay)
+        steps = MIN_STEPS_PER_DELAY if min_steps_per_delay is None else min_steps_per_delay
+        return default_time_step(self, towing_speed, caster_length, steps_per_period, steps)
 
     def rest_state(self, psi0, omega0, spacing):
         from .tread_simulate import initial_state

@@ -20,10 +20,14 @@ from . import tread_kernels as kernels
 from .simulate import Simulation
 from .tread_contact import TreadPatch
 
+MIN_STEPS_PER_DELAY = 80  # tips per patch by default: twice the brush's
 
-def default_time_step(p, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=40):
+
+def default_time_step(p, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=MIN_STEPS_PER_DELAY):
     """dt [s]: at least min_steps_per_delay steps per delay 2a/V (tips per patch) and
-    steps_per_period per natural period 2π/ω_ref."""
+    steps_per_period per natural period 2π/ω_ref. The tread's cycles converge at second order
+    in dt, but a sliding zone spans few tips: two cycles of paper-damped-tread were 1.2 % and 7 %
+    from their amplitudes at 320 tips per patch with 40, 0.3 % and 3 % with 80."""
     period = 2.0 * np.pi / p.reference_frequency(caster_length)
     return float(min(p.delay(towing_speed) / min_steps_per_delay, period / steps_per_period))
 
