@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ChartSettings
 from ..model import linear
 
 LEADING = 4  # roots followed from one grid speed to the next
@@ -26,7 +25,6 @@ class ExactRowTask:
     params: object
     l: float
     V: np.ndarray
-    settings: ChartSettings
 
 
 def _roots(p, V, l, seeds):

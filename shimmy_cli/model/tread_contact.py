@@ -31,6 +31,13 @@ import numpy as np
 from . import tread_kernels as kernels
 
 
+def stations(p, spacing: float) -> np.ndarray:
+    """s = (j + 1/2) h < 2a [m] behind the leading edge, at least three: the tips' stations."""
+    L = 2.0 * p.a
+    n = max(int(np.ceil(L / spacing - 0.5 - 1e-9)), 3)
+    return (np.arange(n) + 0.5) * min(spacing, L / (n - 0.5) * (1 - 1e-12))
+
+
 @dataclass
 class TreadPatch:
     """The tips' stations and the operators on them at one caster length l [m] (spacing h [m])."""
@@ -53,10 +60,9 @@ class TreadPatch:
 
     @classmethod
     def build(cls, p, spacing: float, caster_length: float, sliding: bool = True) -> TreadPatch:
-        L, h = 2.0 * p.a, float(spacing)
-        n = max(int(np.ceil(L / h - 0.5 - 1e-9)), 3)  # tips at s = (j + 1/2) h < L
-        h = min(h, L / (n - 0.5) * (1 - 1e-12))
-        s = (np.arange(n) + 0.5) * h
+        L = 2.0 * p.a
+        s = stations(p, float(spacing))
+        n, h = s.size, 2.0 * s[0]
         gap = L - s[-1]
         # trapezoid weights from f = 0 at the leading edge, closed by f at the rear edge
         # extrapolated from the last two tips

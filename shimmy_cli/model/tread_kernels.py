@@ -265,24 +265,43 @@ def torque_one(c, l, a, sigma, k, kt, second_moment, resonance):
 
 
 @njit(cache=True)
+def _slope(c, l, a, sigma, k, kt, second_moment, resonance, buf, M, r):
+    """dM/dc [N m²] of one mode by a fourth-order central difference (M is analytic in c),
+    step 1e-3 (|c| + 1/(2a))."""
+    h = 1e-3 * (abs(c) + 1.0 / (2.0 * a))
+    out = 0.0 + 0.0j
+    for shift, weight in ((-2.0, 1.0), (-1.0, -8.0), (1.0, 8.0), (2.0, -1.0)):
+        out += weight * _torque(c + shift * h, l, a, sigma, k, kt, second_moment, resonance, buf, M, r)
+    return out / (12.0 * h)
+
+
+@njit(cache=True)
+def torque_slopes(c, l, a, sigma, k, kt, second_moment, resonance):
+    """dM/dc [N m²] per mode for arrays c [1/m], l [m] (`_slope`)."""
+    out = np.empty(c.size, dtype=np.complex128)
+    buf = np.empty(6, dtype=np.complex128)
+    M = np.empty((3, 3), dtype=np.complex128)
+    r = np.empty(3, dtype=np.complex128)
+    for i in range(c.size):
+        out[i] = _slope(c[i], l[i], a, sigma, k, kt, second_moment[i], resonance, buf, M, r)
+    return out
+
+
+@njit(cache=True)
 def newton_roots(lam0, V, l, a, sigma, k, kt, second_moment, J, b, resonance, tol, max_iter):
     """Newton's method on D(λ) = J λ² + b λ - M(λ/V) from every start (`linear.polish_roots`),
-    dM/dc by the fourth-order central difference of `tread_linear.torque_slope`; nan where it
-    does not settle (step below tol · max(1, |λ|)) within max_iter steps."""
+    dM/dc by `_slope`; nan where it does not settle (step below tol · max(1, |λ|)) within
+    max_iter steps."""
     out = np.full(lam0.size, np.nan + 0j)
     buf = np.empty(6, dtype=np.complex128)
     M = np.empty((3, 3), dtype=np.complex128)
     r = np.empty(3, dtype=np.complex128)
-    f = np.empty(4, dtype=np.complex128)
     for i in range(lam0.size):
         lam = lam0[i]
         for _ in range(max_iter):
             c = lam / V
-            h = 1e-3 * (abs(c) + 1.0 / (2.0 * a))
             m = _torque(c, l, a, sigma, k, kt, second_moment, resonance, buf, M, r)
-            for j, shift in enumerate((-2.0, -1.0, 1.0, 2.0)):
-                f[j] = _torque(c + shift * h, l, a, sigma, k, kt, second_moment, resonance, buf, M, r)
-            slope = (f[0] - 8.0 * f[1] + 8.0 * f[2] - f[3]) / (12.0 * h)
+            slope = _slope(c, l, a, sigma, k, kt, second_moment, resonance, buf, M, r)
             step = -(J * lam**2 + b * lam - m) / (2.0 * J * lam + b - slope / V)
             lam = lam + step
             if not np.isfinite(lam):

@@ -40,12 +40,6 @@ def tread_ratio(p) -> float:
     return p.k_tread / p.k
 
 
-def _moment(c, arm, L):
-    """∫_0^L (arm - s) e^{-cs} ds = arm L g1(cL) - L² g2(cL) and its derivative in c."""
-    g1, g2, dg1, dg2 = patch_moments(c * L)
-    return arm * L * g1 - L**2 * g2, L * (arm * L * dg1 - L**2 * dg2)
-
-
 def _solve(p, c, caster_length, yaw=1.0, rear=0.0):
     """(A, B, U, v(0), v(L), patch ∫ (d - s) v ds) for an array of c [1/m]: per unit ψ
     (yaw = 1, rear = 0), or per unit ground force taken off at the rear edge with ψ ≡ 0
@@ -85,13 +79,12 @@ def rear_force(p, c, caster_length):
 
 
 def torque_slope(p, c, caster_length):
-    """dM/dc [N m²] by a fourth-order central difference (M is analytic in c), the four
-    shifted modes solved in one call."""
+    """dM/dc [N m²] by a fourth-order central difference (M is analytic in c;
+    `tread_kernels._slope`)."""
     c, l = np.broadcast_arrays(np.asarray(c, dtype=complex), np.asarray(caster_length, dtype=float))
-    h = 1e-3 * (np.abs(c) + 1.0 / (2.0 * p.a))
-    shifts = np.array([-2.0, -1.0, 1.0, 2.0]).reshape((4,) + (1,) * c.ndim)
-    f = torque(p, c + shifts * h, l)
-    return (f[0] - 8.0 * f[1] + 8.0 * f[2] - f[3]) / (12.0 * h)
+    flat_c, flat_l = np.array(c.ravel(), dtype=complex), np.array(l.ravel(), dtype=float)
+    out = kernels.torque_slopes(flat_c, flat_l, p.a, p.sigma, p.k, p.k_tread, second_moment(p, flat_l), _RESONANCE)
+    return out.reshape(c.shape)
 
 
 def polish_roots(p, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50):

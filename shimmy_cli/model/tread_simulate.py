@@ -18,7 +18,7 @@ import numpy as np
 
 from . import tread_kernels as kernels
 from .simulate import Simulation
-from .tread_contact import TreadPatch
+from .tread_contact import TreadPatch, stations
 
 MIN_STEPS_PER_DELAY = 80  # tips per patch by default: twice the brush's
 
@@ -47,7 +47,7 @@ class TreadState:
 def initial_state(p, psi0: float, omega0: float, spacing: float) -> TreadState:
     """Straight rolling (every tip on the joint's path) kicked to psi0, omega0; the tips at the
     stations of `tread_contact.TreadPatch`."""
-    s = (np.arange(max(int(np.ceil(2.0 * p.a / spacing - 0.5 - 1e-9)), 3)) + 0.5) * spacing
+    s = stations(p, spacing)
     return TreadState(t=0.0, psi=float(psi0), Omega=float(omega0), s=s, G=np.zeros(s.size))
 
 
@@ -64,7 +64,7 @@ class _Stepper:
     """The contact stepped along the patch: ground positions G, the sliding set and its
     directions, one step at a time (`tread_kernels.advance`)."""
 
-    def __init__(self, p, patch: TreadPatch, G):
+    def __init__(self, patch: TreadPatch, G):
         self.patch, self.G = patch, np.ascontiguousarray(G, dtype=float)
         self.slip = np.zeros(G.size, dtype=bool)
         self.sign = np.zeros(G.size)
@@ -125,7 +125,7 @@ def simulate(
     dt = t_end / n_steps
     st = state or initial_state(p, psi0, omega0, V * dt)
     patch = TreadPatch.build(p, V * dt, l)
-    stepper = _Stepper(p, patch, _anchors_on(patch, p, st))
+    stepper = _Stepper(patch, _anchors_on(patch, p, st))
     psi, Om = float(st.psi), float(st.Omega)
     # the compiled loop runs in chunks (a multiple of record_every) so that progress can be told
     chunk = n_steps if on_step is None else max(record_every, (n_steps // 100) // record_every * record_every)
@@ -158,7 +158,7 @@ def torque_first_harmonic(p, towing_speed, caster_length, omega, amplitude, step
     psi = amplitude * np.cos(omega * t)
     # a step's torque is that of its middle (the tips' stations, `tread_contact`)
     middle = amplitude * np.cos(omega * (t + dt / 2))
-    stepper = _Stepper(p, patch, np.zeros(patch.size))
+    stepper = _Stepper(patch, np.zeros(patch.size))
     M = np.empty(steps_per_period)
     for _ in range(periods):
         for i in range(steps_per_period):

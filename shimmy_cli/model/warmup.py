@@ -49,6 +49,7 @@ def compile_kernels(p: ModelParameters = TABLE_1, groups=GROUPS) -> float:
         tread = StringTreadParameters(**p.as_dict(), sigma=0.02, k_tread=5e5)
         tread.simulate(V, l, 0.05, psi0=0.05)  # forces, advance, run; torque_one
         tread.characteristic(np.array([1.0 + 30j]), V, l)  # tread_modes
+        tread.characteristic_derivatives(np.array([1.0 + 30j]), V, l)  # torque_slopes
         tread.polish_roots(np.array([1.0 + 30j]), V, l)  # newton_roots
         torque_first_harmonic(tread, V, l, 40.0, 0.01, 32, periods=1)
     if "chart" in groups:

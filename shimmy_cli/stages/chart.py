@@ -46,7 +46,7 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
     V = np.linspace(settings.v_min, settings.v_max, settings.n_v)
     ls = np.linspace(settings.l_min, settings.l_max, settings.n_l)
     if not has_state_space(p):
-        return _exact_chart(p, settings, executor, V, ls)
+        return _exact_chart(p, executor, V, ls)
     # Low speeds (long delays) cost most: start them first for load balance.
     order = np.argsort(V)
     cols = executor.map(column, [ColumnTask(p, V[j], ls, settings) for j in order], "chart grid")
@@ -75,10 +75,10 @@ def compute_chart(p: ModelParameters, settings: ChartSettings, executor: Executo
     return chart, _boundaries(p, rows, ls)
 
 
-def _exact_chart(p, settings, executor, V, ls):
+def _exact_chart(p, executor, V, ls):
     """The chart of a model without a state-space form, from its exact D (`chart_exact`): no
     spectral radius (nan), steps_per_delay 0, every point `exact`."""
-    results = executor.map(exact_row, [ExactRowTask(p, l, V, settings) for l in ls], "chart rows (exact)")
+    results = executor.map(exact_row, [ExactRowTask(p, l, V) for l in ls], "chart rows (exact)")
     data = np.stack([r[0] for r in results])  # (n_l, n_v, 3)
     LL, VV = np.meshgrid(ls, V, indexing="ij")
     chart = pd.DataFrame(
