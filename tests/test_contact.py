@@ -267,7 +267,7 @@ def test_the_warm_up_compiles_every_kernel_the_stages_call():
         "advance_tips",
     } <= names
     assert {"step_blocks", "char_value", "dominant_root"} <= names
-    assert {"forces", "advance", "run", "torque"} <= names
+    assert {"forces", "advance", "run", "torque", "periodic_pass", "linearise"} <= names
     assert [name for module, name in called if not getattr(module, name).signatures] == []
 
 
@@ -275,13 +275,23 @@ def test_read_only_histories_use_the_warmed_kernels(damped):
     """Parquet columns are read-only arrays, for which numba would compile a second version of
     each kernel (in every worker of a fresh machine): the wrappers hand the kernels writable
     copies, so no new version is compiled after the warm-up."""
-    from shimmy_cli.model import contact_jacobian
+    from shimmy_cli.model import contact_jacobian, tread_kernels
     from shimmy_cli.model import contact_kernels as kernels
     from shimmy_cli.model import simulate as sim
+    from shimmy_cli.model.stretched_string import StringTreadParameters
     from shimmy_cli.model.warmup import compile_kernels
 
     compile_kernels()
-    compiled = {name: len(f.signatures) for name, f in vars(kernels).items() if hasattr(f, "signatures")}
+
+    def signatures():
+        return {
+            (module.__name__, name): len(f.signatures)
+            for module in (kernels, tread_kernels)
+            for name, f in vars(module).items()
+            if hasattr(f, "signatures")
+        }
+
+    compiled = signatures()
     p, V, l, T = damped.model, 0.7, 0.15, 0.14
     half = 0.05 * np.cos(2 * np.pi * np.arange(20) / 40)
     psi = np.concatenate([half, -half])
@@ -293,7 +303,10 @@ def test_read_only_histories_use_the_warmed_kernels(damped):
     contact_jacobian.torque_jacobian(p, V, l, psi, T)
     contact_jacobian.torque_delay_jacobian(p, V, l, psi, T)
     sim.state_on_orbit(p, V, l, psi, psi, T)
-    assert {name: len(f.signatures) for name, f in vars(kernels).items() if hasattr(f, "signatures")} == compiled
+    tread = StringTreadParameters(**p.as_dict(), sigma=0.02, k_tread=5e5)
+    tread.periodic_torque_derivatives(V, l, psi, T)
+    tread.state_on_orbit(V, l, psi, psi, T)
+    assert signatures() == compiled
 
 
 @pytest.mark.parametrize("amplitude", [2e-3, 0.02])

@@ -194,9 +194,9 @@ def test_the_simulator_confirms_the_criticality_on_both_boundaries():
     assert late_amplitude(*_run(TREAD.simulate(V, l, 8.0, psi0=2 * r0))) > 4 * r0
 
 
-def test_the_tread_config_runs_the_commands_it_has_and_refuses_the_others(tmp_path):
-    """configs/paper-damped-tread.toml: chart, hopf (δ known, both criticalities at l = 0.15 m)
-    and simulate run; continue and label exit 2 naming what is missing, writing nothing."""
+def test_the_tread_config_runs_through_the_commands(tmp_path):
+    """configs/paper-damped-tread.toml: chart, hopf (δ known, both criticalities at l = 0.15 m),
+    simulate, and continue, floquet and label on one section."""
     from typer.testing import CliRunner
 
     from shimmy_cli import store
@@ -233,8 +233,15 @@ def test_the_tread_config_runs_the_commands_it_has_and_refuses_the_others(tmp_pa
         "--quiet",
     )
     assert res.exit_code == 0 and sim.exists(), res.output
-    before = sorted(p.name for p in out.iterdir())
-    for command in (["continue", "--section", "0.15"], ["label"]):
-        res = cli(command[0], "--config", config, "--out", str(out), *command[1:])
-        assert res.exit_code == 2 and "no periodic-orbit model" in res.output and "Traceback" not in res.output
-        assert sorted(p.name for p in out.iterdir()) == before
+    # the periodic-orbit stages: the branch from the supercritical crossing near 0.87 m/s, on a
+    # coarse mesh; its cycles are stable (Floquet) and a simulated point agrees
+    section = tmp_path / "section.toml"
+    window = "\n[continuation]\ncaster_lengths = [0.15]\nv_min = 0.8\nv_max = 1.0\nintervals = 16\n"
+    section.write_text(Path(config).read_text() + window)
+    res = cli("label", "--config", str(section), "--out", str(tmp_path / "label"), "--quiet")
+    assert res.exit_code == 0, res.output
+    labels, _ = store.read_table(tmp_path / "label" / "labels.parquet")
+    floquet, _ = store.read_table(tmp_path / "label" / "floquet.parquet")
+    assert len(labels) >= 5 and labels["stable"].all() and (floquet["mu_max"] < 1).all()
+    simulated = labels["stable_simulation"].dropna()
+    assert len(simulated) >= 1 and simulated.astype(bool).all()

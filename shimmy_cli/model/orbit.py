@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..numerics.collocation import PeriodicMesh
+from ..numerics.floquet import monodromy_map
 from ..numerics.newton import Inadmissible, NewtonOptions, fd_jacobian, newton
 from .parameters import ModelParameters
 from .plane import resolve
@@ -179,6 +180,16 @@ class OrbitProblem:
         Jac[rows, K] -= weight * d_T
         Jac[rows, K + 1] = -weight * d_V
         return Jac
+
+    def monodromy(self, u, towing_speed):
+        """The orbit's monodromy: the model's own (`orbit_monodromy`, a tyre whose contact keeps
+        a state of its own, the tread's tips) or from the variational blocks
+        (`numerics.floquet.monodromy_map`)."""
+        Om, psi, T = self.split(u)
+        if hasattr(getattr(self.params, "base", self.params), "orbit_monodromy"):
+            self.admissible(psi, T, towing_speed)
+            return self.params.orbit_monodromy(towing_speed, self.caster_length, psi, Om, T, self.mesh)
+        return monodromy_map(self.mesh, T, self.variational_blocks(u, towing_speed))
 
     def variational_blocks(self, u, towing_speed):
         """B[i, k] (N, R + 1, d, d) of the variational equation v' = Σ_k B[i, k] v(t_i - k T/N),

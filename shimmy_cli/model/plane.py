@@ -121,6 +121,9 @@ class ParameterPlane:
     def torque_delay_jacobian(self, towing_speed, x, *args):
         return self.at(x)[0].torque_delay_jacobian(towing_speed, self.caster_length, *args)
 
+    def orbit_monodromy(self, towing_speed, x, *args):
+        return self.at(x)[0].orbit_monodromy(towing_speed, self.caster_length, *args)
+
     def default_time_step(self, towing_speed, x, *args, **kwargs):
         return self.at(x)[0].default_time_step(towing_speed, self.caster_length, *args, **kwargs)
 

@@ -85,10 +85,6 @@ class StringTreadParameters(StretchedStringParameters):
     POSITIVE = (*StretchedStringParameters.POSITIVE, "k_tread")
     RANGES = {**StretchedStringParameters.RANGES, "k_tread": (1.0, 1e12, "N/m^2")}
     UNITS = {**StretchedStringParameters.UNITS, "k_tread": "N/m^2"}
-    nonlinear_missing = (
-        "the stretched string with a tread has no periodic-orbit model yet: "
-        "chart, hopf (δ), curves (Hopf curves), simulate and treadmill work with it"
-    )
 
     @property
     def cornering_stiffness(self) -> float:
@@ -134,3 +130,31 @@ class StringTreadParameters(StretchedStringParameters):
         from .tread_simulate import simulate
 
         return simulate(self, towing_speed, caster_length, t_end, **options)
+
+    # The periodic orbits' contact (`tread_periodic`): the torque on the mesh of a periodic
+    # history, its exact derivatives, and the orbit's monodromy on the tips' state.
+    def periodic_torque(self, towing_speed, caster_length, psi, period):
+        """M [N m] on the mesh of the periodic history ψ."""
+        from .tread_periodic import contact
+
+        return contact(self, towing_speed, caster_length, psi, period).M
+
+    def periodic_torque_derivatives(self, towing_speed, caster_length, psi, period):
+        """(∂M/∂ψ [N m/rad] (N × N), ∂M/∂T [N m/s], ∂M/∂V [N s]) on the periodic history."""
+        from .tread_periodic import torque_derivatives
+
+        return torque_derivatives(self, towing_speed, caster_length, psi, period)
+
+    def orbit_monodromy(self, towing_speed, caster_length, psi, Omega, period, mesh):
+        """The orbit's monodromy matrix on (δΩ, δψ, δψ_{-1}, δG) (`tread_periodic.monodromy`)."""
+        from .tread_periodic import contact, linearise, monodromy
+
+        lin = linearise(contact(self, towing_speed, caster_length, psi, period), psi)
+        return monodromy(lin, mesh, period, self.inertia(caster_length), self.b_t)
+
+    def state_on_orbit(self, towing_speed, caster_length, psi, Omega, period, states=None):
+        """The simulator's state on the orbit at t = 0: ψ, Ω there and the periodic contact's
+        tips (`tread_periodic.state_on_orbit`)."""
+        from .tread_periodic import state_on_orbit
+
+        return state_on_orbit(self, towing_speed, caster_length, psi, Omega, period)

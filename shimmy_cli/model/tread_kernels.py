@@ -19,11 +19,12 @@ def _solve_with(y, slip, sign, limit, influence, inverse, kt):
     Schur complement on the sliding tips."""
     n = y.size
     f = np.zeros(n)
-    for j in range(n):
-        if slip[j]:
-            f[j] = sign[j] * limit[j]
-    r = kt * (y - influence @ f)
+    r = kt * y
     q = np.flatnonzero(slip)
+    for c in q:  # the carcass under the sliding forces, column by column (few of them)
+        f[c] = sign[c] * limit[c]
+        for j in range(n):
+            r[j] -= kt * influence[j, c] * f[c]
     for j in q:
         r[j] = 0.0
     u = inverse @ r
@@ -69,7 +70,10 @@ def forces(y, slip, sign, limit, influence, inverse, rear_influence, gap, spacin
     for _ in range(MAX_ACTIVE_SET_ROUNDS):
         yr = y - rear * rear_influence
         f = _solve_with(yr, slip, sign, limit, influence, inverse, kt)
-        trial = kt * (yr - influence @ f)
+        # the force each tip would have if it stuck: its own where it sticks
+        trial = f.copy()
+        for j in np.flatnonzero(slip):
+            trial[j] = kt * (yr[j] - np.dot(influence[j], f))
         new_rear = _rear_deficit(f, gap, spacing, rear_slope, sliding)
         settled = abs(new_rear - rear) <= 1e-10 * abs(rear) + 1e-300
         for j in range(n):
@@ -93,29 +97,64 @@ def torque(f, rear, weight_arm, rear_arm):
 
 
 @njit(cache=True)
-def advance(G, slip, sign, psi, patch, lead_row, lead_rear, lead_arm):
-    """End of a step (`tread_simulate._Stepper.advance`); G, slip, sign updated in place.
-    Returns the sliding fraction."""
+def _step_end(G, slip, sign, psi, patch, lead_row, lead_rear, lead_arm):
+    """The contact at a step's end (tips half a spacing behind their stations, yaw ψ): the
+    sliding tips re-anchored on their limits in G, slip and sign updated. Returns (f, rear
+    deficit, the entering tip's ground position)."""
     arm, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding = patch
     shifted = arm - spacing / 2
     y = G - shifted * psi
     f, rear = forces(y, slip, sign, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding)
     v = influence @ f + rear * rear_influence
-    n = G.size
-    sliding_count = 0
-    for j in range(n):
+    for j in range(G.size):
         if slip[j]:
             G[j] = v[j] + f[j] / kt + shifted[j] * psi
-            sliding_count += 1
-    entering = np.dot(lead_row, f) + rear * lead_rear + lead_arm * psi
-    for j in range(n - 1, 0, -1):
+    return f, rear, np.dot(lead_row, f) + rear * lead_rear + lead_arm * psi
+
+
+@njit(cache=True)
+def _shift_in(G, slip, sign, entering):
+    """Every tip one spacing back, a new (sticking) tip at the leading edge."""
+    for j in range(G.size - 1, 0, -1):
         G[j] = G[j - 1]
         slip[j] = slip[j - 1]
         sign[j] = sign[j - 1]
     G[0] = entering
     slip[0] = False
     sign[0] = 0.0
-    return sliding_count / n
+
+
+@njit(cache=True)
+def advance(G, slip, sign, psi, patch, lead_row, lead_rear, lead_arm):
+    """End of a step (`tread_simulate._Stepper.advance`); G, slip, sign updated in place.
+    Returns the sliding fraction."""
+    _, _, entering = _step_end(G, slip, sign, psi, patch, lead_row, lead_rear, lead_arm)
+    fraction = np.sum(slip) / G.size
+    _shift_in(G, slip, sign, entering)
+    return fraction
+
+
+@njit(cache=True)
+def periodic_pass(G, slip, sign, psi, psi_end, patch, weight_arm, rear_arm, lead_row, lead_rear, lead_arm, rec):
+    """One period of the contact under the prescribed mesh history ψ (`tread_periodic`): at
+    mesh instant i the torque with the tips at their stations and yaw psi[i], then the step's
+    end at yaw psi_end[i]; G, slip, sign updated in place. Returns M (N). rec: the arrays the
+    linearisation needs, filled per instant i: (forces at the torque, its sliding set, its rear
+    deficit, the same three at the step's end)."""
+    arm, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding = patch
+    f_t, slip_t, rear_t, f_a, slip_a, rear_a = rec
+    N = psi.size
+    M = np.empty(N)
+    for i in range(N):
+        f, rear = forces(
+            G - arm * psi[i], slip, sign, limit, influence, inverse, rear_influence, gap, spacing, rear_slope, kt, sliding
+        )
+        M[i] = torque(f, rear, weight_arm, rear_arm)
+        f_t[i], slip_t[i], rear_t[i] = f, slip, rear
+        f, rear, entering = _step_end(G, slip, sign, psi_end[i], patch, lead_row, lead_rear, lead_arm)
+        f_a[i], slip_a[i], rear_a[i] = f, slip, rear
+        _shift_in(G, slip, sign, entering)
+    return M
 
 
 @njit(cache=True)
@@ -310,3 +349,115 @@ def newton_roots(lam0, V, l, a, sigma, k, kt, second_moment, J, b, resonance, to
                 out[i] = lam
                 break
     return out
+
+
+@njit(cache=True)
+def _rear_gradient(f, gap, spacing, rear_slope):
+    """∂(rear deficit)/∂f [m] (`_rear_deficit` where it acts): nonzero at the last two tips."""
+    grad = np.zeros(f.size)
+    f1, f2 = f[-1], f[-2]
+    end = f1 + gap / spacing * (f1 - f2)
+    s = np.sign(end)
+    E, S = abs(end), abs(f1) - rear_slope * gap
+    denominator = 2.0 * (E - S) ** 2
+    dE, dS = s * gap * E * (E - 2.0 * S) / denominator, s * gap * E**2 / denominator
+    grad[-1] = dE * s * (1.0 + gap / spacing) + dS * np.sign(f1)
+    grad[-2] = -dE * s * gap / spacing
+    return grad
+
+
+@njit(cache=True)
+def _rows_K(Y, inverse, slip, kt):
+    """Y K (k × n) for the rows Y of the sliding set's force operator δf = K δy (`_solve_with`
+    linearised: the sliding tips' forces stay on their limits)."""
+    q = np.flatnonzero(slip)
+    Yc = Y.copy()
+    for c in q:
+        Yc[:, c] = 0.0
+    if q.size:
+        m = q.size
+        sub_t = np.empty((m, m))
+        Z = np.empty((Y.shape[0], m))
+        for a in range(m):
+            for b in range(m):
+                sub_t[a, b] = inverse[q[b], q[a]]
+            Z[:, a] = Yc @ np.ascontiguousarray(inverse[:, q[a]])
+        W = np.linalg.solve(sub_t, np.ascontiguousarray(Z.T))
+        for a in range(m):
+            Yc[:, q[a]] = -W[a]
+    out = kt * (Yc @ inverse)
+    for c in q:
+        out[:, c] = 0.0
+    return out
+
+
+@njit(cache=True)
+def _force_rows(X, slip, f, rear, inverse, rear_influence, gap, spacing, rear_slope, kt):
+    """(X L, r): rows X (k × n) of the contact's response δf = L δy with the sliding set frozen,
+    and the rear deficit's δrear = r · δy: δf = K (δy - δrear ri) and δrear = F · δf give
+    δrear = F K δy / (1 + F K ri)."""
+    k, n = X.shape
+    if rear == 0.0:
+        return _rows_K(X, inverse, slip, kt), np.zeros(n)
+    stacked = np.empty((k + 1, n))
+    stacked[:k] = X
+    stacked[k] = _rear_gradient(f, gap, spacing, rear_slope)
+    rows = _rows_K(stacked, inverse, slip, kt)
+    r = rows[k] / (1.0 + np.dot(rows[k], rear_influence))
+    XL = rows[:k].copy()
+    for a in range(k):
+        XL[a] -= np.dot(rows[a], rear_influence) * r
+    return XL, r
+
+
+@njit(cache=True)
+def linearise(records, arm, weight_arm, rear_arm, influence, inverse, rear_influence, lead, gap, spacing, rear_slope, kt):
+    """The periodic contact's response over one period (`tread_periodic.linearise`): returns
+    (δM (N + 1, D), δG_N (n, D)) for the columns (δG_0 = I, then δψ_j, j = -1..N); lead: the
+    leading edge's (row, rear term, arm)."""
+    f_t, slip_t, rear_t, f_a, slip_a, rear_a = records
+    lead_row, lead_rear, lead_arm = lead
+    N, n = f_t.shape
+    D = n + N + 2
+    state = np.zeros((n, D))
+    for j in range(n):
+        state[j, j] = 1.0
+    dM = np.zeros((N + 1, D))
+    shifted = arm - spacing / 2
+    torque_rows = np.empty((N, n))
+    X = np.empty((1, n))
+    X[0] = weight_arm
+    for i in range(N):
+        t, r = _force_rows(X, slip_t[i], f_t[i], rear_t[i], inverse, rear_influence, gap, spacing, rear_slope, kt)
+        torque_rows[i] = t[0] - rear_arm * r
+    coef = np.array([-1.0 / 8.0, 6.0 / 8.0, 3.0 / 8.0])  # ψ_{s-1}, ψ_s, ψ_{s+1} at the step's end
+    for s in range(N + 1):
+        i = s % N
+        dM[s] = torque_rows[i] @ state
+        dM[s, n + s + 1] -= np.dot(torque_rows[i], arm)
+        if s == N:
+            break
+        q = np.flatnonzero(slip_a[s])
+        m = q.size
+        X2 = np.empty((1 + m, n))
+        X2[0] = lead_row
+        for a in range(m):
+            X2[1 + a] = influence[q[a]]
+        rows, r = _force_rows(X2, slip_a[s], f_a[s], rear_a[s], inverse, rear_influence, gap, spacing, rear_slope, kt)
+        rows[0] += lead_rear * r
+        for a in range(m):
+            rows[1 + a] += rear_influence[q[a]] * r
+        y = state.copy()
+        for c in range(3):
+            y[:, n + s + c] -= shifted * coef[c]
+        new = rows @ y
+        for c in range(3):
+            new[0, n + s + c] += lead_arm * coef[c]
+            for a in range(m):
+                new[1 + a, n + s + c] += shifted[q[a]] * coef[c]
+        for a in range(m):
+            state[q[a]] = new[1 + a]
+        for j in range(n - 1, 0, -1):
+            state[j] = state[j - 1]
+        state[0] = new[0]
+    return dM, state

@@ -52,6 +52,8 @@ def compile_kernels(p: ModelParameters = TABLE_1, groups=GROUPS) -> float:
         tread.characteristic_derivatives(np.array([1.0 + 30j]), V, l)  # torque_slopes
         tread.polish_roots(np.array([1.0 + 30j]), V, l)  # newton_roots
         torque_first_harmonic(tread, V, l, 40.0, 0.01, 32, periods=1)
+        psi = 0.01 * np.sin(2 * np.pi * np.arange(24) / 24)
+        tread.periodic_torque_derivatives(V, l, psi, T)  # periodic_pass, linearise
     if "chart" in groups:
         linear.spectral_data(p, V, [0.1, 0.15], [20, 20], method="fast")  # step blocks, dominant root
         linear.semi_discretised_boundary(p, 0.5, 20.0, l, 20)  # the characteristic value

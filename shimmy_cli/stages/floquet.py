@@ -24,7 +24,7 @@ from ..executor import Executor
 from ..model.orbit import OrbitProblem
 from ..model.parameters import ModelParameters
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.floquet import crossings, leading, monodromy_map, multipliers
+from ..numerics.floquet import crossings, leading, multipliers
 from ..numerics.newton import Inadmissible
 from .base import Stage
 
@@ -45,8 +45,7 @@ BIFURCATION_COLUMNS = ["l", "V", "psi_max", "kind", "multiplier_re", "multiplier
 
 def orbit_multipliers(problem: OrbitProblem, u, towing_speed):
     """`Multipliers` of the orbit u = (Ω, ψ, [q,] T) at towing speed V."""
-    T = u[-1]
-    return multipliers(monodromy_map(problem.mesh, T, problem.variational_blocks(u, towing_speed)))
+    return multipliers(problem.monodromy(u, towing_speed))
 
 
 def refined_orbit(problem: OrbitProblem, u, towing_speed, intervals: int):
