@@ -255,41 +255,86 @@ def label(run: Run):
 
 
 @computing_command(app, name="compare-measurements", tables=("compare",))
-def compare_measurements(run: Run):
+def compare_measurements(
+    run: Run,
+    also: Optional[list[Path]] = typer.Option(
+        None,
+        "--also",
+        help="Another model config compared with the same measurements (repeatable, e.g. another tyre); its stages "
+        "run in OUT/<its name>/, and OUT/comparison_models.parquet and .png put every model side by side.",
+    ),
+):
     """Measured onset and decay speeds against the model's (linear boundary and fold).
 
     Uses the label stage's sections in the output folder (computed first if missing or stale)
     and computes the measured caster lengths they lack beside them (continuation, Floquet,
-    labels; cached, not written to the folder)."""
+    labels; cached, not written to the folder). With --also, each further model the same way in
+    its own subfolder, and each model's bias and RMS side by side."""
     from .config import compare_settings
     from .measurements import measured_table
-    from .stages.compare import summary, unit_notes
+    from .stages.compare import summary as comparison_summary
+    from .stages.compare import unit_notes
 
     settings = compare_settings(run.config, **run.overrides["compare"])
     measured_table(settings)  # the file validated before anything runs
-    (out,) = run.stages([("compare", run.overrides["compare"])])
-    s, model = summary(out["comparison"]), out["comparison_model"]
-    typer.echo(
-        f"compare-measurements {run.config.name}: {s['points']} measurements at {model['l'].nunique()} caster lengths"
-        + _origin(out)
-    )
-    for name in ("onset", "decay"):
-        d = s[name]
+    runs = [run] + _other_models(run, also or [], settings)
+    results = []
+    for r in runs:
+        (out,) = r.stages([("compare", r.overrides["compare"])])
+        s, model = comparison_summary(out["comparison"]), out["comparison_model"]
         typer.echo(
-            f"  {name:5s}: bias {d['bias']:+.4f} m/s, RMS {d['rms']:.4f} m/s, max |err| {d['max_abs']:.4f} m/s, {d['points']} pts"
+            f"compare-measurements {r.config.name}: {s['points']} measurements at {model['l'].nunique()} caster lengths"
+            + _origin(out)
         )
-    typer.echo(f"  measured decay inside the model's bistable band: {100 * s['inside_band']:.0f} %")
-    window = (out.inputs["continue"].settings["v_min"], out.inputs["continue"].settings["v_max"])
-    for note in unit_notes(out["comparison"], window, settings.speed_unit):
-        typer.echo(f"warning: {note}", err=True)
-    for r in model.itertuples():
-        if not np.isfinite(r.V_onset_model):
-            typer.echo(f"warning: l = {r.l:g} m: the rectilinear motion does not lose stability in the speed window", err=True)
-        elif not np.isfinite(r.V_decay_model):
+        for name in ("onset", "decay"):
+            d = s[name]
             typer.echo(
-                f"warning: l = {r.l:g} m: no stable limit cycle reaches the onset speed {r.V_onset_model:.3g} m/s", err=True
+                f"  {name:5s}: bias {d['bias']:+.4f} m/s, RMS {d['rms']:.4f} m/s, max |err| {d['max_abs']:.4f} m/s, "
+                f"{d['points']} pts"
             )
-    _report_written(out.paths)
+        typer.echo(f"  measured decay inside the model's bistable band: {100 * s['inside_band']:.0f} %")
+        window = (out.inputs["continue"].settings["v_min"], out.inputs["continue"].settings["v_max"])
+        for note in unit_notes(out["comparison"], window, settings.speed_unit):
+            typer.echo(f"warning: {note}", err=True)
+        for m in model.itertuples():
+            if not np.isfinite(m.V_onset_model):
+                typer.echo(
+                    f"warning: {r.config.name}, l = {m.l:g} m: the rectilinear motion does not lose stability in the speed "
+                    "window",
+                    err=True,
+                )
+            elif not np.isfinite(m.V_decay_model):
+                typer.echo(
+                    f"warning: {r.config.name}, l = {m.l:g} m: no stable limit cycle reaches the onset speed "
+                    f"{m.V_onset_model:.3g} m/s",
+                    err=True,
+                )
+        _report_written(out.paths)
+        results.append((r.config, out))
+    if len(runs) > 1:
+        from .stages.compare import write_side_by_side
+
+        _report_written(write_side_by_side(results, settings, run.out, run.formats))
+
+
+def _other_models(run: Run, paths: list[Path], settings) -> list[Run]:
+    """The runs of the --also configs: the same measurements (the first config's resolved
+    settings), each in OUT/<its name>/; refused before any work where a name repeats."""
+    from dataclasses import replace
+
+    from .config import compare_settings
+    from .options import out_dir
+
+    runs, names = [], {run.config.name}
+    for path in paths:
+        config = caster_plane(load_config(path))
+        if config.name in names:
+            raise ShimmyInputError(f"--also {path}: a config named {config.name!r} is already compared")
+        names.add(config.name)
+        given = {"measurements": settings.measurements, "speed_unit": settings.speed_unit}
+        compare_settings(config, **given)
+        runs.append(replace(run, config=config, out=out_dir(run.out / config.name, config), overrides={"compare": given}))
+    return runs
 
 
 @app.command()

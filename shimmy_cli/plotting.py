@@ -398,10 +398,25 @@ def surface_figure(branches, title="", params=None):
 def _section_grid(n):
     ncol = min(3, max(1, n))
     nrow = int(np.ceil(n / ncol)) if n else 1
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4 * ncol, 3 * nrow), squeeze=False)
+    width = 4 * ncol if ncol > 1 else 5.6  # one panel wide enough for a legend in two columns
+    fig, axes = plt.subplots(nrow, ncol, figsize=(width, 3 * nrow), squeeze=False)
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
     return fig, axes.ravel()
+
+
+def _sections_legend(fig, handles, title) -> None:
+    """The sections figures' title (top left) and legend (below the panels, as many columns as
+    the figure's width holds: a one-panel figure is narrow), then the layout around them."""
+    width, height = fig.get_size_inches()
+    ncol = max(1, min(len(handles), int(width // 2.6)))
+    rows = int(np.ceil(len(handles) / ncol))
+    below, above = 0.1 + 0.18 * rows, 0.25  # inches for the legend and the title
+    fig.set_size_inches(width, height + below + above)
+    fig.suptitle(title, x=0.02, ha="left", fontsize=11)
+    fig.legend(handles=handles, fontsize=7, ncol=ncol, loc="lower center", frameon=False)
+    total = height + below + above
+    fig.tight_layout(rect=(0, below / total, 1, 1 - above / total))
 
 
 def _section_title(params, value) -> str:
@@ -471,9 +486,7 @@ def bifurcation_figure(branches, params=None, title=""):
     if folded:
         handles.append(Line2D([], [], marker="o", color="#d73027", ls="none", label="fold"))
     handles += _hopf_handles(drawn)
-    fig.suptitle(f"Sections: {title}", x=0.02, ha="left")
-    fig.legend(handles=handles, fontsize=7, ncol=len(handles), loc="upper right", frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.965))
+    _sections_legend(fig, handles, f"Sections: {title}")
     return fig
 
 
@@ -544,9 +557,7 @@ def labelled_sections_figure(branches, labels, title="", max_sections=9, bifurca
         if kind in seen:
             handles.append(Line2D([], [], marker=marker, color=colour, mfc="none", ls="none", label=text))
     handles += _hopf_handles(drawn_hopf)
-    fig.suptitle(f"Limit cycles and their stability: {title}", x=0.02, ha="left")
-    fig.legend(handles=handles, fontsize=7, ncol=min(len(handles), 4), loc="upper right", frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.93 if len(handles) > 4 else 0.96))
+    _sections_legend(fig, handles, f"Limit cycles and their stability: {title}")
     return fig
 
 
@@ -726,6 +737,43 @@ def comparison_figure(comparison, model, chart, branches, labels, params, title=
             axs.vlines(speeds, 0, 1, transform=axs.get_xaxis_transform(), color=colour, lw=0.8, alpha=0.7)
         _hold_points(axs, rows[["V_onset", "V_decay"]].to_numpy(float))
         axs.set_title(f"l = {l:.3g} m (lines: measured onset/decay)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+MODEL_COLOURS = ("#1f4e79", "#c0392b", "#2e7d32", "#8e44ad", "#d35400")
+
+
+def models_comparison_figure(comparison, models, summaries):
+    """Several models against one measurement set (`compare-measurements --also`): each model's
+    onset and decay speeds over the measured caster lengths and the bistable band between them
+    (its nonlinear chart there: stable left of the band, shimmy right of it), the measured
+    onsets and decays, and each model's bias and RMS in the legend. models: [(name, its
+    comparison_model table)]."""
+    fig, ax = plt.subplots(figsize=(8.6, 4.8))
+    stats = summaries.set_index("model")
+    for k, (name, m) in enumerate(models):
+        colour = MODEL_COLOURS[k % len(MODEL_COLOURS)]
+        m = m.sort_values("l")
+        l, onset, decay = (m[c].to_numpy(float) for c in ("l", "V_onset_model", "V_decay_model"))
+        band = np.isfinite(onset) & np.isfinite(decay)
+        if band.sum() > 1:
+            ax.fill_betweenx(l, decay, onset, where=band, color=colour, alpha=0.15, lw=0)
+        r = stats.loc[name]
+        text = (
+            f"{name}: onset bias {r.onset_bias:+.3f}, RMS {r.onset_rms:.3f}; "
+            f"decay bias {r.decay_bias:+.3f}, RMS {r.decay_rms:.3f} m/s"
+        )
+        ax.plot(onset, l, "-o", color=colour, ms=4, lw=1.2, label=text, clip_on=False)
+        ax.plot(decay, l, "--s", color=colour, ms=5, mfc="none", lw=1.2, clip_on=False)
+    ax.plot(comparison["V_onset"].to_numpy(), comparison["l"].to_numpy(), "k+", ms=8, label="measured onset")
+    ax.plot(comparison["V_decay"].to_numpy(), comparison["l"].to_numpy(), "kx", ms=6, label="measured decay")
+    ax.plot([], [], "k-o", ms=4, label="model onset (exact loss of stability)")
+    ax.plot([], [], "k--s", ms=5, mfc="none", label="model decay (fold of the stable cycles); shaded: bistable")
+    ax.set_xlabel("belt speed V [m/s]")
+    ax.set_ylabel("caster length l [m]")
+    ax.set_title("Models against the same measurements", fontsize=10)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=1, frameon=False)
     fig.tight_layout()
     return fig
 

@@ -168,3 +168,33 @@ def test_the_comparison_axes_hold_every_measured_point():
     lo, hi = ax.get_xlim()
     assert lo < 0.2 and hi > 4.3
     plt.close(fig)
+
+
+def test_several_models_against_the_same_measurements(tmp_path, damped):
+    """--also: a second model (the damper changed) compared with the same file in its own
+    subfolder; comparison_models.parquet holds each model's bias and RMS, equal to those of its
+    own comparison table; a config name given twice is refused before any work."""
+    rows = pd.read_csv(EXAMPLE, comment="#")
+    measured = tmp_path / "at-0.15.csv"
+    rows[np.isclose(rows["l"], 0.15)].to_csv(measured, index=False)
+    model = "".join(f"{k} = {v!r}\n" for k, v in damped.model.as_dict().items() if k != "b_t")
+    tables = "\n[chart]\nn_v = 30\nn_l = 5\nl_min = 0.1\nl_max = 0.2\n\n[continuation]\ncaster_lengths = [0.15]\n"
+    configs = []
+    for name, b_t in (("brush", 0.61), ("stiffer-damper", 0.7)):
+        configs.append(tmp_path / f"{name}.toml")
+        configs[-1].write_text(f"[model]\n{model}b_t = {b_t}\n{tables}")
+    out = tmp_path / "out"
+    args = ["compare-measurements", "--config", str(configs[0]), "--measurements", str(measured), "--out", str(out)]
+    result = CliRunner().invoke(app, [*args, "--also", str(configs[1]), "--quiet"])
+    assert result.exit_code == 0, result.output
+    summary, _ = store.read_table(out / "comparison_models.parquet")
+    assert list(summary["model"]) == ["brush", "stiffer-damper"] and (out / "comparison_models.png").is_file()
+    for folder, row in zip((out, out / "stiffer-damper"), summary.itertuples(), strict=True):
+        own, _ = store.read_table(folder / "comparison.parquet")
+        assert row.onset_bias == pytest.approx(own["dV_onset"].mean())
+        assert row.decay_rms == pytest.approx(np.sqrt(np.mean(own["dV_decay"] ** 2)))
+    # more damping raises the onset: the second model's onset bias is the lower
+    assert summary["onset_bias"].iloc[1] < summary["onset_bias"].iloc[0]
+    again = tmp_path / "again"
+    result = CliRunner().invoke(app, [*args[:-2], "--out", str(again), "--also", str(configs[0])])
+    assert result.exit_code == 2 and "already compared" in result.output and not again.exists()

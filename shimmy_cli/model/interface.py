@@ -88,6 +88,11 @@ class NonlinearCaster(LinearCaster, Protocol):
         """G (N, R + 1): G[i, k] = ∂M(t_i)/∂ψ(t_i - k T/N) for perturbations that need not be
         periodic (the variational equation's delayed terms), R steps of memory."""
 
+    # Optional, in place of torque_delay_jacobian: orbit_monodromy(towing_speed, caster_length,
+    # psi, Omega, period, mesh) -> the monodromy matrix of the orbit's variational equation on a
+    # state of the model's choosing (the tread: δΩ, δψ, δψ_{-1} and its tips' ground positions,
+    # a contact whose memory is a state rather than a delay; `OrbitProblem.monodromy`).
+
     def default_time_step(self, towing_speed, caster_length, steps_per_period=64, min_steps_per_delay=40) -> float:
         """The simulator's time step dt [s] at (V, l)."""
 

@@ -135,6 +135,56 @@ def summary(comparison: pd.DataFrame) -> dict:
     return out
 
 
+MODEL_COLUMNS = [
+    "model",
+    "tyre",
+    "onset_bias",
+    "onset_rms",
+    "onset_max_abs",
+    "decay_bias",
+    "decay_rms",
+    "decay_max_abs",
+    "onset_points",
+    "decay_points",
+    "inside_band",
+]
+
+
+def model_summaries(results) -> pd.DataFrame:
+    """One row per model (MODEL_COLUMNS, speeds in m/s): its bias (mean of measured minus model),
+    RMS and max |error| of onset and decay against the same measurements, and the fraction of
+    measured decays inside its bistable band. results: [(config, the compare stage's output)]."""
+    rows = []
+    for config, out in results:
+        s = summary(out["comparison"])
+        row = dict(model=config.name, tyre=config.model.tyre, inside_band=s["inside_band"])
+        for name in ("onset", "decay"):
+            row |= {f"{name}_{k}": s[name][k] for k in ("bias", "rms", "max_abs")} | {f"{name}_points": s[name]["points"]}
+        rows.append(row)
+    return pd.DataFrame(rows, columns=MODEL_COLUMNS)
+
+
+def write_side_by_side(results, settings: CompareSettings, folder, formats) -> list:
+    """comparison_models.parquet (`model_summaries`) and comparison_models.png (every model's
+    onset and decay speeds and its bistable band with the measurements) in `folder`."""
+    from pathlib import Path
+
+    from .. import store
+    from ..plotting import models_comparison_figure
+    from ..provenance import metadata
+
+    first = results[0][0]
+    inputs = {config.name: out.input_hash for config, out in results}
+    meta = metadata("compare_models", first, settings.as_dict(), inputs=inputs, content=file_hash(settings.measurements))
+    table = model_summaries(results)
+    table.attrs["units"] = {c: "m/s" for c in MODEL_COLUMNS if c.endswith(("bias", "rms", "max_abs"))}
+    folder = Path(folder)
+    paths = [store.write_table(table, folder / "comparison_models.parquet", meta)]
+    models = [(config.name, out["comparison_model"]) for config, out in results]
+    fig = models_comparison_figure(results[0][1]["comparison"], models, table)
+    return paths + store.save_figure(fig, folder / "comparison_models", formats)
+
+
 def _known_and_missing(settings: CompareSettings, label_output):
     """(measured table, the measured caster lengths that the label stage's sections lack)."""
     measured = measured_table(settings)
