@@ -208,6 +208,9 @@ class SpeedModel:
         split, h, h_grad = fold_kind(orbit, u, V, any_fold=True)
         l, N = orbit.caster_length, orbit.N
         size = self._steps(x)
+        if h_grad is None:  # no kink condition (`fold_kind`): central differences, a smooth fold
+            F_theta = self._residual_sensitivity(x, orbit, u, V, sens.REL_STEP * size, None)
+            return sens.smooth_fold_sensitivity(orbit, u, V, F_theta)[0]
         h_theta = sens.residual_sensitivity(
             lambda y: np.array([kf.kink_margin(self.params(y), u, V, l, N, split)]), x, sens.REL_STEP * size
         )[0]
@@ -406,6 +409,8 @@ def fold_kind(orbit, u, V, any_fold=False):
     from .sensitivity import smooth_fold_sensitivity
 
     p, l, N = orbit.params, orbit.caster_length, orbit.N
+    if not kf.has_kink_condition(p):  # a tyre without the brush's kink condition: a smooth fold
+        return None, float("nan"), None
     split = kf.split_between_zones(p, u, V, l, N)
     h, h_grad, _ = kf.kink_margin(p, u, V, l, N, split, gradient=True)
     at_kink = (

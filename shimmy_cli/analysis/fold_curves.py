@@ -83,7 +83,8 @@ def trace_way(task: FoldTask, way: float):
     p, s, fs, l0, V0, u0 = task.params, task.settings, task.fold_settings, task.l0, task.V0, task.u0
     orbit_set = fc.Orbits(p, PeriodicMesh(s.intervals, s.degree))
     N = orbit_set.mesh.size
-    x_split = fc.split_between_zones(p, u0, V0, l0, N)
+    kinks = fc.has_kink_condition(p)
+    x_split = fc.split_between_zones(p, u0, V0, l0, N) if kinks else None
     args = dict(orbits=orbit_set, x_split=x_split, v_min=s.v_min, v_max=s.v_max, stop_amplitude=fs.stop_amplitude)
     r0, T0 = float(np.max(np.abs(u0[N : 2 * N]))), float(u0[-1])
     scale = np.concatenate([np.full(N, r0 * 2 * np.pi / T0), np.full(N, r0), [T0], [0.05], [axis_unit(p)]])
@@ -103,7 +104,7 @@ def trace_way(task: FoldTask, way: float):
 
     def smooth_from(u, V, l, heading):
         return fc.trace_smooth_fold(
-            orbit_set, u, V, l, heading, fs.stop_amplitude, window, on_corner=kink_from, **_smooth_options(fs)
+            orbit_set, u, V, l, heading, fs.stop_amplitude, window, on_corner=kink_from if kinks else None, **_smooth_options(fs)
         )
 
     def onward(pts):
@@ -128,7 +129,10 @@ def trace_way(task: FoldTask, way: float):
         switches += 1
         return onward(pts)
 
-    pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options, directions=(way,))
+    if kinks:
+        pts, why = fc.trace_kink_fold(args, np.append(u0, V0), l0, options, directions=(way,))
+    else:  # a tyre without the brush's kink condition: every fold by the tracer that takes corners
+        pts, why = None, "no fold found beside it"
     if pts is None:  # not a fold at a kink: a smooth one, followed this way in l
         pts = smooth_from(u0, V0, l0, (0.0, way))
         if pts[-1].kind == FoldKind.END and len(pts) == 1:

@@ -90,6 +90,13 @@ class Orbits:
         return (self.residual(u, V, l + h) - self.residual(u, V, l - h)) / (2 * h)
 
 
+def has_kink_condition(p) -> bool:
+    """Whether the model's folds at a kink can be continued by the kink condition h = 0 (the
+    brush's fresh-tip kinematics, `kink_margin`); other tyres' folds are all followed by
+    `trace_smooth_fold`, which takes corners."""
+    return hasattr(getattr(p, "base", p), "sliding_coefficient")
+
+
 def sliding_zones(p: ModelParameters, u, V, l, N):
     """(front-most x of the rear sliding zone [m], the contact field) of the orbit u (l the
     second coordinate of p's plane: `plane.resolve`)."""
