@@ -185,17 +185,35 @@ def _rows() -> list[tuple[str, str, str, str]]:
                     f"≤ {d['target_ratio']}x",
                 )
             )
+        if c := d.get("continuation"):
+            brush, tread = c["paper-damped"], c["paper-damped-tread"]
+            rows.append(
+                (
+                    "`bench_string_tyre.py`",
+                    "continuation of one section (l = 0.15 m, V 0.5-1.0 m/s, the configs' mesh, one process): the string "
+                    "with a tread (paper-damped-tread) against the brush (paper-damped)",
+                    f"{tread['s_per_point']} s a point ({tread['points']} points) against {brush['s_per_point']} s "
+                    f"({brush['points']}): {d['continuation_ratio']}x",
+                    f"≤ {d['target_ratio']}x",
+                )
+            )
     if d := _load("tread_vs_brush"):
         parts = [
             f"{r['model'].removeprefix('paper-damped').lstrip('-') or 'brush'} l = {r['l']}: onset {r['onset']}, "
-            f"treadmill decay {round(r['treadmill_decay'], 3)}"
+            f"decay (fold) {r.get('decay_fold')}, treadmill decay {round(r['treadmill_decay'], 3)}"
             for r in d["rows"]
         ]
+        for m in d.get("against_example", []):
+            parts.append(
+                f"{m['model']} against the example set: onset bias {m['onset_bias']:+.4f}, RMS {m['onset_rms']:.4f}; "
+                f"decay bias {m['decay_bias']:+.4f}, RMS {m['decay_rms']:.4f}"
+            )
         rows.append(
             (
                 "`bench_tread_vs_brush.py`",
                 "paper-damped on the string with a tread (paper-damped-tread, equal cornering stiffness) against the brush: "
-                "exact onset and the treadmill protocol's decay speed on each simulator [m/s]",
+                "exact onset, decay at the fold of the cycles, the treadmill protocol's decay on each simulator, and each "
+                "model against the example set (simulated from the brush) [m/s]",
                 "; ".join(parts),
                 "",
             )
