@@ -66,26 +66,36 @@ def forces(y, slip, sign, limit, influence, inverse, rear_influence, gap, spacin
         return _solve_with(y, slip, sign, limit, influence, inverse, kt), 0.0
     n = y.size
     rear = 0.0
-    f = np.zeros(n)
+    f = _solve_with(y, slip, sign, limit, influence, inverse, kt)
+    b = np.zeros(n)  # K ri on the current set: f moves along it as the rear deficit changes
+    have_b = False
     for _ in range(MAX_ACTIVE_SET_ROUNDS):
         yr = y - rear * rear_influence
-        f = _solve_with(yr, slip, sign, limit, influence, inverse, kt)
         # the force each tip would have if it stuck: its own where it sticks
         trial = f.copy()
         for j in np.flatnonzero(slip):
             trial[j] = kt * (yr[j] - np.dot(influence[j], f))
         new_rear = _rear_deficit(f, gap, spacing, rear_slope, sliding)
         settled = abs(new_rear - rear) <= 1e-10 * abs(rear) + 1e-300
+        changed = False
         for j in range(n):
             over = abs(trial[j]) > limit[j]
             s = np.sign(trial[j])
             if over != slip[j] or (over and s != sign[j]):
-                settled = False
+                changed = True
             slip[j] = over
             if over:
                 sign[j] = s
-        if settled:
+        if settled and not changed:
             return f, rear
+        if changed:  # a new set: solve again
+            f = _solve_with(y - new_rear * rear_influence, slip, sign, limit, influence, inverse, kt)
+            have_b = False
+        else:  # the same set: f is linear in the deficit (the same f as a solve, without one)
+            if not have_b:
+                b = _solve_with(rear_influence, slip, sign, np.zeros(n), influence, inverse, kt)
+                have_b = True
+            f = f - (new_rear - rear) * b
         rear = new_rear
     return f, rear
 
