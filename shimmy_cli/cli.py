@@ -325,16 +325,17 @@ def _other_models(run: Run, paths: list[Path], settings) -> list[Run]:
     from .config import compare_settings
     from .options import out_dir
 
-    runs, names = [], {run.config.name}
-    for path in paths:
+    configs, names = [], {run.config.name}
+    given = {"measurements": settings.measurements, "speed_unit": settings.speed_unit}
+    for path in paths:  # every one checked before any folder is made
         config = caster_plane(load_config(path))
         if config.name in names:
             raise ShimmyInputError(f"--also {path}: a config named {config.name!r} is already compared")
         names.add(config.name)
-        given = {"measurements": settings.measurements, "speed_unit": settings.speed_unit}
+        require_sliding_model(config.model, f"--also {path} (the decay speeds are folds of limit cycles)")
         compare_settings(config, **given)
-        runs.append(replace(run, config=config, out=out_dir(run.out / config.name, config), overrides={"compare": given}))
-    return runs
+        configs.append(config)
+    return [replace(run, config=c, out=out_dir(run.out / c.name, c), overrides={"compare": given}) for c in configs]
 
 
 @app.command()

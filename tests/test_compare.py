@@ -173,7 +173,8 @@ def test_the_comparison_axes_hold_every_measured_point():
 def test_several_models_against_the_same_measurements(tmp_path, damped):
     """--also: a second model (the damper changed) compared with the same file in its own
     subfolder; comparison_models.parquet holds each model's bias and RMS, equal to those of its
-    own comparison table; a config name given twice is refused before any work."""
+    own comparison table; a config name given twice, or a model without limit cycles, is refused
+    before any work."""
     rows = pd.read_csv(EXAMPLE, comment="#")
     measured = tmp_path / "at-0.15.csv"
     rows[np.isclose(rows["l"], 0.15)].to_csv(measured, index=False)
@@ -198,3 +199,7 @@ def test_several_models_against_the_same_measurements(tmp_path, damped):
     again = tmp_path / "again"
     result = CliRunner().invoke(app, [*args[:-2], "--out", str(again), "--also", str(configs[0])])
     assert result.exit_code == 2 and "already compared" in result.output and not again.exists()
+    # a model without limit cycles (the glued string) is refused before the first model runs
+    glued = ROOT / "configs" / "paper-damped-string.toml"
+    result = CliRunner().invoke(app, [*args[:-2], "--out", str(again), "--also", str(glued)])
+    assert result.exit_code == 2 and "no sliding model" in result.output and not again.exists()

@@ -1,5 +1,6 @@
 """The tread's contact on a periodic yaw history: the collocation's torque, its exact
-derivatives and the orbit's monodromy (docs/theory.md, "Periodic orbits of the tread").
+derivatives and the orbit's monodromy (docs/theory.md, "String carcass with a brush tread":
+periodic orbits).
 
 The orbit's mesh t_i = i T/N (ψ_i given) is also the contact's clock: mesh instant i is the
 middle of a step of the simulator's kind (`tread_simulate`), tips a spacing h = V T/N apart at
