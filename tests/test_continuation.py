@@ -282,3 +282,23 @@ def test_a_branch_that_runs_onto_an_earlier_ones_cycles_ends_joined():
     assert _joins(own + retrace, [first]) == (4, 0)
     beside = [r | dict(V=r["V"] + 0.01 * 0.25) for r in retrace]
     assert _joins(own + beside, [first]) is None
+
+
+def test_a_branch_that_turns_back_onto_itself_at_a_corner_ends_there_without_a_fold():
+    """A branch that stops at a corner (a fold at a kink) and then retraces its own cycles is
+    cut at the corner, marked joined to itself: the turn is no fold (the cycles on both sides
+    are the same ones) and changes no stability; a smooth fold before the corner stays."""
+    from shimmy_cli.analysis.branches import BranchKind, _joins, turned_back_at
+
+    up = [dict(V=0.4 + 0.01 * k, T=0.2, psi_max=0.001 * k, kind="regular", smooth=True) for k in range(12)]
+    up[3] |= dict(kind="fold", smooth=True)  # a smooth fold earlier on the branch
+    up[-1] |= dict(kind="fold", smooth=False)  # the corner where it turned back
+    back = [r | dict(kind="regular", smooth=True, V=r["V"] - 0.002) for r in up[::-1][1:9]]
+    rows = up + back
+    k, joined = _joins(rows, [])
+    assert joined == 0 and k > len(up) - 1
+    assert turned_back_at(rows, k) == len(up) - 1
+    assert rows[turned_back_at(rows, k)]["kind"] == BranchKind.FOLD
+    # a retrace that follows no corner is cut where it starts
+    plain = [r | dict(kind="regular", smooth=True) for r in rows]
+    assert turned_back_at(plain, k) == k

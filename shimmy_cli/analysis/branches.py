@@ -273,6 +273,8 @@ def continue_section(task: SectionTask, traced: dict | None = None):
         cut = _joins(rows, earlier)
         if cut is not None:  # it retraces an earlier branch from point k on: it ends there
             (k, joined), end, V_end = cut, "", math.nan
+            if joined == len(earlier):  # onto itself: the turn before is a corner not passed
+                k = turned_back_at(rows, k)
             rows = [dict(r) for r in rows[: k + 1]]
             rows[-1]["kind"] = str(BranchKind.JOINED)
             orbits = orbits[orbits["point"] <= k]
@@ -280,6 +282,17 @@ def continue_section(task: SectionTask, traced: dict | None = None):
         orbit_frames.append(orbits.assign(branch_id=bid))
         earlier.append(rows)
     return branch_rows, orbit_frames
+
+
+def turned_back_at(rows: list, k: int, within: int = 10) -> int:
+    """Where a branch that retraces its own cycles from point k on turned back: the last fold
+    at a kink (`smooth` False) in the `within` points before k, else k. Such a turn is a corner
+    the continuation did not pass (the cycles on both sides are the same ones), not a fold:
+    the branch ends there, and no stability changes at it."""
+    for i in range(k, max(k - within, 0) - 1, -1):
+        if rows[i]["kind"] == BranchKind.FOLD and not rows[i].get("smooth", True):
+            return i
+    return k
 
 
 def _joins(rows: list, earlier: list, tol=0.1, behind=3, run=5) -> tuple[int, int] | None:
