@@ -20,7 +20,11 @@ groups = os.environ.get(KERNELS_VARIABLE, ",".join(PRELOADED)).split(",")
 if groups == ["chart"]:  # `shimmy chart`: its workers' grid work alone (no pandas, no other stage)
     from .analysis import chart_grid  # noqa: E402, F401
 else:
-    from .stages import registry  # noqa: E402, F401 - every stage module, pandas, scipy, numba
+    from .stages import registry  # noqa: E402, F401
+
+    dict(registry.STAGES)  # every stage module imported (pandas, scipy, numba with them)
+
+import joblib.externals.loky.process_executor  # noqa: E402, F401 - each worker's own loop: 0.25 s otherwise
 
 try:  # the kernels the command uses (launch names them): a cold cache compiles no others
     compile_kernels(groups=groups)

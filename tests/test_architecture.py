@@ -91,6 +91,11 @@ def test_the_import_graph_of_the_package_has_no_circle():
     assert _circles(graph) == []
 
 
+def test_each_registered_stage_is_named_as_its_module_is_listed():
+    assert list(registry.STAGES) == list(registry.MODULES)
+    assert all(registry.STAGES[name].name == name for name in registry.STAGES)
+
+
 def test_below_the_front_ends_only_the_registry_imports_stage_modules():
     """No stage module imports another, nor does the graph machinery or anything below the
     stages (analysis, model, numerics): only the registry, and the front ends (the command

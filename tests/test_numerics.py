@@ -178,7 +178,9 @@ def test_newton_stall_gives_up_early_where_no_root_exists_and_changes_nothing_wh
 
 
 def test_bracketed_roots_agree_with_brent_on_each_bracket():
-    from shimmy_cli.numerics.roots import bracketed_roots, brentq
+    from scipy.optimize import brentq
+
+    from shimmy_cli.numerics.roots import bracketed_roots
 
     funcs = [np.cos, lambda x: x**3 - 2, lambda x: np.exp(x) - 5, lambda x: np.tanh(50 * (x - 0.3)), lambda x: x - 1]
     lo, hi = np.array([1.0, 0.0, 0.0, -1.0, 1.0]), np.array([2.0, 3.0, 4.0, 2.0, 3.0])
@@ -190,6 +192,17 @@ def test_bracketed_roots_agree_with_brent_on_each_bracket():
     expected = [brentq(g, a, b, xtol=1e-14, rtol=1e-14) for g, a, b in zip(funcs[:4], lo, hi, strict=False)]
     assert np.allclose(roots, [*expected, 1.0], rtol=1e-13)  # a root at a bracket's end is that end
     assert np.isnan(bracketed_roots(f, [0.0], [1.0])[0])  # cos has no sign change on [0, 1]
+
+
+def test_scalar_brentq_agrees_with_scipys_and_refuses_no_sign_change():
+    from scipy.optimize import brentq as scipy_brentq
+
+    from shimmy_cli.numerics.roots import brentq
+
+    for g, a, b in [(np.cos, 1.0, 2.0), (lambda x: x**3 - 2, 0.0, 3.0), (lambda x: np.tanh(50 * (x - 0.3)), -1.0, 2.0)]:
+        assert brentq(g, a, b, xtol=1e-12, rtol=1e-12) == pytest.approx(scipy_brentq(g, a, b, xtol=1e-12), abs=1e-11)
+    with pytest.raises(ValueError, match="change sign"):
+        brentq(np.cos, 0.0, 1.0)
 
 
 def test_zeros_inside_counts_known_zeros_and_refuses_one_on_the_contour():

@@ -22,7 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import contact_kernels as kernels
+
+def _kernels():
+    """The compiled loops (`contact_kernels`), imported on first use: the figures and a chart's
+    main process import this module's callers without computing a contact (numba's import 0.3 s)."""
+    from . import contact_kernels
+
+    return contact_kernels
 
 
 def roll(caster_length, x0, q0, psi0, s, psi):
@@ -70,7 +76,7 @@ def segment_integrals(p, l, xa, ga, xb, gb, sliding=True, clip_rear=None, gradie
     shape = xa.shape
     clip = np.ones(shape, dtype=bool) if clip_rear is None else np.broadcast_to(clip_rear, shape)
     flat = [as_kernel_array(np.ravel(v)) for v in (xa, ga, xb, gb)]
-    moment, force, *grads = kernels.segment_integrals(
+    moment, force, *grads = _kernels().segment_integrals(
         p.a, p.sliding_coefficient, float(l), *flat, bool(sliding), as_kernel_array(np.ravel(clip), bool), bool(gradients)
     )
     if not gradients:
@@ -134,7 +140,7 @@ def patch_integrals(p, caster_length, x, q_trial, sliding=True):
 def _patch_integrals_1d(p, l, x, q_trial, sliding):
     """`patch_integrals` at one instant (the simulator's hot path), compiled."""
     x, g = as_kernel_array(x), as_kernel_array(q_trial)
-    moment, force = kernels.instant_integrals(p.a, p.sliding_coefficient, float(l), x, g, bool(sliding), REAR_RAMP)
+    moment, force = _kernels().instant_integrals(p.a, p.sliding_coefficient, float(l), x, g, bool(sliding), REAR_RAMP)
     return p.k * moment, p.k * force
 
 
@@ -164,7 +170,7 @@ class TipState:
         """Move on by ds at yaw ψ: re-anchor sliding tips, add a tip at the leading edge and
         drop the tips that have left the patch but the last of them. Returns (x, q clamped,
         sliding)."""
-        self.x0, self.q0, self.psi0, self.s, x, q, sliding = kernels.advance_tips(
+        self.x0, self.q0, self.psi0, self.s, x, q, sliding = _kernels().advance_tips(
             p.a, p.sliding_coefficient, float(caster_length), self.x0, self.q0, self.psi0, self.s, float(psi), float(ds)
         )
         return x, q, sliding
@@ -172,7 +178,7 @@ class TipState:
     def torque(self, p, caster_length, psi, ds=0.0) -> float:
         """Contact torque about the joint [N m] after a further travel ds at yaw ψ."""
         l, travel = float(caster_length), self.s + ds
-        moment = kernels.tips_torque(
+        moment = _kernels().tips_torque(
             p.a, p.sliding_coefficient, l, self.x0, self.q0, self.psi0, travel, float(psi), True, REAR_RAMP
         )
         return p.k * moment
@@ -207,7 +213,7 @@ def periodic_integrals(p, towing_speed, caster_length, psi, period, sliding=True
     if sliding and not odd:  # the collocation residual's: its tips kept for the Jacobian at the same orbit
         moment, force = _followed(p, caster_length, psi, ds)[:2]
         return p.k * moment, p.k * force
-    moment, force = kernels.periodic_integrals(
+    moment, force = _kernels().periodic_integrals(
         p.a,
         p.sliding_coefficient,
         float(caster_length),
@@ -231,7 +237,7 @@ def _followed(p, caster_length, psi, ds):
     tenth of the two kernels' cost)."""
     key = (p.a, p.sliding_coefficient, float(caster_length), float(ds), psi.tobytes())
     if _LAST[0] != key:
-        out = kernels.followed_integrals(
+        out = _kernels().followed_integrals(
             p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), _max_steps(p, ds), REAR_RAMP
         )
         _LAST[:] = [key, out]
@@ -260,7 +266,7 @@ def periodic_contact(p, towing_speed, caster_length, psi, period, sliding=True) 
     psi = as_kernel_array(psi)
     n = psi.size
     ds = towing_speed * period / n
-    xs, qts = kernels.follow_tips(
+    xs, qts = _kernels().follow_tips(
         p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), bool(sliding), _max_steps(p, ds)
     )
     ages = len(xs)

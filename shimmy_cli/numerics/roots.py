@@ -12,12 +12,14 @@ def sign_changes(g, zero_tol=0.0) -> np.ndarray:
     return np.flatnonzero(s[:-1] * s[1:] < 0)
 
 
-def brentq(f, lo, hi, **options):
-    """scipy.optimize.brentq, imported on first use: scipy.optimize takes about 0.6 s to import,
-    which every command would pay at start-up."""
-    from scipy.optimize import brentq as scipy_brentq
-
-    return scipy_brentq(f, lo, hi, **options)
+def brentq(f, lo, hi, xtol=1e-12, rtol=1e-12) -> float:
+    """The root of a scalar f in [lo, hi] (f(lo), f(hi) of opposite signs) by `bracketed_roots`
+    to xtol + rtol |x|: scipy.optimize's brentq without its import (about 0.5 s, which each
+    worker of a chart would pay). ValueError where f does not change sign."""
+    root = bracketed_roots(lambda x, k: np.array([f(float(v)) for v in x]), [lo], [hi], xtol=xtol, rtol=rtol)[0]
+    if not np.isfinite(root):
+        raise ValueError(f"f does not change sign on [{lo}, {hi}]")
+    return float(root)
 
 
 def bracketed_roots(f, lo, hi, xtol=1e-14, rtol=1e-14, max_iter=200) -> np.ndarray:
