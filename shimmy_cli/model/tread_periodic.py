@@ -31,7 +31,7 @@ from . import tread_kernels as kernels
 from .tread_contact import TreadPatch
 
 TOL = 1e-13  # the tips' state repeats to this fraction of its size
-_WARM: dict = {}  # the last periodic state by (model, l, N, tips): the next call's start
+_WARM: dict = {}  # the last periodic state (stations, G) by (model, l, N, tips): the next call's start
 _CLOSURE: dict = {}  # LU of I - Φ of the last linearisation, by the same key: a Newton step
 
 
@@ -68,7 +68,7 @@ def periodic_contact(p, towing_speed, caster_length, psi, period) -> PeriodicCon
     patch = TreadPatch.build(p, h, caster_length)
     n = patch.size
     key = (p, float(caster_length), N, n)
-    G = _WARM.get(key, np.zeros(n)).copy()
+    G = _warm_start(key, patch.x)
     slip, sign = np.zeros(n, dtype=np.bool_), np.zeros(n)
     ends = step_ends(psi)
     lead = (np.ascontiguousarray(patch.lead[0]), float(patch.lead[1]), float(patch.lead_arm))
@@ -94,8 +94,18 @@ def periodic_contact(p, towing_speed, caster_length, psi, period) -> PeriodicCon
             G = start + scipy.linalg.lu_solve(closure, G - start)
             previous = None
     _WARM.clear()  # one entry: the continuation's next iterate is this one's neighbour
-    _WARM[key] = G.copy()
+    _WARM[key] = (patch.x, G.copy())
     return PeriodicContact(patch, M, G.copy(), rec, done, key)
+
+
+def _warm_start(key, x) -> np.ndarray:
+    """The tips' ground positions [m] to start from: the last periodic state's, interpolated to
+    the stations x where the spacing changed the tips' count (a neighbour on the branch), else
+    zeros."""
+    for (p, l, N, _), (x_last, G_last) in _WARM.items():
+        if (p, l, N) == key[:3]:
+            return G_last.copy() if x_last.size == x.size else np.interp(x, x_last[::-1], G_last[::-1])
+    return np.zeros(x.size)
 
 
 _LAST: dict = {}  # the last periodic contact by its history: residual and Jacobian share it
