@@ -18,11 +18,13 @@ history, `TipState`) and the collocation (a periodic yaw history, `periodic_cont
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 
+@functools.cache
 def _kernels():
     """The compiled loops (`contact_kernels`), imported on first use: the figures and a chart's
     main process import this module's callers without computing a contact (numba's import 0.3 s)."""

@@ -25,6 +25,7 @@ Units: V [m/s], l [m], λ [1/s], D [N m].
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -34,6 +35,7 @@ from .brush_linear import axis_solution, patch_moments, second_moment
 _RESONANCE = 1e-4  # |β - c| L below which ξ's integral uses the derivative at the midpoint
 
 
+@functools.cache
 def _kernels():
     """The compiled loops (`tread_kernels`), imported on first use: importing numba costs a
     brush-only command's main process 0.3 s."""

@@ -18,11 +18,14 @@ others are.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
 
 
+@functools.cache
 def _compiled():
     """The compiled loops (`characteristic_kernels`), imported on first use: a process that
     only validates settings (a command's main process, whose workers build the maps) does not
