@@ -61,8 +61,8 @@ def test_the_kink_condition_in_closed_form_equals_the_contact_kernel(damped, tra
 
 def test_fold_curves_pass_through_the_section_folds(traced):
     """Every section fold lies on a fold curve within 0.1 % in V; each curve runs from the
-    continuation's window (l_max = 0.3 m) through a switch (the fold at a kink turns smooth) to
-    where its fold cycle vanishes."""
+    continuation's window (l_max = 0.3 m) through a switch (the fold at a kink turns smooth, at
+    one place) to where its fold cycle vanishes."""
     _, _, folds, curves, notes = traced
     assert curves["curve_id"].nunique() == 2 and not notes
     for row in folds.itertuples():
@@ -75,7 +75,10 @@ def test_fold_curves_pass_through_the_section_folds(traced):
         c = c.sort_values("point")
         kinds = c["kind"].to_numpy()
         assert "window" in (kinds[0], kinds[-1]) and np.isclose(c.loc[c["kind"] == "window", "l"], 0.3).all()
-        assert (kinds == "switch").sum() == 1  # where the fold at a kink turns smooth
+        # where the fold at a kink turns smooth: one place, though the tracer may switch there
+        # more than once (a smooth stretch meeting a corner where the kink condition holds again)
+        switch_l = c.loc[c["kind"] == "switch", "l"]
+        assert len(switch_l) >= 1 and np.ptp(switch_l) < 0.015
         assert (~c["smooth"]).sum() >= 5 and c["smooth"].sum() >= 1
         ends.append(kinds[-1] if kinds[0] == "window" else kinds[0])
     # both reach their vanishing fold cycle (next to a degenerate Hopf point)

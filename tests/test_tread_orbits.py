@@ -124,3 +124,24 @@ def test_the_cone_cycle_below_a_subcritical_crossing_is_unstable_and_separates()
     r = problem.amplitude(u)
     (inside_8, inside_16), (_, outside) = late
     assert inside_16 < inside_8 < 0.8 * r and outside > 3 * r
+
+
+def test_a_branch_leaves_its_subcritical_hopf_point_towards_larger_cycles():
+    """At σ = 10 mm the first cycle on the cone of the subcritical crossing differs in shape
+    from a sinusoid enough that the old choice of the first step (towards a sinusoid of a
+    larger amplitude) went back to the Hopf point. The branch's first steps must grow the
+    cycle with V moving away from the crossing (below it: subcritical), as the cone says."""
+    from dataclasses import replace
+
+    from shimmy_cli.analysis.branches import follow_branch
+    from shimmy_cli.config import ContinuationSettings
+
+    p = replace(TREAD, sigma=0.01)
+    (V_sub, w_sub), _ = linear.exact_boundaries(p, L, 0.3, 0.6)[:2]
+    _, delta, cone = hopf_quantities(p, V_sub, L, w_sub)
+    assert delta > 0 and cone < 0
+    s = ContinuationSettings(caster_lengths=(L,), v_min=0.3, v_max=0.6, max_points=4)
+    branch = follow_branch(OrbitProblem(p, L, PeriodicMesh(40, 3)), V_sub, w_sub, cone, s)
+    V = np.array([pt.p for pt in branch.points])
+    psi_max = np.array([pt.data["psi_max"] for pt in branch.points])
+    assert len(V) == 4 and np.all(np.diff(V) < 0) and np.all(np.diff(psi_max) > 0) and V[-1] < V_sub

@@ -139,8 +139,6 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
             break
     else:
         return None
-    V_ahead = V_cr + 1.2 * r0 / cone_slope
-    ahead = np.append(problem.guess(1.2 * r0, omega, V_ahead), V_ahead)
     scale = np.append(problem.scale(r_scale, u0[-1], guess * (r_scale / r0)), 0.05)
     opts = cont.ContinuationOptions(
         step=s.step,
@@ -153,8 +151,12 @@ def follow_branch(problem: OrbitProblem, V_cr, omega, cone_slope, s: Continuatio
         scale=scale,
         newton=NewtonOptions(tol=s.newton_tol, max_iter=s.newton_max_iter, stall=2),
     )
-    # the branch starts at r0 and moves to larger amplitudes first
-    return cont.continue_branch(HopfBranchProblem(problem, 0.5 * r0), u0, V0, ahead - np.append(u0, V0), opts)
+    # the branch starts at u0 and moves to larger amplitudes first, away from the Hopf point: the
+    # first cycle scaled up (its own shape: against a sinusoid's guess the cycle's difference in
+    # shape could outweigh the amplitude's, and pick the way back to the Hopf point) with V
+    # moved along the cone
+    away = np.append(0.2 * u0[:-1], [0.0, 0.2 * problem.amplitude(u0) / cone_slope])
+    return cont.continue_branch(HopfBranchProblem(problem, 0.5 * r0), u0, V0, away, opts)
 
 
 def step_limit(speeds: np.ndarray, V_cr: float) -> float:
