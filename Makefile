@@ -78,6 +78,7 @@ benchmark: setup
 	$(BIN)/python benchmarks/bench_multiplier_order.py
 	$(BIN)/python benchmarks/bench_string_tyre.py
 	$(BIN)/python benchmarks/bench_tread_vs_brush.py
+	$(BIN)/python benchmarks/bench_tread_sigma_limit.py
 	$(BIN)/python benchmarks/bench_commands.py
 	$(BIN)/python benchmarks/bench_fit_profile.py
 	$(BIN)/python benchmarks/bench_fit.py

@@ -218,6 +218,20 @@ def _rows() -> list[tuple[str, str, str, str]]:
                 "",
             )
         )
+    if d := _load("tread_sigma_limit"):
+        parts = []
+        for intervals, m in d["meshes"].items():
+            shifts = ", ".join(f"{1000 * r['value']:g} mm: {r['onset_shift']:+.4f} / {r['fold_shift']:+.4f}" for r in m["tread"])
+            parts.append(f"{intervals} intervals, brush onset {m['brush']['onset']} / fold {m['brush']['fold']}; σ = {shifts}")
+        rows.append(
+            (
+                "`bench_tread_sigma_limit.py`",
+                f"the string with a tread ({d['config']}, l = {d['l']} m) as σ shrinks against its brush limit "
+                f"(k_brush = k k_t / (k + k_t) = {d['k_brush']} N/m²): onset / fold shifts from the brush's [m/s]",
+                "; ".join(parts),
+                "",
+            )
+        )
     if d := _load("fit"):
         two, one = d["jobs_2"], d["jobs_1"]
         rows.append(
