@@ -177,6 +177,31 @@ def test_newton_stall_gives_up_early_where_no_root_exists_and_changes_nothing_wh
         NewtonOptions(stall=0)
 
 
+def test_newton_with_reused_jacobians_finds_the_same_root_with_fewer_jacobians():
+    """A chord method on a 3 x 3 system (x_i³ + x_i - c_i coupled weakly): reuse = 4 reaches the
+    root Newton reaches, to 1e-12, forming fewer Jacobians; the root is checked by its residual."""
+    from shimmy_cli.numerics.newton import NewtonOptions, newton
+
+    c = np.array([2.0, 10.0, 0.5])
+    A = np.array([[0.0, 0.1, 0.0], [0.1, 0.0, 0.1], [0.0, 0.1, 0.0]])
+    count = []
+
+    def F(x):
+        return x**3 + x + A @ x - c
+
+    def J(x):
+        count.append(1)
+        return np.diag(3 * x**2 + 1) + A
+
+    plain = newton(F, J, np.array([1.2, 2.0, 0.4]), NewtonOptions(tol=1e-13, max_iter=30))
+    n_plain, count[:] = len(count), []
+    chord = newton(F, J, np.array([1.2, 2.0, 0.4]), NewtonOptions(tol=1e-13, max_iter=30, reuse=4))
+    assert plain.converged and chord.converged and np.max(np.abs(F(chord.x))) <= 1e-13
+    assert np.allclose(chord.x, plain.x, atol=1e-12) and len(count) < n_plain
+    with pytest.raises(ValueError, match="reuse"):
+        NewtonOptions(reuse=0)
+
+
 def test_bracketed_roots_agree_with_brent_on_each_bracket():
     from scipy.optimize import brentq
 

@@ -47,6 +47,9 @@ NULL_WEIGHT = 0.1  # a parameter with more than this weight in such a direction 
 KINK_MARGIN = 1e-3
 CORNER_SLOPE = 1e-3
 PREDICTED_ITERATIONS = 6  # Newton from a cycle predicted along its tangent; beyond, from the last cycle
+# an amplitude's cycle starts next to the one solved there at the previous x: one Jacobian
+# (5 ms on 40 intervals) serves several iterations (a residual: 0.5 ms)
+CHORD = 4
 FOLD_TOL = 1e-5  # relative tolerance in Ω(0) of the fold's turning point (V to ~1e-10)
 PARAMETER_COLUMNS = ["parameter", "start", "estimate", "std_error", "ci_low", "ci_high", "identified", "unit", "note"]
 RESIDUAL_COLUMNS = ["l", "run", "quantity", "V", "measured", "std", "model_start", "model_fit", "residual"]
@@ -273,12 +276,14 @@ class SpeedModel:
         tangent = self.tangents.get((l, V))
         if tangent is not None and self.last_x is not None:  # the cycle predicted along its tangent
             x0, u0, du = tangent
-            u, ok = orbit.solve(V, u0 + du @ (self.last_x - x0), tol=self.cont.newton_tol, max_iter=PREDICTED_ITERATIONS)
+            u, ok = orbit.solve(
+                V, u0 + du @ (self.last_x - x0), tol=self.cont.newton_tol, max_iter=CHORD * PREDICTED_ITERATIONS, reuse=CHORD
+            )
             if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(u0):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)
         if last is not None:
-            u, ok = orbit.solve(V, last, tol=self.cont.newton_tol)
+            u, ok = orbit.solve(V, last, tol=self.cont.newton_tol, max_iter=CHORD * 20, reuse=CHORD)
             if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(last):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)

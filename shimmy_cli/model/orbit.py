@@ -212,13 +212,14 @@ class OrbitProblem:
         B[:, 0, 1, 0] += 1.0
         return B
 
-    def solve(self, towing_speed, u0, tol=1e-10, max_iter=20):
-        """Newton at fixed V from u0: (u, converged)."""
+    def solve(self, towing_speed, u0, tol=1e-10, max_iter=20, reuse=1):
+        """Newton at fixed V from u0: (u, converged); reuse > 1: each Jacobian serves up to that
+        many iterations (`NewtonOptions.reuse`; max_iter then counts iterations, not Jacobians)."""
         r = newton(
             lambda x: self.residual(x, towing_speed),
             lambda x: self.jacobian(x, towing_speed)[0],
             u0,
-            NewtonOptions(tol=tol, max_iter=max_iter),
+            NewtonOptions(tol=tol, max_iter=max_iter, reuse=reuse),
         )
         return r.x, r.converged
 

@@ -25,13 +25,17 @@ class NewtonOptions:
 
     tol = inf checks the step only; step_tol = None sets it to 1000 tol. stall: give up
     once max|F| has not halved in that many iterations in a row (None: never), where Newton
-    cycles between the pieces of a non-smooth problem that has no solution nearby.
+    cycles between the pieces of a non-smooth problem that has no solution nearby. reuse: the
+    iterations one Jacobian (its LU) serves (a chord method; 1: Newton), formed afresh as soon
+    as a step fails to halve max|F|: where a Jacobian costs many residuals and the start is
+    close, more iterations for fewer Jacobians.
     """
 
     tol: float = 1e-9
     max_iter: int = 12
     step_tol: float | None = None
     stall: int | None = None
+    reuse: int = 1
 
     def __post_init__(self):
         if not self.tol > 0:
@@ -42,6 +46,8 @@ class NewtonOptions:
             raise ValueError(f"NewtonOptions: step_tol = {self.step_tol!r} must be positive")
         if self.stall is not None and not (isinstance(self.stall, int) and self.stall >= 1):
             raise ValueError(f"NewtonOptions: stall = {self.stall!r} must be a positive integer")
+        if not (isinstance(self.reuse, int) and self.reuse >= 1):
+            raise ValueError(f"NewtonOptions: reuse = {self.reuse!r} must be a positive integer")
 
     @property
     def effective_step_tol(self) -> float:
@@ -74,29 +80,55 @@ def newton(residual, jacobian, x0, options: NewtonOptions | None = None) -> Newt
     o = options or NewtonOptions()
     jacobian = jacobian or (lambda x: fd_jacobian(residual, x))
     x = np.array(x0, dtype=float)
-    J = None
+    J, lu, served = None, None, o.reuse
     try:
         f = residual(x)
         best, since = float(np.max(np.abs(f))), 0
         for it in range(1, o.max_iter + 1):
-            J = jacobian(x)
+            if served >= o.reuse:
+                J, lu, served = jacobian(x), None, 0
             try:
-                dx = np.linalg.solve(J, -f) if J.shape[0] == J.shape[1] else np.linalg.lstsq(J, -f, rcond=None)[0]
+                if J.shape[0] != J.shape[1]:
+                    dx = np.linalg.lstsq(J, -f, rcond=None)[0]
+                elif o.reuse == 1:
+                    dx = np.linalg.solve(J, -f)
+                else:
+                    lu = lu or _lu_factor(J)
+                    dx = _lu_solve(lu, -f)
             except np.linalg.LinAlgError:
                 return NewtonResult(x, it, math.inf, False, J)
+            served += 1
             x = x + dx
             if not np.all(np.isfinite(x)):
                 return NewtonResult(x, it, math.inf, False, J)
+            previous = float(np.max(np.abs(f)))
             f = residual(x)
             res = float(np.max(np.abs(f)))
             if res <= o.tol and np.max(np.abs(dx)) < o.effective_step_tol * max(1.0, np.max(np.abs(x))):
                 return NewtonResult(x, it, res, True, J)
+            if res > 0.5 * previous:
+                served = o.reuse  # the old Jacobian no longer contracts: a fresh one
             best, since = (res, 0) if res <= 0.5 * best else (best, since + 1)
             if o.stall is not None and since >= o.stall:
                 return NewtonResult(x, it, res, False, J)
         return NewtonResult(x, o.max_iter, float(np.max(np.abs(f))), False, J)
     except Inadmissible:
         return NewtonResult(np.array(x0, dtype=float), o.max_iter, math.inf, False, J)
+
+
+def _lu_factor(J):
+    import scipy.linalg
+
+    lu, piv = scipy.linalg.lu_factor(J, check_finite=False)
+    if not np.all(np.isfinite(lu)) or np.any(np.diag(lu) == 0):
+        raise np.linalg.LinAlgError("singular Jacobian")
+    return lu, piv
+
+
+def _lu_solve(lu, b):
+    import scipy.linalg
+
+    return scipy.linalg.lu_solve(lu, b, check_finite=False)
 
 
 def solve_complex(residual, x0, jacobian=None, options: NewtonOptions | None = None, positive=True, rel_step=1e-7):
