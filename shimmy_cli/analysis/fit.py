@@ -29,6 +29,8 @@ Units: SI, speeds m/s.
 from __future__ import annotations
 
 import functools
+import math
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -48,8 +50,12 @@ KINK_MARGIN = 1e-3
 CORNER_SLOPE = 1e-3
 PREDICTED_ITERATIONS = 6  # Newton from a cycle predicted along its tangent; beyond, from the last cycle
 # an amplitude's cycle starts next to the one solved there at the previous x: one Jacobian
-# (5 ms on 40 intervals) serves several iterations (a residual: 0.5 ms)
-CHORD = 4
+# (5 ms on 40 intervals) serves several iterations (a residual: 0.5 ms); a solve that stops
+# contracting (next to a fold) gives up after CHORD_STALL iterations that do not halve it
+CHORD, CHORD_STALL = 4, 3
+# an evaluation whose caster lengths took less than this [s] all together the last time runs
+# here: a worker's share of it would cost less than sending the caches there and back
+POOL_WORTH = 0.5
 FOLD_TOL = 1e-5  # relative tolerance in Ω(0) of the fold's turning point (V to ~1e-10)
 PARAMETER_COLUMNS = ["parameter", "start", "estimate", "std_error", "ci_low", "ci_high", "identified", "unit", "note"]
 RESIDUAL_COLUMNS = ["l", "run", "quantity", "V", "measured", "std", "model_start", "model_fit", "residual"]
@@ -73,6 +79,7 @@ class SpeedModel:
     points: tuple = ()  # (l, V) of the measured amplitudes
     cycles: dict = field(default_factory=dict)  # (l, V) -> the last stable cycle solved there
     executor: object = None  # where the caster lengths of an evaluation go (None: all here)
+    task_seconds: float = math.inf  # what the last evaluation's caster lengths took [s] (`POOL_WORTH`)
     evaluations: int = 0  # calls of predict
     scale: tuple = ()  # each free parameter's size, for the difference steps (default max(|x|, 1e-3))
     predicted: dict = field(default_factory=dict)  # l -> (onset, decay, amplitudes there) of the last evaluation
@@ -101,15 +108,21 @@ class SpeedModel:
         """(onsets, decays) at each caster length [m/s] and the amplitude [rad] at each of
         `points`; nan where the model has none. With an executor each caster length is one
         task (its caches go with it and come back: what each length solves depends on its
-        own earlier solves alone, so the numbers are those of an evaluation here)."""
+        own earlier solves alone, so the numbers are those of an evaluation here), unless the
+        last evaluation took under POOL_WORTH seconds: then all here."""
         if self.last_x is not None and np.array_equal(self.last_x, x) and len(self.predicted) == len(self.ls):
             return self.predict_last()  # the same x again (the fit's start, then least_squares' first call)
         self.evaluations += 1
         self.last_x = np.array(x, dtype=float)
-        if self.executor is None or len(self.ls) < 2:
-            return self._predict(x)
-        for caches in self.executor.submit(_predict_at, [(self._at(l), x) for l in self.ls])():
+        if self.executor is None or len(self.ls) < 2 or self.task_seconds < POOL_WORTH:
+            t0 = time.perf_counter()
+            out = self._predict(x)
+            self.task_seconds = time.perf_counter() - t0
+            return out
+        self.task_seconds = 0.0
+        for caches, seconds in self.executor.submit(_predict_at, [(self._at(l), x) for l in self.ls])():
             self._merge(caches)
+            self.task_seconds += seconds
         return self.predict_last()
 
     def predict_last(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -277,13 +290,18 @@ class SpeedModel:
         if tangent is not None and self.last_x is not None:  # the cycle predicted along its tangent
             x0, u0, du = tangent
             u, ok = orbit.solve(
-                V, u0 + du @ (self.last_x - x0), tol=self.cont.newton_tol, max_iter=CHORD * PREDICTED_ITERATIONS, reuse=CHORD
+                V,
+                u0 + du @ (self.last_x - x0),
+                tol=self.cont.newton_tol,
+                max_iter=CHORD * PREDICTED_ITERATIONS,
+                reuse=CHORD,
+                stall=CHORD_STALL,
             )
             if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(u0):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)
         if last is not None:
-            u, ok = orbit.solve(V, last, tol=self.cont.newton_tol, max_iter=CHORD * 20, reuse=CHORD)
+            u, ok = orbit.solve(V, last, tol=self.cont.newton_tol, max_iter=CHORD * 20, reuse=CHORD, stall=CHORD_STALL)
             if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(last):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)
@@ -440,10 +458,12 @@ def _jacobian_at(item):
 
 
 def _predict_at(item):
-    """The caches (the prediction among them, `predicted`) of a one-length model at x."""
+    """The caches (the prediction among them, `predicted`) of a one-length model at x, and the
+    seconds that took."""
     model, x = item
+    t0 = time.perf_counter()
     model._predict(x)
-    return model.caches()
+    return model.caches(), time.perf_counter() - t0
 
 
 def peak_amplitude(orbit, u) -> float:

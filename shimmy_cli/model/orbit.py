@@ -212,14 +212,15 @@ class OrbitProblem:
         B[:, 0, 1, 0] += 1.0
         return B
 
-    def solve(self, towing_speed, u0, tol=1e-10, max_iter=20, reuse=1):
+    def solve(self, towing_speed, u0, tol=1e-10, max_iter=20, reuse=1, stall=None):
         """Newton at fixed V from u0: (u, converged); reuse > 1: each Jacobian serves up to that
-        many iterations (`NewtonOptions.reuse`; max_iter then counts iterations, not Jacobians)."""
+        many iterations (`NewtonOptions.reuse`; max_iter then counts iterations, not Jacobians);
+        stall: give up after that many iterations in a row that do not halve the residual."""
         r = newton(
             lambda x: self.residual(x, towing_speed),
             lambda x: self.jacobian(x, towing_speed)[0],
             u0,
-            NewtonOptions(tol=tol, max_iter=max_iter, reuse=reuse),
+            NewtonOptions(tol=tol, max_iter=max_iter, reuse=reuse, stall=stall),
         )
         return r.x, r.converged
 
