@@ -10,16 +10,19 @@ take about 30 s, the contact model's about 20 s more.
 
 from __future__ import annotations
 
+import functools
+import importlib
 import os
 import sys
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
-GROUPS = {  # kernel group: the module that holds it
-    "chart": PACKAGE / "numerics" / "characteristic_kernels.py",
-    "contact": PACKAGE / "model" / "contact_kernels.py",
-    "tread": PACKAGE / "model" / "tread_kernels.py",  # the string with a tread's contact
+MODULES = {  # kernel group: the module that holds it (in this package)
+    "chart": "numerics.characteristic_kernels",
+    "contact": "model.contact_kernels",
+    "tread": "model.tread_kernels",  # the string with a tread's contact
 }
+GROUPS = {group: PACKAGE.joinpath(*name.split(".")).with_suffix(".py") for group, name in MODULES.items()}
 # the groups a command's workers load before any work: the brush's; the tread's load on the
 # first use of that tyre (0.6 s), which a brush study should not pay
 PRELOADED = ("chart", "contact")
@@ -60,3 +63,11 @@ def cold_note(command: str) -> str | None:
         f"note: the numba kernels ({', '.join(missing)}) are not in their cache yet: this run compiles them once "
         "(up to a minute; `python -m shimmy_cli.model.warmup` does it ahead, as `make setup` does)"
     )
+
+
+@functools.cache
+def compiled(group: str):
+    """The module of a kernel group, imported on its first use: importing it imports numba
+    (0.3 s), which a process that computes none of the group's kernels (a chart's main process,
+    the figures) should not pay."""
+    return importlib.import_module(f"{__package__}.{MODULES[group]}")

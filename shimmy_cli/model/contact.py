@@ -18,19 +18,11 @@ history, `TipState`) and the collocation (a periodic yaw history, `periodic_cont
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-
-@functools.cache
-def _kernels():
-    """The compiled loops (`contact_kernels`), imported on first use: the figures and a chart's
-    main process import this module's callers without computing a contact (numba's import 0.3 s)."""
-    from . import contact_kernels
-
-    return contact_kernels
+from ..kernel_cache import compiled
 
 
 def roll(caster_length, x0, q0, psi0, s, psi):
@@ -78,7 +70,7 @@ def segment_integrals(p, l, xa, ga, xb, gb, sliding=True, clip_rear=None, gradie
     shape = xa.shape
     clip = np.ones(shape, dtype=bool) if clip_rear is None else np.broadcast_to(clip_rear, shape)
     flat = [as_kernel_array(np.ravel(v)) for v in (xa, ga, xb, gb)]
-    moment, force, *grads = _kernels().segment_integrals(
+    moment, force, *grads = compiled("contact").segment_integrals(
         p.a, p.sliding_coefficient, float(l), *flat, bool(sliding), as_kernel_array(np.ravel(clip), bool), bool(gradients)
     )
     if not gradients:
@@ -142,7 +134,7 @@ def patch_integrals(p, caster_length, x, q_trial, sliding=True):
 def _patch_integrals_1d(p, l, x, q_trial, sliding):
     """`patch_integrals` at one instant (the simulator's hot path), compiled."""
     x, g = as_kernel_array(x), as_kernel_array(q_trial)
-    moment, force = _kernels().instant_integrals(p.a, p.sliding_coefficient, float(l), x, g, bool(sliding), REAR_RAMP)
+    moment, force = compiled("contact").instant_integrals(p.a, p.sliding_coefficient, float(l), x, g, bool(sliding), REAR_RAMP)
     return p.k * moment, p.k * force
 
 
@@ -172,7 +164,7 @@ class TipState:
         """Move on by ds at yaw ψ: re-anchor sliding tips, add a tip at the leading edge and
         drop the tips that have left the patch but the last of them. Returns (x, q clamped,
         sliding)."""
-        self.x0, self.q0, self.psi0, self.s, x, q, sliding = _kernels().advance_tips(
+        self.x0, self.q0, self.psi0, self.s, x, q, sliding = compiled("contact").advance_tips(
             p.a, p.sliding_coefficient, float(caster_length), self.x0, self.q0, self.psi0, self.s, float(psi), float(ds)
         )
         return x, q, sliding
@@ -180,7 +172,7 @@ class TipState:
     def torque(self, p, caster_length, psi, ds=0.0) -> float:
         """Contact torque about the joint [N m] after a further travel ds at yaw ψ."""
         l, travel = float(caster_length), self.s + ds
-        moment = _kernels().tips_torque(
+        moment = compiled("contact").tips_torque(
             p.a, p.sliding_coefficient, l, self.x0, self.q0, self.psi0, travel, float(psi), True, REAR_RAMP
         )
         return p.k * moment
@@ -215,7 +207,7 @@ def periodic_integrals(p, towing_speed, caster_length, psi, period, sliding=True
     if sliding and not odd:  # the collocation residual's: its tips kept for the Jacobian at the same orbit
         moment, force = _followed(p, caster_length, psi, ds)[:2]
         return p.k * moment, p.k * force
-    moment, force = _kernels().periodic_integrals(
+    moment, force = compiled("contact").periodic_integrals(
         p.a,
         p.sliding_coefficient,
         float(caster_length),
@@ -239,7 +231,7 @@ def _followed(p, caster_length, psi, ds):
     tenth of the two kernels' cost)."""
     key = (p.a, p.sliding_coefficient, float(caster_length), float(ds), psi.tobytes())
     if _LAST[0] != key:
-        out = _kernels().followed_integrals(
+        out = compiled("contact").followed_integrals(
             p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), _max_steps(p, ds), REAR_RAMP
         )
         _LAST[:] = [key, out]
@@ -268,7 +260,7 @@ def periodic_contact(p, towing_speed, caster_length, psi, period, sliding=True) 
     psi = as_kernel_array(psi)
     n = psi.size
     ds = towing_speed * period / n
-    xs, qts = _kernels().follow_tips(
+    xs, qts = compiled("contact").follow_tips(
         p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), bool(sliding), _max_steps(p, ds)
     )
     ages = len(xs)

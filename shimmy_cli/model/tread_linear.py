@@ -25,23 +25,14 @@ Units: V [m/s], l [m], λ [1/s], D [N m].
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
 
+from ..kernel_cache import compiled
 from .brush_linear import axis_solution, patch_moments, second_moment
 
 _RESONANCE = 1e-4  # |β - c| L below which ξ's integral uses the derivative at the midpoint
-
-
-@functools.cache
-def _kernels():
-    """The compiled loops (`tread_kernels`), imported on first use: importing numba costs a
-    brush-only command's main process 0.3 s."""
-    from . import tread_kernels
-
-    return tread_kernels
 
 
 def tread_ratio(p) -> float:
@@ -62,7 +53,7 @@ def _solve(p, c, caster_length, yaw=1.0, rear=0.0):
     shape = c.shape
     flat_c = np.array(c.ravel(), dtype=complex)  # writable copies: the kernel's one signature
     flat_l = np.array(l.ravel(), dtype=float)
-    out = _kernels().tread_modes(
+    out = compiled("tread").tread_modes(
         flat_c, flat_l, p.a, p.sigma, p.k, p.k_tread, second_moment(p, flat_l), float(yaw), float(rear), _RESONANCE
     )
     return tuple(out[:, i].reshape(shape) for i in range(6))
@@ -74,7 +65,7 @@ def torque(p, c, caster_length, yaw=1.0, rear=0.0):
     a, s, l = p.a, p.sigma, caster_length
     if np.ndim(c) == 0 and np.ndim(l) == 0 and yaw == 1.0 and rear == 0.0:  # one mode: the tracers' case
         l = float(l)
-        return _kernels().torque_one(complex(c), l, a, s, p.k, p.k_tread, float(second_moment(p, l)), _RESONANCE)
+        return compiled("tread").torque_one(complex(c), l, a, s, p.k, p.k_tread, float(second_moment(p, l)), _RESONANCE)
     *_, v0, vL, patch = _solve(p, c, l, yaw, rear)
     return p.k * (patch + s * (a - l + s) * v0 - s * (a + l + s) * vL)
 
@@ -92,7 +83,7 @@ def torque_slope(p, c, caster_length):
     `tread_kernels._slope`)."""
     c, l = np.broadcast_arrays(np.asarray(c, dtype=complex), np.asarray(caster_length, dtype=float))
     flat_c, flat_l = np.array(c.ravel(), dtype=complex), np.array(l.ravel(), dtype=float)
-    out = _kernels().torque_slopes(flat_c, flat_l, p.a, p.sigma, p.k, p.k_tread, second_moment(p, flat_l), _RESONANCE)
+    out = compiled("tread").torque_slopes(flat_c, flat_l, p.a, p.sigma, p.k, p.k_tread, second_moment(p, flat_l), _RESONANCE)
     return out.reshape(c.shape)
 
 
@@ -101,7 +92,7 @@ def polish_roots(p, lam0, towing_speed, caster_length, tol=1e-12, max_iter=50):
     Newton reaches from the starts lam0, nan where it does not settle."""
     l = float(caster_length)
     lam = np.array(np.ravel(lam0), dtype=complex)
-    return _kernels().newton_roots(
+    return compiled("tread").newton_roots(
         lam,
         float(towing_speed),
         l,

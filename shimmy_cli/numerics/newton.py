@@ -83,7 +83,8 @@ def newton(residual, jacobian, x0, options: NewtonOptions | None = None) -> Newt
     J, lu, served = None, None, o.reuse
     try:
         f = residual(x)
-        best, since = float(np.max(np.abs(f))), 0
+        res = float(np.max(np.abs(f)))
+        best, since = res, 0
         for it in range(1, o.max_iter + 1):
             if served >= o.reuse:
                 J, lu, served = jacobian(x), None, 0
@@ -101,7 +102,7 @@ def newton(residual, jacobian, x0, options: NewtonOptions | None = None) -> Newt
             x = x + dx
             if not np.all(np.isfinite(x)):
                 return NewtonResult(x, it, math.inf, False, J)
-            previous = float(np.max(np.abs(f)))
+            previous = res
             f = residual(x)
             res = float(np.max(np.abs(f)))
             if res <= o.tol and np.max(np.abs(dx)) < o.effective_step_tol * max(1.0, np.max(np.abs(x))):

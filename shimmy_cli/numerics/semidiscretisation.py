@@ -18,21 +18,11 @@ others are.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
+from ..kernel_cache import compiled
+
 _GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(4)
-
-
-@functools.cache
-def _compiled():
-    """The compiled loops (`characteristic_kernels`), imported on first use: a process that
-    only validates settings (a command's main process, whose workers build the maps) does not
-    pay numba's import."""
-    from . import characteristic_kernels
-
-    return characteristic_kernels
 
 
 def hat_weights(kernel, delay: float, steps: int) -> np.ndarray:
@@ -44,7 +34,7 @@ def hat_weights(kernel, delay: float, steps: int) -> np.ndarray:
     """
     h = delay / steps
     if not callable(kernel):
-        return _compiled().linear_hat_weights(*_linear_kernel(kernel), float(delay), int(steps))
+        return compiled("chart").linear_hat_weights(*_linear_kernel(kernel), float(delay), int(steps))
     left = np.arange(steps) * h
     s = 0.5 * (_GAUSS_X + 1.0)  # nodes on [0, 1]
     theta = left[:, None] + h * s[None, :]
@@ -68,13 +58,13 @@ def _step_blocks(As: np.ndarray, b: np.ndarray, c: np.ndarray, w0: np.ndarray, h
     (`characteristic_kernels.step_blocks`, compiled)."""
     n = As.shape[0]
     h = np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=float), (n,)))
-    return _compiled().step_blocks(np.ascontiguousarray(As, dtype=float), b, c, np.ascontiguousarray(w0, dtype=float), h)
+    return compiled("chart").step_blocks(np.ascontiguousarray(As, dtype=float), b, c, np.ascontiguousarray(w0, dtype=float), h)
 
 
 def _blocks(A, b, c, kernel, delay, steps):
     A, b, c = (np.asarray(v, dtype=float) for v in (A, b, c))
     if not callable(kernel):  # a linear kernel: weights and blocks in one compiled call
-        w, P, g_start, g_end = _compiled().linear_blocks(A, b, c, *_linear_kernel(kernel), float(delay), int(steps))
+        w, P, g_start, g_end = compiled("chart").linear_blocks(A, b, c, *_linear_kernel(kernel), float(delay), int(steps))
         return c, w, P, g_start, g_end
     w = hat_weights(kernel, delay, steps)
     P, g_start, g_end = _step_blocks(A[None], b, c, w[:1], delay / steps)
@@ -159,7 +149,7 @@ class ReducedCharacteristic:
             np.ascontiguousarray(v, dtype=float) for v in (c, w, P, g_start, g_end)
         )
         self.r, self.d, self.h = self.w.size - 1, self.P.shape[0], float(h)
-        self.polynomials = _compiled().reduced_polynomials(self.P, self.g_start, self.g_end, self.c)
+        self.polynomials = compiled("chart").reduced_polynomials(self.P, self.g_start, self.g_end, self.c)
 
     @property
     def blocks(self):
@@ -167,7 +157,7 @@ class ReducedCharacteristic:
         return (*self.polynomials, self.w)
 
     def value(self, z: complex, derivative=False):
-        f, df = _compiled().char_value(complex(z), *self.blocks)
+        f, df = compiled("chart").char_value(complex(z), *self.blocks)
         return (f, df) if derivative else f
 
 
@@ -180,5 +170,5 @@ def dominant_root(chi: ReducedCharacteristic, guesses, max_samples=20_000):
     circle, refined where its argument turns by π/3 or more between samples). z is None where
     no root converges or the check fails (the caller then takes the dense eigenvalues)."""
     guesses = np.atleast_1d(np.asarray(guesses, dtype=complex))
-    z, roots = _compiled().dominant_root(*chi.blocks, guesses, max_samples)
+    z, roots = compiled("chart").dominant_root(*chi.blocks, guesses, max_samples)
     return (None if np.isnan(z) else z), [complex(w) for w in roots]
