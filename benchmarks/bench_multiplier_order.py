@@ -6,10 +6,19 @@ you can trust on non-smooth orbits).
    meshes of N = 30..960 points, and the order fitted to it; small amplitudes (a thin sliding
    zone at the rear edge) and large ones (sliding over much of the patch), on paper-damped,
    on paper-undamped next to l = a, where the trivial multiplier is worst, and with a = 0.07 m.
-2. The Floquet multipliers of limit cycles solved on meshes of 40, 80 and 160 intervals
-   (degree 3): the trivial multiplier's distance from 1 and the leading one, μ_max, at points of
-   one section of paper-damped (l = 0.15 m) and one of paper-undamped (l = 0.055 m, the lobes
-   next to l = a).
+2. What the variational equation sees: the derivative of that torque with respect to the
+   history's phase (ψ(t) = r sin(2πt/T + φ), central differences in φ), the same cases, with
+   and without sliding: first order where a sliding zone retreats within the period (the
+   kinks it leaves in the patch sweep across the tips with φ), second order without sliding.
+3. The Floquet multipliers of limit cycles solved on meshes of 40, 80 and 160 intervals
+   (degree 3), with the variational equation plain and averaged over the tips' entry phase
+   (`[floquet] phases`): the trivial multiplier's distance from 1 and the leading one, μ_max,
+   at points of one section of paper-damped (l = 0.15 m) and one of paper-undamped (l = 0.055
+   m, the lobes next to l = a).
+4. The Floquet stage on whole sections, phases 1 and 8: `make study`'s sections of both paper
+   configs and the a = 0.07 m undamped caster at l = 0.08, 0.09, 0.11 m (V 0.12-1.6 m/s): the
+   share of points whose trivial multiplier is within 1e-3 of 1, the worst, the verdicts that
+   change, the stage's time (2 cores).
 
 Run with `make benchmark`; results go to benchmarks/results/multiplier_order.json (and stdout).
 """
@@ -25,11 +34,11 @@ import pandas as pd
 from results_io import write_result
 
 from shimmy_cli.analysis import branches as cont
-from shimmy_cli.config import continuation_settings, hopf_settings, load_config
+from shimmy_cli.config import continuation_settings, floquet_settings, hopf_settings, load_config
 from shimmy_cli.model import contact
 from shimmy_cli.model.orbit import OrbitProblem
 from shimmy_cli.numerics.collocation import PeriodicMesh
-from shimmy_cli.stages.floquet import orbit_multipliers, refined_orbit
+from shimmy_cli.stages.floquet import compute_floquet, orbit_multipliers, refined_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
 MESHES = (30, 60, 120, 240, 480, 960)
@@ -44,6 +53,12 @@ TORQUE_CASES = (  # config, contact half-length a [m] (None: the config's), V [m
     ("paper-damped", 0.07, 0.3, 0.08, 0.2, 0.02),
 )
 INTERVALS = (40, 80, 160)
+PHASES = (1, 8)
+STUDY_SECTIONS = (  # config, contact half-length a [m] (None: the config's), caster lengths [m], V window [m/s]
+    ("paper-damped", None, (0.1, 0.15, 0.2, 0.25, 0.3), (0.3, 1.6)),
+    ("paper-undamped", None, (0.15, 0.25), (0.3, 1.6)),
+    ("paper-undamped", 0.07, (0.08, 0.09, 0.11), (0.12, 1.6)),
+)
 
 
 def fitted_order(N, err) -> float:
@@ -59,6 +74,21 @@ def torque_convergence(p, V, l, T, r):
     ref_n = 4 * MESHES[-1]
     ref = torque(ref_n)
     errors = [float(np.max(np.abs(torque(n) - ref[:: ref_n // n])) / np.max(np.abs(ref))) for n in MESHES]
+    return errors, fitted_order(MESHES, errors)
+
+
+def phase_derivative_convergence(p, V, l, T, r, sliding, eps=1e-6):
+    """Largest error of dM/dφ over the period (relative) on MESHES against 4x the finest, and its order."""
+
+    def derivative(n):
+        t = np.arange(n) / n
+        up = contact.periodic_integrals(p, V, l, r * np.sin(2 * np.pi * t + eps), T, sliding=sliding)[0]
+        down = contact.periodic_integrals(p, V, l, r * np.sin(2 * np.pi * t - eps), T, sliding=sliding)[0]
+        return (up - down) / (2 * eps)
+
+    ref_n = 4 * MESHES[-1]
+    ref = derivative(ref_n)
+    errors = [float(np.max(np.abs(derivative(n) - ref[:: ref_n // n])) / np.max(np.abs(ref))) for n in MESHES]
     return errors, fitted_order(MESHES, errors)
 
 
@@ -80,7 +110,7 @@ def section_points(config, l, v_window, picks):
     return out
 
 
-def multiplier_convergence(config, l, v_window, picks=6):
+def multiplier_convergence(config, l, v_window, phases, picks=6):
     rows = []
     for V, amp, problem, u in section_points(config, l, v_window, picks):
         trivial, mu, seconds = [], [], []
@@ -90,12 +120,49 @@ def multiplier_convergence(config, l, v_window, picks=6):
             if pr is None:
                 trivial.append(None), mu.append(None), seconds.append(None)
                 continue
-            m = orbit_multipliers(pr, uu, V)
+            m = orbit_multipliers(pr, uu, V, phases)
             trivial.append(float(m.trivial_error)), mu.append(float(m.mu_max)), seconds.append(round(time.perf_counter() - t0, 3))
         ok = [e for e in trivial if e]
         order = fitted_order(INTERVALS[: len(ok)], ok) if len(ok) == len(INTERVALS) else None
         rows.append(dict(V=V, psi_max=amp, trivial_error=trivial, mu_max=mu, seconds=seconds, trivial_order=order))
     return rows
+
+
+def study_sections(config, a, lengths, v_window):
+    """The Floquet stage on the sections (continued once), with each of PHASES."""
+    cfg = load_config(ROOT / "configs" / f"{config}.toml")
+    p = cfg.model if a is None else replace(cfg.model, a=a)
+    s = continuation_settings(cfg, v_min=v_window[0], v_max=v_window[1], caster_lengths=lengths, max_points=400)
+    rows, frames = [], []
+    for l in lengths:
+        r, f = cont.continue_section(cont.SectionTask(p, l, tuple(cont.hopf_points_at(p, l, None, s, hopf_settings(cfg))), s))
+        rows += r
+        frames += f
+    branches, orbits = pd.DataFrame(rows, columns=cont.BRANCH_COLUMNS), pd.concat(frames, ignore_index=True)
+    out, tables = dict(config=config, a=p.a, caster_lengths=list(lengths), v_window=list(v_window), points=len(branches)), {}
+    for phases in PHASES:
+        t0 = time.perf_counter()
+        table = compute_floquet(p, branches, orbits, s.intervals, s.degree, settings=floquet_settings(cfg, phases=phases))
+        e = table["trivial_error"].to_numpy()
+        tables[phases] = table
+        out[f"phases_{phases}"] = dict(
+            within_1e3=round(float(np.mean(e <= 1e-3)), 4),
+            above_1e3=int(np.sum(~(e <= 1e-3))),
+            worst=float(np.nanmax(e)),
+            median=float(np.nanmedian(e)),
+            refined=int(np.sum(table["intervals"] > s.intervals)),
+            seconds=round(time.perf_counter() - t0, 2),
+        )
+    plain, averaged = tables[PHASES[0]], tables[PHASES[-1]]
+    changed = plain["stable"] != averaged["stable"]
+    out["verdict_changes"] = int(changed.sum())
+    kinds = branches.set_index(["l", "branch_id", "point"])["kind"]
+    out["verdict_changes_at"] = [
+        dict(l=float(r.l), branch_id=int(r.branch_id), point=int(r.point), kind=str(kinds[(r.l, r.branch_id, r.point)]))
+        for r in averaged[changed].itertuples()
+    ]
+    out["mu_max_shift_max"] = float(np.nanmax(np.abs(plain["mu_max"] - averaged["mu_max"])))
+    return out
 
 
 def main():
@@ -105,6 +172,10 @@ def main():
         p = p if a is None else replace(p, a=a)
         errors, order = torque_convergence(p, V, l, T, r)
         steps = [round(float(v), 2) for v in -np.diff(np.log2(errors))]
+        derivative = {}
+        for sliding in (True, False):
+            d_errors, d_order = phase_derivative_convergence(p, V, l, T, r, sliding)
+            derivative["sliding" if sliding else "linear"] = dict(rel_errors=d_errors, order=round(d_order, 2))
         torque.append(
             dict(
                 config=config,
@@ -117,17 +188,20 @@ def main():
                 rel_errors=errors,
                 order=round(order, 2),
                 step_orders=steps,
+                phase_derivative=derivative,
             )
         )
     sections = [
-        dict(config="paper-damped", l=0.15, points=multiplier_convergence("paper-damped", 0.15, (0.3, 1.6))),
-        dict(config="paper-undamped", l=0.055, points=multiplier_convergence("paper-undamped", 0.055, (0.12, 0.45))),
+        dict(config=c, l=l, phases=ph, points=multiplier_convergence(c, l, w, ph))
+        for c, l, w in (("paper-damped", 0.15, (0.3, 1.6)), ("paper-undamped", 0.055, (0.12, 0.45)))
+        for ph in PHASES
     ]
     for s in sections:
         orders = [r["trivial_order"] for r in s["points"] if r["trivial_order"] is not None]
         s["median_trivial_order"] = round(float(np.median(orders)), 2) if orders else None
         s["worst_trivial_error_160"] = max((r["trivial_error"][-1] or 0.0) for r in s["points"])
-    write_result("multiplier_order", dict(intervals=list(INTERVALS), degree=3, torque=torque, sections=sections))
+    studies = [study_sections(*case) for case in STUDY_SECTIONS]
+    write_result("multiplier_order", dict(intervals=list(INTERVALS), degree=3, torque=torque, sections=sections, studies=studies))
 
 
 if __name__ == "__main__":

@@ -226,9 +226,11 @@ def _window_notes(run: Run, continuation, chart):
 @computing_command(app, tables=("plane", "floquet"))
 def floquet(run: Run):
     """Floquet multipliers of every limit cycle of the continuation (monodromy matrix from the
-    extended Jacobian of the collocated variational equation), on meshes refined until the
-    trivial multiplier is within --trivial-tol of 1; the cycles' own bifurcations (a multiplier
-    crossing the unit circle: fold, period doubling, torus). Reads the continuation's outputs."""
+    extended Jacobian of the collocated variational equation, its contact part averaged over
+    --phases sub-step shifts of the orbit), with more shifts and then finer meshes where the
+    trivial multiplier is further than --trivial-tol from 1; the cycles' own bifurcations (a
+    multiplier crossing the unit circle: fold, period doubling, torus). Reads the continuation's
+    outputs."""
     (out,) = run.stages([("floquet", run.overrides["floquet"])])
     t, bif = out["floquet"], out["cycle_bifurcations"]
     kinds = ", ".join(f"{n} {k}" for k, n in bif["kind"].value_counts().items()) or "none"

@@ -745,14 +745,30 @@ def continuation_settings(config: Config | None = None, **overrides) -> Continua
 
 @dataclass(frozen=True)
 class FloquetSettings(_Settings):
-    """Multipliers on the continuation's mesh; where the trivial multiplier is further than
-    trivial_tol from 1 and that error could change the verdict (|μ_max - 1| < 5 × the error),
-    the orbit is solved again on meshes of twice as many intervals, up to max_intervals."""
+    """Multipliers on the continuation's mesh, the contact's part of the variational equation
+    averaged over `phases` sub-step shifts of the orbit (the tips enter at mesh instants; the
+    average removes the first-order sawtooth that sliding's kinks leave); where the trivial
+    multiplier is further than trivial_tol from 1, over 4 times as many shifts up to
+    max_phases; where it still is and that error could change the verdict
+    (|μ_max - 1| < 5 × the error), the orbit is solved again on meshes of twice as many
+    intervals, up to max_intervals."""
 
     trivial_tol: float = setting(
         1e-3, help="Refine the mesh where the trivial multiplier is further than this from 1.", minimum=0, exclusive=True, below=1
     )
     max_intervals: int = setting(80, help="Finest mesh of the refinement [intervals].", minimum=4, below=1001)
+    phases: int = setting(
+        8,
+        help="Average the variational equation's contact derivative over this many sub-step shifts of the orbit (1: none).",
+        minimum=1,
+        below=257,
+    )
+    max_phases: int = setting(
+        32,
+        help="Where the trivial multiplier is off by more than trivial_tol, average over up to this many shifts before refining.",
+        minimum=1,
+        below=257,
+    )
 
 
 def floquet_settings(config: Config | None = None, **overrides) -> FloquetSettings:

@@ -206,3 +206,47 @@ def test_crossings_classify_fold_and_torus():
     assert events[0].fraction == pytest.approx(0.03 / 0.09)
     assert events[1].fraction == pytest.approx(0.5)
     assert events[1].multiplier.imag > 0 and np.angle(events[1].multiplier) == pytest.approx(1.05, abs=0.01)
+
+
+def test_a_shifted_orbit_is_its_collocation_polynomial_a_fraction_of_a_step_later(undamped):
+    """OrbitProblem.shifted against the exact shift of a smooth orbit (degree 3: error ~ h^4)."""
+    problem = OrbitProblem(undamped.model, 0.15, PeriodicMesh(40, 3))
+    theta, T = problem.mesh.points, 0.2
+    u = np.concatenate([np.cos(2 * np.pi * theta), 0.01 * np.sin(2 * np.pi * theta) ** 3, [T]])
+    later = (theta + 0.3 / problem.N) % 1.0
+    exact = np.concatenate([np.cos(2 * np.pi * later), 0.01 * np.sin(2 * np.pi * later) ** 3, [T]])
+    assert np.max(np.abs(problem.shifted(u, 0.3) - exact)) < 1e-6
+    assert np.max(np.abs(problem.shifted(u, 0.0) - u)) < 1e-14
+
+
+@pytest.fixture(scope="module")
+def sliding_orbit(undamped):
+    """A large cycle of paper-undamped at l = 0.15 m, V = 0.7983 m/s (ψ_max 0.0106 rad, sliding
+    over much of the patch, its sliding zones retreating within the period), on 40 intervals."""
+    problem = OrbitProblem(undamped.model, 0.15, PeriodicMesh(40, 3))
+    V = 0.798288
+    u, ok = problem.solve(V, problem.guess(0.010584, 2 * np.pi / 0.140328))
+    assert ok and abs(problem.amplitude(u) - 0.010584) < 1e-4
+    return problem, u, V
+
+
+def test_the_phase_average_brings_the_trivial_multiplier_of_a_sliding_orbit_to_one(sliding_orbit):
+    """The trivial multiplier of an autonomous orbit is exactly 1 (the oracle). Without the
+    average over the tips' entry phase the sliding's kinks leave it 7e-3 from 1 on this mesh (the
+    hard case this test is about); with 8 phases it is within the Floquet stage's tolerance."""
+    problem, u, V = sliding_orbit
+    plain = fstage.orbit_multipliers(problem, u, V, phases=1)
+    averaged = fstage.orbit_multipliers(problem, u, V, phases=8)
+    assert plain.trivial_error > 3e-3
+    assert averaged.trivial_error < 1e-3
+
+
+def test_the_phase_averaged_leading_multiplier_is_the_fine_meshs(sliding_orbit):
+    """μ_max on 40 intervals with the average agrees with 160 intervals within 1e-3; without it,
+    40 intervals are 7e-3 off (and 160 are still 2e-3 off)."""
+    problem, u, V = sliding_orbit
+    fine, u_fine = fstage.refined_orbit(problem, u, V, 160)
+    reference = fstage.orbit_multipliers(fine, u_fine, V, phases=8)
+    assert reference.trivial_error < 2e-4
+    assert abs(fstage.orbit_multipliers(problem, u, V, phases=8).mu_max - reference.mu_max) < 1e-3
+    assert abs(fstage.orbit_multipliers(problem, u, V, phases=1).mu_max - reference.mu_max) > 3e-3

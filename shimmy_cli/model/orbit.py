@@ -181,15 +181,44 @@ class OrbitProblem:
         Jac[rows, K + 1] = -weight * d_V
         return Jac
 
-    def monodromy(self, u, towing_speed):
+    def monodromy(self, u, towing_speed, phases=1):
         """The orbit's monodromy: the model's own (`orbit_monodromy`, a tyre whose contact keeps
         a state of its own, the tread's tips) or from the variational blocks
-        (`numerics.floquet.monodromy_map`)."""
+        (`numerics.floquet.monodromy_map`), averaged over `phases` sub-step shifts of the
+        orbit (`averaged_blocks`)."""
         Om, psi, T = self.split(u)
         if hasattr(getattr(self.params, "base", self.params), "orbit_monodromy"):
             self.admissible(psi, T, towing_speed)
             return self.params.orbit_monodromy(towing_speed, self.caster_length, psi, Om, T, self.mesh)
-        return monodromy_map(self.mesh, T, self.variational_blocks(u, towing_speed))
+        return monodromy_map(self.mesh, T, self.averaged_blocks(u, towing_speed, phases))
+
+    def shifted(self, u, offset: float):
+        """u with every mesh column (Ω, ψ, the states) taken at θ_i + offset / N, a fraction
+        `offset` of a mesh step later, from the collocation polynomial; T unchanged."""
+        K = (2 + self.n_states) * self.N
+        theta = (self.mesh.points + offset / self.N) % 1.0
+        columns = u[:K].reshape(-1, self.N)
+        return np.concatenate([np.concatenate([self.mesh.evaluate(c, theta) for c in columns]), u[K:]])
+
+    def averaged_blocks(self, u, towing_speed, phases: int):
+        """`variational_blocks` averaged over the orbit shifted by the sub-step offsets
+        (k + 1/2) / phases - 1/2, k = 0..phases-1 (symmetric about 0, so a smooth coefficient
+        keeps its value to second order). Why: the contact's tips enter at mesh instants, and
+        the slope kinks that sliding leaves in the patch (where a sliding zone retreats, the
+        material that slid and stuck again meets material that never slid) are convected with
+        the tips while their position between tips moves with the orbit's phase; the torque's
+        error is second order but a sawtooth in that phase, so its derivative, the variational
+        equation's coefficient, is only first order (docs/theory.md). The average over the
+        entry phase removes the sawtooth. phases = 1: the blocks of the orbit itself."""
+        if phases <= 1:
+            return self.variational_blocks(u, towing_speed)
+        offsets = (np.arange(phases) + 0.5) / phases - 0.5
+        blocks = [self.variational_blocks(self.shifted(u, d), towing_speed) for d in offsets]
+        delays = max(b.shape[1] for b in blocks)  # a shift may keep a tip one step longer
+        total = np.zeros((self.N, delays) + blocks[0].shape[2:])
+        for b in blocks:
+            total[:, : b.shape[1]] += b
+        return total / phases
 
     def variational_blocks(self, u, towing_speed):
         """B[i, k] (N, R + 1, d, d) of the variational equation v' = Σ_k B[i, k] v(t_i - k T/N),

@@ -3,12 +3,15 @@
 Reads branches.parquet and orbits.parquet of the continuation stage (and its collocation mesh
 from their metadata); for each branch point builds the variational equation on the orbit
 (analytic contact derivative by delay) and the monodromy matrix from its extended Jacobian.
-Where the trivial multiplier is further than [floquet] trivial_tol from 1 and that error could
-change the stability verdict, the orbit is solved again on finer meshes (up to max_intervals)
-and the multipliers taken there. Writes
+The contact's part of the variational equation is averaged over [floquet] phases sub-step
+shifts of the orbit (`OrbitProblem.averaged_blocks`). Where the trivial multiplier is further
+than [floquet] trivial_tol from 1, the average takes 4 times as many shifts (up to max_phases);
+where it still is and that error could change the stability verdict, the orbit is solved again
+on finer meshes (up to max_intervals) and the multipliers taken there. Writes
 floquet.parquet: l, branch_id, point, mu_max (largest non-trivial multiplier modulus),
 trivial_error (distance of the closest multiplier to 1), stable (mu_max < 1), intervals (the
-mesh used), n_unstable, mu_re / mu_im (the leading multipliers), and cycle_bifurcations.parquet:
+mesh used), phases (the shifts averaged over), n_unstable, mu_re / mu_im (the leading
+multipliers), and cycle_bifurcations.parquet:
 where a multiplier crosses the unit circle along a branch (fold, period_doubling, torus).
 """
 
@@ -36,6 +39,7 @@ COLUMNS = [
     "trivial_error",
     "stable",
     "intervals",  # collocation intervals of the orbit the multipliers come from
+    "phases",  # sub-step shifts of the orbit the variational equation was averaged over
     "n_unstable",  # non-trivial multipliers outside the unit circle
     "mu_re",  # the leading non-trivial multipliers (up to 6, by decreasing modulus)
     "mu_im",
@@ -43,9 +47,10 @@ COLUMNS = [
 BIFURCATION_COLUMNS = ["l", "V", "psi_max", "kind", "multiplier_re", "multiplier_im", "branch_id", "point"]
 
 
-def orbit_multipliers(problem: OrbitProblem, u, towing_speed):
-    """`Multipliers` of the orbit u = (Ω, ψ, [q,] T) at towing speed V."""
-    return multipliers(problem.monodromy(u, towing_speed))
+def orbit_multipliers(problem: OrbitProblem, u, towing_speed, phases: int = 1):
+    """`Multipliers` of the orbit u = (Ω, ψ, [q,] T) at towing speed V, the variational
+    equation averaged over `phases` sub-step shifts (`OrbitProblem.averaged_blocks`)."""
+    return multipliers(problem.monodromy(u, towing_speed, phases))
 
 
 def refined_orbit(problem: OrbitProblem, u, towing_speed, intervals: int):
@@ -61,6 +66,7 @@ def refined_orbit(problem: OrbitProblem, u, towing_speed, intervals: int):
 
 CHUNK = 16  # branch points per task: the points are independent, and a few sections balance over the cores
 AT_STAKE = 5.0  # refine where |μ_max - 1| < AT_STAKE × trivial error: the verdict could flip
+PHASE_STEP = 4  # where the trivial multiplier is off, the next average takes this many times the shifts
 
 
 def at_stake(m) -> bool:
@@ -69,22 +75,39 @@ def at_stake(m) -> bool:
     return bool(abs(m.mu_max - 1.0) < AT_STAKE * m.trivial_error)
 
 
-def trusted_multipliers(problem: OrbitProblem, u, towing_speed, tol: float, max_intervals: int):
-    """(Multipliers, intervals): on the orbit's own mesh, then, while the trivial multiplier
-    is further than tol from 1 and that error could change the verdict (`at_stake`), on meshes
-    of twice the intervals up to max_intervals."""
-    m, used = orbit_multipliers(problem, u, towing_speed), problem.mesh.intervals
+def averaged_multipliers(problem: OrbitProblem, u, towing_speed, tol: float, phases: int, max_phases: int | None = None):
+    """(Multipliers, phases): averaged over `phases` sub-step shifts of the orbit, then, while
+    the trivial multiplier is further than tol from 1, over PHASE_STEP times as many, up to
+    max_phases (the same orbit: cheap against a finer mesh); the best trivial error wins."""
+    m, used = orbit_multipliers(problem, u, towing_speed, phases), phases
+    more = phases * PHASE_STEP
+    while not m.trivial_error <= tol and more <= (max_phases or phases):
+        finer = orbit_multipliers(problem, u, towing_speed, more)
+        if finer.trivial_error < m.trivial_error:
+            m, used = finer, more
+        more *= PHASE_STEP
+    return m, used
+
+
+def trusted_multipliers(
+    problem: OrbitProblem, u, towing_speed, tol: float, max_intervals: int, phases: int = 1, max_phases: int | None = None
+):
+    """(Multipliers, intervals, phases): `averaged_multipliers` on the orbit's own mesh, then,
+    while the trivial multiplier is further than tol from 1 and that error could change the
+    verdict (`at_stake`), on meshes of twice the intervals up to max_intervals."""
+    m, used_phases = averaged_multipliers(problem, u, towing_speed, tol, phases, max_phases)
+    used = problem.mesh.intervals
     intervals = 2 * problem.mesh.intervals
     while not m.trivial_error <= tol and at_stake(m) and intervals <= max_intervals:
         refined = refined_orbit(problem, u, towing_speed, intervals)
         if refined is None:
             break
         problem, u = refined
-        finer = orbit_multipliers(problem, u, towing_speed)
+        finer, finer_phases = averaged_multipliers(problem, u, towing_speed, tol, phases, max_phases)
         if finer.trivial_error < m.trivial_error:
-            m, used = finer, intervals
+            m, used, used_phases = finer, intervals, finer_phases
         intervals *= 2
-    return m, used
+    return m, used, used_phases
 
 
 @dataclass(frozen=True)
@@ -97,6 +120,8 @@ class FloquetTask:
     points: tuple
     trivial_tol: float = 1e-3
     max_intervals: int = 80
+    phases: int = 1
+    max_phases: int = 1
 
 
 def _section(task: FloquetTask):
@@ -104,10 +129,12 @@ def _section(task: FloquetTask):
     rows = []
     for bid, k, V, u in task.points:
         try:
-            m, used = trusted_multipliers(problem, u, V, task.trivial_tol, task.max_intervals)
+            m, used, phases = trusted_multipliers(
+                problem, u, V, task.trivial_tol, task.max_intervals, task.phases, task.max_phases
+            )
             mu, err, lead = m.mu_max, m.trivial_error, leading(m)
         except (Inadmissible, np.linalg.LinAlgError):
-            mu, err, used, lead = np.nan, np.nan, task.mesh.intervals, np.zeros(0, complex)
+            mu, err, used, phases, lead = np.nan, np.nan, task.mesh.intervals, task.phases, np.zeros(0, complex)
         rows.append(
             dict(
                 l=task.l,
@@ -117,6 +144,7 @@ def _section(task: FloquetTask):
                 trivial_error=err,
                 stable=bool(mu < 1.0),
                 intervals=int(used),
+                phases=int(phases),
                 n_unstable=int(np.sum(np.abs(lead) > 1)),
                 mu_re=[float(v) for v in lead.real],
                 mu_im=[float(v) for v in lead.imag],
@@ -144,7 +172,14 @@ def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor |
     executor = executor or Executor()
     fs = settings or FloquetSettings()
     tasks = [
-        replace(t, points=t.points[i : i + CHUNK], trivial_tol=fs.trivial_tol, max_intervals=fs.max_intervals)
+        replace(
+            t,
+            points=t.points[i : i + CHUNK],
+            trivial_tol=fs.trivial_tol,
+            max_intervals=fs.max_intervals,
+            phases=fs.phases,
+            max_phases=fs.max_phases,
+        )
         for t in section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
         for i in range(0, len(t.points), CHUNK)
     ]
