@@ -95,16 +95,48 @@ def _rows() -> list[tuple[str, str, str, str]]:
                 "",
             )
         )
-        for s in d["sections"]:
-            per_point = "; ".join(
-                f"V {r['V']:.3f}: " + " → ".join(f"{e:.1e}" for e in r["trivial_error"] if e is not None) for r in s["points"]
+        if all("phase_derivative" in t for t in d["torque"]):
+            derivative = ", ".join(
+                f"a = {t['a']} m, l = {t['l']} m, r = {t['r']} rad: {t['phase_derivative']['sliding']['order']} "
+                f"(without sliding {t['phase_derivative']['linear']['order']})"
+                for t in d["torque"]
             )
             rows.append(
                 (
                     "`bench_multiplier_order.py`",
+                    "convergence order of its derivative in the history's phase, dM/dφ (what the variational equation holds)",
+                    derivative,
+                    "",
+                )
+            )
+        for s in d["sections"]:
+            per_point = "; ".join(
+                f"V {r['V']:.3f}: " + " → ".join(f"{e:.1e}" for e in r["trivial_error"] if e is not None) for r in s["points"]
+            )
+            phases = f", {s['phases']} phase{'s' if s['phases'] > 1 else ''}" if "phases" in s else ""
+            rows.append(
+                (
+                    "`bench_multiplier_order.py`",
                     f"trivial multiplier's distance from 1 on {'/'.join(map(str, d['intervals']))} intervals, "
-                    f"{s['config']} l = {s['l']} m",
+                    f"{s['config']} l = {s['l']} m{phases}",
                     f"median fitted order {s['median_trivial_order']}; {per_point}",
+                    "",
+                )
+            )
+        for st in d.get("studies", []):
+            parts = "; ".join(
+                f"{'plain' if k == 'phases_1' else k.replace('phases_', '') + ' phases (the defaults)'}: "
+                f"{100 * v['within_1e3']:.1f} % within 1e-3 (worst {v['worst']:.1e}, {v['refined']} refined, {v['seconds']} s)"
+                for k, v in st.items()
+                if k.startswith("phases_")
+            )
+            at = ", ".join(sorted({c["kind"] for c in st["verdict_changes_at"]}))
+            rows.append(
+                (
+                    "`bench_multiplier_order.py`",
+                    f"Floquet stage on {st['config']} (a = {st['a']} m), l = {', '.join(map(str, st['caster_lengths']))} m, "
+                    f"V {st['v_window'][0]}-{st['v_window'][1]} m/s: {st['points']} points",
+                    f"{parts}; verdicts changed: {st['verdict_changes']}" + (f" (points of kind {at})" if at else ""),
                     "",
                 )
             )
