@@ -751,7 +751,8 @@ class FloquetSettings(_Settings):
     multiplier is further than trivial_tol from 1, over 4 times as many shifts up to
     max_phases; where it still is and that error could change the verdict
     (|μ_max - 1| < 5 × the error), the orbit is solved again on meshes of twice as many
-    intervals, up to max_intervals."""
+    intervals, up to max_intervals. check_intervals > 0: every orbit is also solved on that
+    mesh, for the two-mesh estimate of μ_max's error."""
 
     trivial_tol: float = setting(
         1e-3, help="Refine the mesh where the trivial multiplier is further than this from 1.", minimum=0, exclusive=True, below=1
@@ -763,6 +764,12 @@ class FloquetSettings(_Settings):
         minimum=1,
         below=257,
     )
+    check_intervals: int = setting(
+        0,
+        help="Solve every orbit again on this many intervals; mu_max_error is then its mu_max's change (0: where refined only).",
+        minimum=0,
+        below=1001,
+    )
     max_phases: int = setting(
         32,
         help="Where the trivial multiplier is off by more than trivial_tol, average over up to this many shifts before refining.",
@@ -772,7 +779,12 @@ class FloquetSettings(_Settings):
 
 
 def floquet_settings(config: Config | None = None, **overrides) -> FloquetSettings:
-    return _settings(FloquetSettings, "floquet", config, overrides)[0]
+    s, name = _settings(FloquetSettings, "floquet", config, overrides)
+    _require(
+        s.check_intervals == 0 or s.check_intervals >= 4,
+        f"{name('check_intervals', s.check_intervals)} must be 0 (no check) or at least 4 intervals",
+    )
+    return s
 
 
 @dataclass(frozen=True)

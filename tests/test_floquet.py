@@ -6,7 +6,8 @@ import pytest
 from scipy.special import lambertw
 
 from shimmy_cli.analysis import branches as cstage
-from shimmy_cli.config import continuation_settings, hopf_settings
+from shimmy_cli.config import continuation_settings, floquet_settings, hopf_settings
+from shimmy_cli.errors import ShimmyInputError
 from shimmy_cli.executor import SERIAL, Executor
 from shimmy_cli.model import linear
 from shimmy_cli.model import simulate as sim
@@ -250,3 +251,28 @@ def test_the_phase_averaged_leading_multiplier_is_the_fine_meshs(sliding_orbit):
     assert reference.trivial_error < 2e-4
     assert abs(fstage.orbit_multipliers(problem, u, V, phases=8).mu_max - reference.mu_max) < 1e-3
     assert abs(fstage.orbit_multipliers(problem, u, V, phases=1).mu_max - reference.mu_max) > 3e-3
+
+
+def test_the_two_mesh_estimate_of_mu_max_shows_what_the_phase_average_gains(sliding_orbit):
+    """mu_max_error from a second mesh (160 intervals): large for the plain variational
+    equation on this sliding cycle (its μ_max is 7e-3 off), small with the average."""
+    problem, u, V = sliding_orbit
+    plain = fstage.trusted_multipliers(problem, u, V, 1e-3, 40, phases=1, max_phases=1, check_intervals=160)
+    averaged = fstage.trusted_multipliers(problem, u, V, 1e-3, 40, phases=8, max_phases=32, check_intervals=160)
+    assert plain.intervals == averaged.intervals == 40
+    assert plain.mu_max_error > 3e-3 and averaged.mu_max_error < 1e-3
+
+
+def test_floquet_reports_mu_max_error_where_a_second_mesh_was_solved(damped, section_with_multipliers):
+    branches, orbits, table = section_with_multipliers
+    refined = table["intervals"] > 40
+    assert table.loc[~refined, "mu_max_error"].isna().all()  # the default solves no second mesh
+    few = branches[branches["point"] % 6 == 0]
+    s = continuation_settings(damped)
+    checked = fstage.compute_floquet(
+        damped.model, few, orbits, s.intervals, s.degree, SERIAL, floquet_settings(damped, check_intervals=80)
+    )
+    assert len(checked) == len(few) and np.isfinite(checked["mu_max_error"]).all()
+    assert checked["mu_max_error"].max() < 1e-2
+    with pytest.raises(ShimmyInputError, match="check_intervals"):
+        floquet_settings(damped, check_intervals=2)

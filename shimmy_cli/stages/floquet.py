@@ -10,8 +10,9 @@ where it still is and that error could change the stability verdict, the orbit i
 on finer meshes (up to max_intervals) and the multipliers taken there. Writes
 floquet.parquet: l, branch_id, point, mu_max (largest non-trivial multiplier modulus),
 trivial_error (distance of the closest multiplier to 1), stable (mu_max < 1), intervals (the
-mesh used), phases (the shifts averaged over), n_unstable, mu_re / mu_im (the leading
-multipliers), and cycle_bifurcations.parquet:
+mesh used), phases (the shifts averaged over), mu_max_error (μ_max's change between two
+meshes, where the point was refined or [floquet] check_intervals asks for a second mesh; else
+NaN), n_unstable, mu_re / mu_im (the leading multipliers), and cycle_bifurcations.parquet:
 where a multiplier crosses the unit circle along a branch (fold, period_doubling, torus).
 """
 
@@ -40,6 +41,7 @@ COLUMNS = [
     "stable",
     "intervals",  # collocation intervals of the orbit the multipliers come from
     "phases",  # sub-step shifts of the orbit the variational equation was averaged over
+    "mu_max_error",  # |Δμ_max| between two meshes, where a second one was solved (else NaN)
     "n_unstable",  # non-trivial multipliers outside the unit circle
     "mu_re",  # the leading non-trivial multipliers (up to 6, by decreasing modulus)
     "mu_im",
@@ -89,25 +91,53 @@ def averaged_multipliers(problem: OrbitProblem, u, towing_speed, tol: float, pha
     return m, used
 
 
+@dataclass
+class Trusted:
+    """What `trusted_multipliers` settled on: the multipliers, the mesh's intervals and the
+    shifts they come from, and |Δμ_max| between the two meshes where a second one was solved
+    (NaN otherwise)."""
+
+    multipliers: object
+    intervals: int
+    phases: int
+    mu_max_error: float = float("nan")
+
+
 def trusted_multipliers(
-    problem: OrbitProblem, u, towing_speed, tol: float, max_intervals: int, phases: int = 1, max_phases: int | None = None
-):
-    """(Multipliers, intervals, phases): `averaged_multipliers` on the orbit's own mesh, then,
-    while the trivial multiplier is further than tol from 1 and that error could change the
-    verdict (`at_stake`), on meshes of twice the intervals up to max_intervals."""
+    problem: OrbitProblem,
+    u,
+    towing_speed,
+    tol: float,
+    max_intervals: int,
+    phases: int = 1,
+    max_phases: int | None = None,
+    check_intervals: int = 0,
+) -> Trusted:
+    """`averaged_multipliers` on the orbit's own mesh, then, while the trivial multiplier is
+    further than tol from 1 and that error could change the verdict (`at_stake`), on meshes
+    of twice the intervals up to max_intervals. mu_max_error: μ_max's change from the
+    orbit's mesh to the finest one solved, or to check_intervals (> 0: solved for every point
+    that was not refined)."""
     m, used_phases = averaged_multipliers(problem, u, towing_speed, tol, phases, max_phases)
-    used = problem.mesh.intervals
+    out = Trusted(m, problem.mesh.intervals, used_phases)
+    first, base = m.mu_max, problem
     intervals = 2 * problem.mesh.intervals
-    while not m.trivial_error <= tol and at_stake(m) and intervals <= max_intervals:
+    while not out.multipliers.trivial_error <= tol and at_stake(out.multipliers) and intervals <= max_intervals:
         refined = refined_orbit(problem, u, towing_speed, intervals)
         if refined is None:
             break
         problem, u = refined
         finer, finer_phases = averaged_multipliers(problem, u, towing_speed, tol, phases, max_phases)
-        if finer.trivial_error < m.trivial_error:
-            m, used, used_phases = finer, intervals, finer_phases
+        out.mu_max_error = abs(finer.mu_max - first)
+        if finer.trivial_error < out.multipliers.trivial_error:
+            out.multipliers, out.intervals, out.phases = finer, intervals, finer_phases
         intervals *= 2
-    return m, used, used_phases
+    if check_intervals and problem is base and check_intervals != base.mesh.intervals:
+        checked = refined_orbit(base, u, towing_speed, check_intervals)
+        if checked is not None:
+            other, _ = averaged_multipliers(*checked, towing_speed, tol, phases, max_phases)
+            out.mu_max_error = abs(other.mu_max - first)
+    return out
 
 
 @dataclass(frozen=True)
@@ -122,6 +152,7 @@ class FloquetTask:
     max_intervals: int = 80
     phases: int = 1
     max_phases: int = 1
+    check_intervals: int = 0
 
 
 def _section(task: FloquetTask):
@@ -129,12 +160,14 @@ def _section(task: FloquetTask):
     rows = []
     for bid, k, V, u in task.points:
         try:
-            m, used, phases = trusted_multipliers(
-                problem, u, V, task.trivial_tol, task.max_intervals, task.phases, task.max_phases
+            t = trusted_multipliers(
+                problem, u, V, task.trivial_tol, task.max_intervals, task.phases, task.max_phases, task.check_intervals
             )
+            m, used, phases, mu_error = t.multipliers, t.intervals, t.phases, t.mu_max_error
             mu, err, lead = m.mu_max, m.trivial_error, leading(m)
         except (Inadmissible, np.linalg.LinAlgError):
             mu, err, used, phases, lead = np.nan, np.nan, task.mesh.intervals, task.phases, np.zeros(0, complex)
+            mu_error = np.nan
         rows.append(
             dict(
                 l=task.l,
@@ -145,6 +178,7 @@ def _section(task: FloquetTask):
                 stable=bool(mu < 1.0),
                 intervals=int(used),
                 phases=int(phases),
+                mu_max_error=float(mu_error),
                 n_unstable=int(np.sum(np.abs(lead) > 1)),
                 mu_re=[float(v) for v in lead.real],
                 mu_im=[float(v) for v in lead.imag],
@@ -179,6 +213,7 @@ def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor |
             max_intervals=fs.max_intervals,
             phases=fs.phases,
             max_phases=fs.max_phases,
+            check_intervals=fs.check_intervals,
         )
         for t in section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
         for i in range(0, len(t.points), CHUNK)
