@@ -185,12 +185,18 @@ class OrbitProblem:
         """The orbit's monodromy: the model's own (`orbit_monodromy`, a tyre whose contact keeps
         a state of its own, the tread's tips) or from the variational blocks
         (`numerics.floquet.monodromy_map`), averaged over `phases` sub-step shifts of the
-        orbit (`averaged_blocks`)."""
+        orbit (`averaged_blocks`; not for a model's own)."""
         Om, psi, T = self.split(u)
-        if hasattr(getattr(self.params, "base", self.params), "orbit_monodromy"):
+        if self.own_monodromy:
             self.admissible(psi, T, towing_speed)
             return self.params.orbit_monodromy(towing_speed, self.caster_length, psi, Om, T, self.mesh)
         return monodromy_map(self.mesh, T, self.averaged_blocks(u, towing_speed, phases))
+
+    @property
+    def own_monodromy(self) -> bool:
+        """Whether the model builds the orbit's monodromy itself (`orbit_monodromy`: the tread's
+        tips are a state of their own), so that no variational blocks are averaged."""
+        return hasattr(getattr(self.params, "base", self.params), "orbit_monodromy")
 
     def shifted(self, u, offset: float):
         """u with every mesh column (Ω, ψ, the states) taken at θ_i + offset / N, a fraction

@@ -28,7 +28,7 @@ from ..executor import Executor
 from ..model.orbit import OrbitProblem
 from ..model.parameters import ModelParameters
 from ..numerics.collocation import PeriodicMesh
-from ..numerics.floquet import crossings, leading, multipliers
+from ..numerics.floquet import Multipliers, crossings, leading, multipliers
 from ..numerics.newton import Inadmissible
 from .base import Stage
 
@@ -80,7 +80,10 @@ def at_stake(m) -> bool:
 def averaged_multipliers(problem: OrbitProblem, u, towing_speed, tol: float, phases: int, max_phases: int | None = None):
     """(Multipliers, phases): averaged over `phases` sub-step shifts of the orbit, then, while
     the trivial multiplier is further than tol from 1, over PHASE_STEP times as many, up to
-    max_phases (the same orbit: cheap against a finer mesh); the best trivial error wins."""
+    max_phases (the same orbit: cheap against a finer mesh); the best trivial error wins. A
+    model with its own monodromy (`OrbitProblem.own_monodromy`) is not averaged: phases 1."""
+    if problem.own_monodromy:
+        return orbit_multipliers(problem, u, towing_speed), 1
     m, used = orbit_multipliers(problem, u, towing_speed, phases), phases
     more = phases * PHASE_STEP
     while not m.trivial_error <= tol and more <= (max_phases or phases):
@@ -97,7 +100,7 @@ class Trusted:
     shifts they come from, and |Δμ_max| between the two meshes where a second one was solved
     (NaN otherwise)."""
 
-    multipliers: object
+    multipliers: Multipliers
     intervals: int
     phases: int
     mu_max_error: float = float("nan")
