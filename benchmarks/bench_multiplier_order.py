@@ -15,7 +15,8 @@ you can trust on non-smooth orbits).
    (`[floquet] phases`): the trivial multiplier's distance from 1 and the leading one, μ_max,
    at points of one section of paper-damped (l = 0.15 m) and one of paper-undamped (l = 0.055
    m, the lobes next to l = a).
-4. The Floquet stage on whole sections, plain (phases 1) and with its defaults (8, up to 32):
+4. The Floquet stage on whole sections, plain (phases 1, refined where the verdict is at
+   stake) and with its defaults (8 phases, up to 32, refined wherever the error is above 1e-3):
    `make study`'s sections of both paper configs and the a = 0.07 m undamped caster at
    l = 0.08, 0.09, 0.11 m (V 0.12-1.6 m/s): the share of points whose trivial multiplier is
    within 1e-3 of 1, the worst, the verdicts that change, the stage's time (2 cores).
@@ -54,7 +55,7 @@ TORQUE_CASES = (  # config, contact half-length a [m] (None: the config's), V [m
 )
 INTERVALS = (40, 80, 160)
 PHASES = (1, 8)  # the plain variational equation, and the Floquet stage's default average
-STAGE_PHASES = ((1, 1), (8, 32))  # (phases, max_phases) of the stage: plain, and its defaults
+STAGE_PHASES = ((1, 1, "stake"), (8, 32, "all"))  # (phases, max_phases, refine): plain, and the stage's defaults
 STUDY_SECTIONS = (  # config, contact half-length a [m] (None: the config's), caster lengths [m], V window [m/s]
     ("paper-damped", None, (0.1, 0.15, 0.2, 0.25, 0.3), (0.3, 1.6)),
     ("paper-undamped", None, (0.15, 0.25), (0.3, 1.6)),
@@ -141,9 +142,9 @@ def study_sections(config, a, lengths, v_window):
         frames += f
     branches, orbits = pd.DataFrame(rows, columns=cont.BRANCH_COLUMNS), pd.concat(frames, ignore_index=True)
     out, tables = dict(config=config, a=p.a, caster_lengths=list(lengths), v_window=list(v_window), points=len(branches)), {}
-    for phases, max_phases in STAGE_PHASES:
+    for phases, max_phases, refine in STAGE_PHASES:
         t0 = time.perf_counter()
-        fs = floquet_settings(cfg, phases=phases, max_phases=max_phases)
+        fs = floquet_settings(cfg, phases=phases, max_phases=max_phases, refine=refine)
         table = compute_floquet(p, branches, orbits, s.intervals, s.degree, settings=fs)
         e = table["trivial_error"].to_numpy()
         tables[phases] = table

@@ -749,15 +749,20 @@ class FloquetSettings(_Settings):
     averaged over `phases` sub-step shifts of the orbit (the tips enter at mesh instants; the
     average removes the first-order sawtooth that sliding's kinks leave); where the trivial
     multiplier is further than trivial_tol from 1, over 4 times as many shifts up to
-    max_phases; where it still is and that error could change the verdict
-    (|μ_max - 1| < 5 × the error), the orbit is solved again on meshes of twice as many
-    intervals, up to max_intervals. check_intervals > 0: every orbit is also solved on that
+    max_phases; where it still is (refine = "all"), or where that error could also change the
+    verdict (refine = "stake": |μ_max - 1| < 5 × the error), the orbit is solved again on
+    meshes of twice as many intervals, up to max_intervals. check_intervals > 0: every orbit is also solved on that
     mesh, for the two-mesh estimate of μ_max's error."""
 
     trivial_tol: float = setting(
         1e-3, help="Refine the mesh where the trivial multiplier is further than this from 1.", minimum=0, exclusive=True, below=1
     )
     max_intervals: int = setting(80, help="Finest mesh of the refinement [intervals].", minimum=4, below=1001)
+    refine: str = setting(
+        "all",
+        help="Refine every point whose trivial multiplier is still off (all) or only where that could flip the verdict (stake).",
+        choices=("all", "stake"),
+    )
     phases: int = setting(
         8,
         help="Average the variational equation's contact derivative over this many sub-step shifts of the orbit (1: none).",

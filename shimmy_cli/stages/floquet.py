@@ -6,8 +6,9 @@ from their metadata); for each branch point builds the variational equation on t
 The contact's part of the variational equation is averaged over [floquet] phases sub-step
 shifts of the orbit (`OrbitProblem.averaged_blocks`). Where the trivial multiplier is further
 than [floquet] trivial_tol from 1, the average takes 4 times as many shifts (up to max_phases);
-where it still is and that error could change the stability verdict, the orbit is solved again
-on finer meshes (up to max_intervals) and the multipliers taken there. Writes
+where it still is (and, with [floquet] refine = "stake", that error could change the stability
+verdict), the orbit is solved again on finer meshes (up to max_intervals) and the multipliers
+taken there. Writes
 floquet.parquet: l, branch_id, point, mu_max (largest non-trivial multiplier modulus),
 trivial_error (distance of the closest multiplier to 1), stable (mu_max < 1), intervals (the
 mesh used), phases (the shifts averaged over), mu_max_error (μ_max's change between two
@@ -115,17 +116,18 @@ def trusted_multipliers(
     phases: int = 1,
     max_phases: int | None = None,
     check_intervals: int = 0,
+    refine_all: bool = False,
 ) -> Trusted:
     """`averaged_multipliers` on the orbit's own mesh, then, while the trivial multiplier is
-    further than tol from 1 and that error could change the verdict (`at_stake`), on meshes
-    of twice the intervals up to max_intervals. mu_max_error: μ_max's change from the
+    further than tol from 1 (refine_all) or that error could also change the verdict
+    (`at_stake`), on meshes of twice the intervals up to max_intervals. mu_max_error: μ_max's change from the
     orbit's mesh to the finest one solved, or to check_intervals (> 0: solved for every point
     that was not refined)."""
     m, used_phases = averaged_multipliers(problem, u, towing_speed, tol, phases, max_phases)
     out = Trusted(m, problem.mesh.intervals, used_phases)
     first, base = m.mu_max, problem
     intervals = 2 * problem.mesh.intervals
-    while not out.multipliers.trivial_error <= tol and at_stake(out.multipliers) and intervals <= max_intervals:
+    while not out.multipliers.trivial_error <= tol and (refine_all or at_stake(out.multipliers)) and intervals <= max_intervals:
         refined = refined_orbit(problem, u, towing_speed, intervals)
         if refined is None:
             break
@@ -156,6 +158,7 @@ class FloquetTask:
     phases: int = 1
     max_phases: int = 1
     check_intervals: int = 0
+    refine_all: bool = False
 
 
 def _section(task: FloquetTask):
@@ -164,7 +167,15 @@ def _section(task: FloquetTask):
     for bid, k, V, u in task.points:
         try:
             t = trusted_multipliers(
-                problem, u, V, task.trivial_tol, task.max_intervals, task.phases, task.max_phases, task.check_intervals
+                problem,
+                u,
+                V,
+                task.trivial_tol,
+                task.max_intervals,
+                task.phases,
+                task.max_phases,
+                task.check_intervals,
+                task.refine_all,
             )
             m, used, phases, mu_error = t.multipliers, t.intervals, t.phases, t.mu_max_error
             mu, err, lead = m.mu_max, m.trivial_error, leading(m)
@@ -217,6 +228,7 @@ def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor |
             phases=fs.phases,
             max_phases=fs.max_phases,
             check_intervals=fs.check_intervals,
+            refine_all=fs.refine == "all",
         )
         for t in section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
         for i in range(0, len(t.points), CHUNK)
