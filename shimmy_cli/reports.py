@@ -31,6 +31,7 @@ def floquet_notes(out, model):
     inaccurate = inaccurate_points(t, tol)
     shifts = out.settings.get("max_phases", 1)
     averaged = f" even averaged over up to {shifts} sub-step shifts" if shifts > 1 else ""
+    where = "" if out.settings.get("refine") == "all" else " where the error could change the verdict"
     if len(inaccurate):
         uncertain = inaccurate[~(np.abs(inaccurate["mu_max"] - 1) >= AT_STAKE * inaccurate["trivial_error"])]
         worst = inaccurate.sort_values("trivial_error", ascending=False).iloc[0]
@@ -38,7 +39,7 @@ def floquet_notes(out, model):
             f"note: {len(inaccurate)} points have their trivial multiplier further than {tol:g} from 1{averaged} "
             f"(worst {worst['trivial_error']:.3g} at {coordinate(model, worst['l'])}, branch {int(worst['branch_id'])}, "
             f"point {int(worst['point'])}); {int((t['intervals'] > t['intervals'].min()).sum())} points were solved "
-            f"again on finer meshes (up to {cap} intervals) where the error could change the verdict",
+            f"again on finer meshes (up to {cap} intervals){where}",
             err=True,
         )
         if len(uncertain):
