@@ -18,7 +18,8 @@ you can trust on non-smooth orbits).
 4. The Floquet stage on whole sections, plain (phases 1, refined where the verdict is at
    stake) and with its defaults (8 phases, up to 32, refined wherever the error is above 1e-3):
    `make study`'s sections of both paper configs and the a = 0.07 m undamped caster at
-   l = 0.08, 0.09, 0.11 m (V 0.12-1.6 m/s): the share of points whose trivial multiplier is
+   l = 0.08, 0.09, 0.11 m (V 0.12-1.6 m/s), and two sections of paper-undamped's low-speed lobes
+   (l = 0.065, 0.08 m, V 0.12-1.2 m/s): the share of points whose trivial multiplier is
    within 1e-3 of 1, the worst, the verdicts that change, the stage's time (2 cores).
 
 Run with `make benchmark`; results go to benchmarks/results/multiplier_order.json (and stdout).
@@ -60,6 +61,7 @@ STUDY_SECTIONS = (  # config, contact half-length a [m] (None: the config's), ca
     ("paper-damped", None, (0.1, 0.15, 0.2, 0.25, 0.3), (0.3, 1.6)),
     ("paper-undamped", None, (0.15, 0.25), (0.3, 1.6)),
     ("paper-undamped", 0.07, (0.08, 0.09, 0.11), (0.12, 1.6)),
+    ("paper-undamped", None, (0.065, 0.08), (0.12, 1.2)),  # two sections of the low-speed lobes (make figures)
 )
 
 
