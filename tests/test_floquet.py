@@ -257,8 +257,12 @@ def test_the_two_mesh_estimate_of_mu_max_shows_what_the_phase_average_gains(slid
     """mu_max_error from a second mesh (160 intervals): large for the plain variational
     equation on this sliding cycle (its μ_max is 7e-3 off), small with the average."""
     problem, u, V = sliding_orbit
-    plain = fstage.trusted_multipliers(problem, u, V, 1e-3, 40, phases=1, max_phases=1, check_intervals=160)
-    averaged = fstage.trusted_multipliers(problem, u, V, 1e-3, 40, phases=8, max_phases=32, check_intervals=160)
+    plain = fstage.trusted_multipliers(
+        problem, u, V, floquet_settings(max_intervals=40, phases=1, max_phases=1, check_intervals=160)
+    )
+    averaged = fstage.trusted_multipliers(
+        problem, u, V, floquet_settings(max_intervals=40, phases=8, max_phases=32, check_intervals=160)
+    )
     assert plain.intervals == averaged.intervals == 40
     assert plain.mu_max_error > 3e-3 and averaged.mu_max_error < 1e-3
 

@@ -107,58 +107,47 @@ class Trusted:
     mu_max_error: float = float("nan")
 
 
-def trusted_multipliers(
-    problem: OrbitProblem,
-    u,
-    towing_speed,
-    tol: float,
-    max_intervals: int,
-    phases: int = 1,
-    max_phases: int | None = None,
-    check_intervals: int = 0,
-    refine_all: bool = False,
-) -> Trusted:
-    """`averaged_multipliers` on the orbit's own mesh, then, while the trivial multiplier is
-    further than tol from 1 (refine_all) or that error could also change the verdict
-    (`at_stake`), on meshes of twice the intervals up to max_intervals. mu_max_error: μ_max's change from the
-    orbit's mesh to the finest one solved, or to check_intervals (> 0: solved for every point
-    that was not refined)."""
-    m, used_phases = averaged_multipliers(problem, u, towing_speed, tol, phases, max_phases)
+def trusted_multipliers(problem: OrbitProblem, u, towing_speed, settings: FloquetSettings) -> Trusted:
+    """`averaged_multipliers` on the orbit's own mesh (settings.phases, up to max_phases),
+    then, while the trivial multiplier is further than trivial_tol from 1 (refine "all") or
+    that error could also change the verdict (`at_stake`, refine "stake"), on meshes of twice
+    the intervals up to max_intervals. mu_max_error: μ_max's change from the orbit's mesh to
+    the finest one solved, or to check_intervals (> 0: solved for every point that was not
+    refined)."""
+    s = settings
+    tol, refine_all = s.trivial_tol, s.refine == "all"
+    m, used_phases = averaged_multipliers(problem, u, towing_speed, tol, s.phases, s.max_phases)
     out = Trusted(m, problem.mesh.intervals, used_phases)
     first, base = m.mu_max, problem
     intervals = 2 * problem.mesh.intervals
-    while not out.multipliers.trivial_error <= tol and (refine_all or at_stake(out.multipliers)) and intervals <= max_intervals:
+    while not out.multipliers.trivial_error <= tol and (refine_all or at_stake(out.multipliers)) and intervals <= s.max_intervals:
         refined = refined_orbit(problem, u, towing_speed, intervals)
         if refined is None:
             break
         problem, u = refined
-        finer, finer_phases = averaged_multipliers(problem, u, towing_speed, tol, phases, max_phases)
+        finer, finer_phases = averaged_multipliers(problem, u, towing_speed, tol, s.phases, s.max_phases)
         out.mu_max_error = abs(finer.mu_max - first)
         if finer.trivial_error < out.multipliers.trivial_error:
             out.multipliers, out.intervals, out.phases = finer, intervals, finer_phases
         intervals *= 2
-    if check_intervals and problem is base and check_intervals != base.mesh.intervals:
-        checked = refined_orbit(base, u, towing_speed, check_intervals)
+    if s.check_intervals and problem is base and s.check_intervals != base.mesh.intervals:
+        checked = refined_orbit(base, u, towing_speed, s.check_intervals)
         if checked is not None:
-            other, _ = averaged_multipliers(*checked, towing_speed, tol, phases, max_phases)
+            other, _ = averaged_multipliers(*checked, towing_speed, tol, s.phases, s.max_phases)
             out.mu_max_error = abs(other.mu_max - first)
     return out
 
 
 @dataclass(frozen=True)
 class FloquetTask:
-    """The branch points (branch_id, point, V, u) of one caster length l [m]."""
+    """The branch points (branch_id, point, V, u) of one caster length l [m], and the stage's
+    settings."""
 
     params: ModelParameters
     l: float
     mesh: PeriodicMesh
     points: tuple
-    trivial_tol: float = 1e-3
-    max_intervals: int = 80
-    phases: int = 1
-    max_phases: int = 1
-    check_intervals: int = 0
-    refine_all: bool = False
+    settings: FloquetSettings = FloquetSettings()
 
 
 def _section(task: FloquetTask):
@@ -166,21 +155,11 @@ def _section(task: FloquetTask):
     rows = []
     for bid, k, V, u in task.points:
         try:
-            t = trusted_multipliers(
-                problem,
-                u,
-                V,
-                task.trivial_tol,
-                task.max_intervals,
-                task.phases,
-                task.max_phases,
-                task.check_intervals,
-                task.refine_all,
-            )
+            t = trusted_multipliers(problem, u, V, task.settings)
             m, used, phases, mu_error = t.multipliers, t.intervals, t.phases, t.mu_max_error
             mu, err, lead = m.mu_max, m.trivial_error, leading(m)
         except (Inadmissible, np.linalg.LinAlgError):
-            mu, err, used, phases, lead = np.nan, np.nan, task.mesh.intervals, task.phases, np.zeros(0, complex)
+            mu, err, used, phases, lead = np.nan, np.nan, task.mesh.intervals, task.settings.phases, np.zeros(0, complex)
             mu_error = np.nan
         rows.append(
             dict(
@@ -220,16 +199,7 @@ def compute_floquet(p, branches, orbits, intervals, degree, executor: Executor |
     executor = executor or Executor()
     fs = settings or FloquetSettings()
     tasks = [
-        replace(
-            t,
-            points=t.points[i : i + CHUNK],
-            trivial_tol=fs.trivial_tol,
-            max_intervals=fs.max_intervals,
-            phases=fs.phases,
-            max_phases=fs.max_phases,
-            check_intervals=fs.check_intervals,
-            refine_all=fs.refine == "all",
-        )
+        replace(t, points=t.points[i : i + CHUNK], settings=fs)
         for t in section_tasks(p, branches, orbits, PeriodicMesh(intervals, degree))
         for i in range(0, len(t.points), CHUNK)
     ]
