@@ -54,12 +54,19 @@ PREDICTED_ITERATIONS = 6  # Newton from a cycle predicted along its tangent; bey
 # contracting (next to a fold) gives up after CHORD_STALL iterations that do not halve it
 CHORD, CHORD_STALL = 4, 3
 # an evaluation whose caster lengths took less than this [s] all together the last time runs
-# here: a worker's share of it would cost less than sending the caches there and back
-POOL_WORTH = 0.5
+# here: sending one task a caster length to the workers and back costs ~13 ms (four tasks with
+# their caches, 2 workers); on the example fit of a, b_t and mu the evaluations (~0.4 s) went
+# to the workers 45 s against 56-67 s with 0.5 s here (interleaved runs, 2 cores)
+POOL_WORTH = 0.05
 FOLD_TOL = 1e-5  # relative tolerance in Ω(0) of the fold's turning point (V to ~1e-10)
 PARAMETER_COLUMNS = ["parameter", "start", "estimate", "std_error", "ci_low", "ci_high", "identified", "unit", "note"]
 RESIDUAL_COLUMNS = ["l", "run", "quantity", "V", "measured", "std", "model_start", "model_fit", "residual"]
 Z95 = 1.959964  # two-sided 95 % normal quantile
+# model evaluations a start may take: the config's values (the first start) 100; each further
+# start, a check for a lower minimum 10 % away, 40 (on the example fit of a, b_t and mu one
+# crawled 60 evaluations along a valley of χ² to end above the first start's minimum, which the
+# other starts reach in 16-24)
+MAX_EVALUATIONS, MORE_STARTS_EVALUATIONS = 100, 40
 
 
 @dataclass
@@ -691,7 +698,7 @@ def fit_parameters(
                 xtol=1e-10,
                 ftol=1e-10,
                 gtol=1e-10,
-                max_nfev=100,
+                max_nfev=MAX_EVALUATIONS if k == 0 else MORE_STARTS_EVALUATIONS,
             )
             if best is None or r.cost < best.cost:
                 best = r
