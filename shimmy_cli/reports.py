@@ -39,7 +39,7 @@ def floquet_notes(out, model):
             f"note: {len(inaccurate)} points have their trivial multiplier further than {tol:g} from 1{averaged} "
             f"(worst {worst['trivial_error']:.3g} at {coordinate(model, worst['l'])}, branch {int(worst['branch_id'])}, "
             f"point {int(worst['point'])}); {int((t['intervals'] > t['intervals'].min()).sum())} points were solved "
-            f"again on finer meshes (up to {cap} intervals){where}",
+            f"again on finer meshes (up to {cap} intervals){where}{_reasons(inaccurate)}",
             err=True,
         )
         if len(uncertain):
@@ -48,6 +48,24 @@ def floquet_notes(out, model):
                 f"even on {cap} intervals: their stability is uncertain (raise --max-intervals)",
                 err=True,
             )
+
+
+NEAR_FOLD = 0.05  # |mu_max - 1| below this: next to a fold of the cycles (or another crossing of 1)
+
+
+def _reasons(points) -> str:
+    """What the points whose trivial multiplier is off have in common (docs/methods/floquet.md):
+    next to a fold, the trivial and the fold's multipliers are nearly a double eigenvalue, whose
+    error grows as the square root of the monodromy's; a patch whose sliding zone retreats
+    within the period (contact resticking) makes the orbit non-smooth in time."""
+    near = int((np.abs(points["mu_max"] - 1) < NEAR_FOLD).sum())
+    kinds = points["contact"].value_counts() if "contact" in points else {}
+    parts = [f"{near} lie next to a fold of the cycles (|mu_max - 1| < {NEAR_FOLD:g}: a nearly double multiplier at 1)"]
+    if kinds.get("resticking", 0):
+        parts.append(f"{kinds['resticking']} have a sliding zone that retreats within the period (contact resticking)")
+    if kinds.get("grazing", 0):
+        parts.append(f"{kinds['grazing']} graze the sliding limits (a zone just appearing)")
+    return "; of them " + ", ".join(parts)
 
 
 def domains(name, run, model):

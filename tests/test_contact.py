@@ -329,3 +329,63 @@ def test_the_periodic_torque_converges_at_second_order_on_a_smooth_history(dampe
     errors = [np.max(np.abs(torque(n) - ref[:: 8 * meshes[-1] // n])) for n in meshes]
     order = -np.polyfit(np.log(meshes), np.log(errors), 1)[0]
     assert 1.7 < order < 2.5
+
+
+def _kind_step_by_step(p, l, V, psi, T, n, periods):
+    """`contact.contact_kind`'s nominal answer from the tips followed step by step
+    (`TipState.advance`, not the periodic pass) over the last of `periods` periods: whether any
+    tip in the patch slides, and whether one that slid a step earlier sticks now."""
+    tips = contact.TipState.straight_rolling(p, V * T / n)
+    before = np.zeros(tips.x0.size, dtype=bool)
+    slid = restuck = False
+    for k in range(1, periods * n + 1):
+        count = tips.x0.size
+        x, _, sliding = tips.advance(p, l, psi(k * T / n), V * T / n)
+        sliding &= x > -p.a
+        if k > (periods - 1) * n:
+            dropped = count + 1 - x.size  # tips left at the rear; one entered at the front
+            was, now = before[dropped:], sliding[: x.size - 1]
+            restuck |= bool((was & ~now & (x[: x.size - 1] > -p.a)).any())
+            slid |= bool(sliding.any())
+        before = sliding
+    return "resticking" if restuck else ("sliding" if slid else "sticking")
+
+
+def test_contact_kind_agrees_with_the_tips_followed_step_by_step(damped):
+    """How the patch slides over a period (`contact_kind`, from the periodic pass's tips) against
+    the simulator's own tips followed through the same history, on two contact half-lengths and
+    amplitudes that between them give every kind but grazing."""
+    l, V, n, T = 0.15, 0.7, 120, 0.14
+    w = 2 * np.pi / T
+    seen = set()
+    for a, amplitude in [(0.05, 1e-4), (0.05, 0.002), (0.05, 0.01), (0.05, 0.03), (0.07, 0.002), (0.07, 0.02)]:
+        p = replace(damped.model, a=a)
+
+        def psi(t, r=amplitude):
+            return r * (np.sin(w * t) + 0.3 * np.cos(2 * w * t))
+
+        expected = _kind_step_by_step(p, l, V, psi, T, n, periods=3)
+        assert contact.contact_kind(p, V, l, psi(np.arange(n) * T / n), T) == expected, (a, amplitude)
+        seen.add(expected)
+    assert seen == {"sticking", "sliding", "resticking"}
+
+
+def test_contact_kind_sticking_grazing_and_the_kinds_met(damped):
+    """Without sliding limits worth the name every tip sticks; along the amplitude the kind
+    changes from sliding (the thin rear zone) to resticking, and where it changes, the kind is
+    grazing (the answer moves with the limits scaled by 1 ± GRAZE)."""
+    p, l, V, n, T = damped.model, 0.15, 0.7, 120, 0.14
+    t = np.arange(n) * T / n
+
+    def kind(model, r):
+        return contact.contact_kind(model, V, l, r * np.sin(2 * np.pi * t / T), T)
+
+    assert kind(sticky(p), 0.03) == "sticking"
+    lo, hi = 2e-3, 0.03
+    assert (kind(p, lo), kind(p, hi)) == ("sliding", "resticking")
+    for _ in range(40):  # bisection on the nominal kind (limits unscaled)
+        mid = np.sqrt(lo * hi)
+        scaled = contact._sliding_kind(p, l, contact.as_kernel_array(mid * np.sin(2 * np.pi * t / T)), V * T / n, 1.0)
+        lo, hi = (mid, hi) if scaled == "sliding" else (lo, mid)
+    assert kind(p, hi) == "grazing"
+    assert kind(p, 0.8 * hi) == "sliding" and kind(p, 1.25 * hi) == "resticking"

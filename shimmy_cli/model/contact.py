@@ -250,6 +250,36 @@ def _max_steps(p, ds) -> int:
     return 10 * int(np.ceil(2 * p.a / ds)) + 10
 
 
+GRAZE = 0.01  # sliding whose kind changes with the limits scaled by 1 ± GRAZE is grazing
+CONTACT_KINDS = ("sticking", "sliding", "resticking", "grazing")
+
+
+def contact_kind(p, towing_speed, caster_length, psi, period) -> str:
+    """How the patch slides over one period of the periodic yaw history ψ (mesh values), one of
+    CONTACT_KINDS: "sticking" (no tip in the patch slides); "sliding" (each tip that starts to
+    slide slides until it leaves: the zones' edges move smoothly); "resticking" (a tip slides
+    and sticks again inside the patch: a zone retreats over it, and the deformation has a slope
+    kink where re-stuck material meets material that never slid, carried with the tips: the
+    orbit is not smooth in time, and the collocation's multipliers converge at first order
+    there, docs/methods/floquet.md); "grazing" (the kind changes with the sliding limits scaled
+    by 1 ± GRAZE: a zone just appearing or just retreating)."""
+    psi = as_kernel_array(psi)
+    ds = towing_speed * period / psi.size
+    kinds = [_sliding_kind(p, caster_length, psi, ds, scale) for scale in (1.0 - GRAZE, 1.0, 1.0 + GRAZE)]
+    return kinds[1] if len(set(kinds)) == 1 else "grazing"
+
+
+def _sliding_kind(p, caster_length, psi, ds, scale: float) -> str:
+    """`contact_kind`'s answer with the sliding limits scaled by `scale` (tips followed with them)."""
+    N = p.sliding_coefficient * scale
+    xs, qts = compiled("contact").follow_tips(p.a, N, float(caster_length), psi, float(ds), True, _max_steps(p, ds))
+    inside = xs > -p.a  # row = age, column = entry time: each column one tip's life
+    slides = inside & (np.abs(qts) > N * np.maximum(p.a**2 - xs**2, 0.0))
+    if not slides.any():
+        return "sticking"
+    return "resticking" if (slides[:-1] & ~slides[1:] & inside[1:]).any() else "sliding"
+
+
 def periodic_contact(p, towing_speed, caster_length, psi, period, sliding=True) -> PeriodicContact:
     """Deformation over one period of a periodic yaw history on a uniform mesh.
 

@@ -82,6 +82,12 @@ class ModelParameters(ClosedFormLinear):
 
         return periodic_integrals(self, towing_speed, caster_length, psi, period)[0]
 
+    def contact_kind(self, towing_speed, caster_length, psi, period) -> str:
+        """How the patch slides over the period of the history ψ (`contact.contact_kind`)."""
+        from .contact import contact_kind
+
+        return contact_kind(self, towing_speed, caster_length, psi, period)
+
     def periodic_torque_derivatives(self, towing_speed, caster_length, psi, period):
         """(∂M/∂ψ [N m/rad] (N × N), ∂M/∂T [N m/s], ∂M/∂V [N s]) on the periodic history."""
         from .contact_jacobian import torque_jacobian

@@ -13,7 +13,9 @@ floquet.parquet: l, branch_id, point, mu_max (largest non-trivial multiplier mod
 trivial_error (distance of the closest multiplier to 1), stable (mu_max < 1), intervals (the
 mesh used), phases (the shifts averaged over), mu_max_error (μ_max's change between two
 meshes, where the point was refined or [floquet] check_intervals asks for a second mesh; else
-NaN), n_unstable, mu_re / mu_im (the leading multipliers), and cycle_bifurcations.parquet:
+NaN), contact (how the orbit's patch slides over the period: sticking, sliding, resticking or
+grazing, `contact.contact_kind`; the brush tyre's), n_unstable, mu_re / mu_im (the leading
+multipliers), and cycle_bifurcations.parquet:
 where a multiplier crosses the unit circle along a branch (fold, period_doubling, torus).
 """
 
@@ -28,6 +30,7 @@ from ..config import FloquetSettings, floquet_settings
 from ..executor import Executor
 from ..model.orbit import OrbitProblem
 from ..model.parameters import ModelParameters
+from ..model.plane import resolve
 from ..numerics.collocation import PeriodicMesh
 from ..numerics.floquet import Multipliers, crossings, leading, multipliers
 from ..numerics.newton import Inadmissible
@@ -43,6 +46,7 @@ COLUMNS = [
     "intervals",  # collocation intervals of the orbit the multipliers come from
     "phases",  # sub-step shifts of the orbit the variational equation was averaged over
     "mu_max_error",  # |Δμ_max| between two meshes, where a second one was solved (else NaN)
+    "contact",  # how the orbit's patch slides over the period (`contact.contact_kind`; "" for other tyres)
     "n_unstable",  # non-trivial multipliers outside the unit circle
     "mu_re",  # the leading non-trivial multipliers (up to 6, by decreasing modulus)
     "mu_im",
@@ -152,6 +156,8 @@ class FloquetTask:
 
 def _section(task: FloquetTask):
     problem = OrbitProblem(task.params, task.l, task.mesh)
+    here, caster_length = resolve(task.params, task.l)  # (in a parameter plane, task.l is the parameter's value)
+    kind = getattr(here, "contact_kind", None)  # the brush tyre's (the tread has none yet)
     rows = []
     for bid, k, V, u in task.points:
         try:
@@ -172,6 +178,7 @@ def _section(task: FloquetTask):
                 intervals=int(used),
                 phases=int(phases),
                 mu_max_error=float(mu_error),
+                contact=kind(V, caster_length, problem.split(u)[1], u[-1]) if kind else "",
                 n_unstable=int(np.sum(np.abs(lead) > 1)),
                 mu_re=[float(v) for v in lead.real],
                 mu_im=[float(v) for v in lead.imag],
