@@ -15,4 +15,4 @@ for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
 # line after "interrupted". Silenced in its interpreter, unless the user set warnings filters.
 os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
 
-__version__ = "0.16.0"
+__version__ = "0.17.0"

@@ -280,3 +280,13 @@ def test_floquet_reports_mu_max_error_where_a_second_mesh_was_solved(damped, sec
     assert checked["mu_max_error"].max() < 1e-2
     with pytest.raises(ShimmyInputError, match="check_intervals"):
         floquet_settings(damped, check_intervals=2)
+
+
+def test_the_note_counts_the_points_next_to_a_fold_and_with_a_retreating_zone():
+    from shimmy_cli.reports import _reasons
+
+    off = pd.DataFrame(dict(mu_max=[0.99, 1.03, 1.2, 0.5], contact=["resticking", "resticking", "grazing", "sliding"]))
+    text = _reasons(off)
+    assert "2 lie next to a fold" in text
+    assert "2 have a sliding zone that retreats" in text and "1 graze" in text
+    assert "retreats" not in _reasons(off.assign(contact=""))  # a tyre without the classification
