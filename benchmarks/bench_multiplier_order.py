@@ -40,6 +40,7 @@ from shimmy_cli.config import continuation_settings, floquet_settings, hopf_sett
 from shimmy_cli.model import contact
 from shimmy_cli.model.orbit import OrbitProblem
 from shimmy_cli.numerics.collocation import PeriodicMesh
+from shimmy_cli.reports import NEAR_FOLD
 from shimmy_cli.stages.floquet import compute_floquet, orbit_multipliers, refined_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -167,6 +168,10 @@ def study_sections(config, a, lengths, v_window):
         for r in averaged[changed].itertuples()
     ]
     out["mu_max_shift_max"] = float(np.nanmax(np.abs(plain["mu_max"] - averaged["mu_max"])))
+    off = ~(averaged["trivial_error"] <= 1e-3)  # with the defaults: what the points still off share
+    out["contact"] = {k: int(v) for k, v in averaged["contact"].value_counts().items()}
+    out["off_by_contact"] = {k: int(v) for k, v in averaged[off]["contact"].value_counts().items()}
+    out["off_next_to_fold"] = int((off & (np.abs(averaged["mu_max"] - 1) < NEAR_FOLD)).sum())
     return out
 
 

@@ -22,6 +22,15 @@ single runs, so the scripts that compare two methods interleave their runs and r
 """
 
 
+def _contact_summary(st) -> str:
+    """The orbits by `contact` kind, and those the defaults leave further than 1e-3 from 1."""
+    if "contact" not in st:
+        return ""
+    off = st["off_by_contact"]
+    kinds = ", ".join(f"{k} {off.get(k, 0)} of {n}" for k, n in sorted(st["contact"].items()))
+    return f"; points still off by contact: {kinds}; {st['off_next_to_fold']} of them next to a fold"
+
+
 def _load(name: str) -> dict | None:
     path = RESULTS / f"{name}.json"
     return json.loads(path.read_text()) if path.is_file() else None
@@ -136,7 +145,9 @@ def _rows() -> list[tuple[str, str, str, str]]:
                     "`bench_multiplier_order.py`",
                     f"Floquet stage on {st['config']} (a = {st['a']} m), l = {', '.join(map(str, st['caster_lengths']))} m, "
                     f"V {st['v_window'][0]}-{st['v_window'][1]} m/s: {st['points']} points",
-                    f"{parts}; verdicts changed: {st['verdict_changes']}" + (f" (points of kind {at})" if at else ""),
+                    f"{parts}; verdicts changed: {st['verdict_changes']}"
+                    + (f" (points of kind {at})" if at else "")
+                    + _contact_summary(st),
                     "",
                 )
             )
