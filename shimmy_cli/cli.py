@@ -234,9 +234,11 @@ def floquet(run: Run):
     (out,) = run.stages([("floquet", run.overrides["floquet"])])
     t, bif = out["floquet"], out["cycle_bifurcations"]
     kinds = ", ".join(f"{n} {k}" for k, n in bif["kind"].value_counts().items()) or "none"
+    contact = t["contact"][t["contact"] != ""].value_counts() if "contact" in t else ()
+    patch = "; the patch over the period: " + ", ".join(f"{n} {k}" for k, n in contact.items()) if len(contact) else ""
     typer.echo(
         f"floquet {run.config.name}: {len(t)} points, {int(t['stable'].sum())} stable, {int((~t['stable']).sum())} unstable; "
-        f"cycle bifurcations: {kinds}" + _origin(out)
+        f"cycle bifurcations: {kinds}{patch}" + _origin(out)
     )
     reports.floquet_notes(out, run.config.model)
     _report_written(out.paths)
