@@ -295,3 +295,38 @@ def test_a_fold_at_a_kink_solved_again_by_newton_is_the_least_speed_over_the_cyc
         assert newton is not None and brent is not None
         assert newton[1] == pytest.approx(brent[1], abs=2e-7)
         assert abs(newton[1] - V) > 1e-4  # the fold moved with b_t
+
+
+def test_an_amplitude_solved_from_a_neighbour_stays_on_the_stable_branch(damped):
+    """Between the fold and the onset the unstable cycles from the onset's Hopf point coexist
+    with the stable ones; Newton from a cycle there converges to it. The model's amplitude is
+    the stable cycle's all the same, the one the simulator settles on from a large kick
+    (paper-damped, l = 0.15 m, V = 0.61 m/s: fold 0.60, onset 0.64 m/s)."""
+    from shimmy_cli.analysis.branches import compute_continuation
+    from shimmy_cli.executor import SERIAL
+    from shimmy_cli.model import kink_folds as kf
+    from shimmy_cli.model.simulate import late_amplitude
+    from shimmy_cli.numerics.collocation import PeriodicMesh
+
+    p, l, V = damped.model, 0.15, 0.61
+    cs, hs = continuation_settings(damped), hopf_settings(damped)
+    section = continuation_settings(damped, caster_lengths=(l,), v_min=0.55, v_max=0.7)
+    branches, orbits, _ = compute_continuation(p, None, section, hs, SERIAL)
+    near = branches[(branches["V"] - V).abs() < 0.01]
+    low = near.loc[near["psi_max"].idxmin()]  # the smaller cycle next to V: the unstable one
+    orbit = kf.Orbits(p, PeriodicMesh(cs.intervals, cs.degree)).at(l)
+    o = orbits[(orbits["branch_id"] == low["branch_id"]) & (orbits["point"] == low["point"])]
+    unstable, ok = orbit.solve(V, orbit.vector(o, low["T"]))
+    assert ok
+
+    model = fit.SpeedModel(p, ("b_t",), (l,), cs, hs, points=((l, V),))
+    x = np.array([p.b_t])
+    stable = model.predict(x)[2][0]
+    assert orbit.amplitude(unstable) < 0.9 * stable  # two distinct cycles at V
+    model.cycles[(l, V)] = unstable  # the neighbour Newton starts from
+    model.tangents.clear()
+    again = model.predict(x * (1 + 1e-6))[2][0]
+    run = p.simulate(V, l, 30.0, psi0=0.03)
+    judged = late_amplitude(run.t, run.psi)
+    assert again == pytest.approx(stable, rel=1e-3)
+    assert again == pytest.approx(judged, rel=0.02)

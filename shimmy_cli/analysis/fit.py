@@ -93,6 +93,7 @@ class SpeedModel:
     last_x: np.ndarray | None = None  # where the last evaluation was
     kinks: dict = field(default_factory=dict)  # l -> x_split [m] of its fold at a kink (None: a smooth fold)
     tangents: dict = field(default_factory=dict)  # (l, V) -> (x, u, du/dx) of the cycle there (`jacobian`)
+    onsets_now: dict = field(default_factory=dict)  # l -> the onset of the evaluation in progress [m/s] (`speeds`)
 
     def params(self, x) -> ModelParameters:
         return replace(self.base, **{n: float(v) for n, v in zip(self.names, x, strict=True)})
@@ -104,6 +105,7 @@ class SpeedModel:
         """(onsets, decays) at each caster length [m/s]; nan where the model has none."""
         p = self.params(x)
         onsets = np.array([self.onset(p, l) for l in self.ls])
+        self.onsets_now = dict(zip(self.ls, onsets, strict=True))
         for l, V in zip(self.ls, onsets, strict=True):
             if np.isfinite(V):
                 lo, hi = self.onset_range.get(l, (V, V))
@@ -287,10 +289,13 @@ class SpeedModel:
         set by `speeds`): Newton at V from the cycle predicted along its tangent (`jacobian`'s),
         else from the last cycle there, else the branch followed
         from the fold cycle up to V. nan where there is none (no fold, V below it, the branch
-        ends first)."""
+        ends first). A cycle solved from a neighbour counts only on that branch (`_above_fold`)."""
         from ..model import kink_folds as kf
         from ..numerics.collocation import PeriodicMesh
 
+        fold = self.folds.get(l)
+        if fold is not None and V < fold[1]:
+            return float("nan")
         orbit = kf.Orbits(p, PeriodicMesh(self.cont.intervals, self.cont.degree)).at(l)
         last = self.cycles.get((l, V))
         tangent = self.tangents.get((l, V))
@@ -304,22 +309,31 @@ class SpeedModel:
                 reuse=CHORD,
                 stall=CHORD_STALL,
             )
-            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(u0):
+            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(u0) and self._above_fold(orbit, u, l, V):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)
         if last is not None:
             u, ok = orbit.solve(V, last, tol=self.cont.newton_tol, max_iter=CHORD * 20, reuse=CHORD, stall=CHORD_STALL)
-            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(last):
+            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(last) and self._above_fold(orbit, u, l, V):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)
-        fold = self.folds.get(l)
-        if fold is None or V < fold[1]:
+        if fold is None:
             return float("nan")
         u = self._cycle_from_fold(orbit, *fold, V)
         if u is None:
             return float("nan")
         self.cycles[(l, V)] = u
         return peak_amplitude(orbit, u)
+
+    def _above_fold(self, orbit, u, l, V) -> bool:
+        """Whether the cycle u at V lies on the branch above the decay's fold: between the fold
+        and the onset, where the unstable cycles from the onset's Hopf point coexist with it,
+        its amplitude is at least the fold cycle's (Newton from a neighbour's cycle can land on
+        the unstable one: on the example at l = 0.15 m, 0.61 m/s, 0.0081 rad for 0.0131)."""
+        fold = self.folds.get(l)
+        if fold is None or not fold[1] <= V <= self.onsets_now.get(l, -np.inf):
+            return True
+        return orbit.amplitude(u) >= orbit.amplitude(fold[0])
 
     def _cycle_from_fold(self, orbit, u_fold, V_fold, V):
         """The cycle at V on the branch leaving the fold (u_fold, V_fold) towards larger
