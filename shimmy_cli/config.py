@@ -857,7 +857,10 @@ class FitSettings(_Settings):
         default_text="the model's physical range",
     )
     starts: int = setting(
-        3, help="Starting points of the least squares (the config's values, then draws within 10 %).", minimum=1, below=101
+        3,
+        help="Starting points of the least squares (the config's values, then draws within 10 %, 40 model evaluations each).",
+        minimum=1,
+        below=101,
     )
     seed: int = setting(0, help="Seed of the starting points' draws.", minimum=0, below=2**31)
     profile: str = setting(
