@@ -93,7 +93,6 @@ class SpeedModel:
     last_x: np.ndarray | None = None  # where the last evaluation was
     kinks: dict = field(default_factory=dict)  # l -> x_split [m] of its fold at a kink (None: a smooth fold)
     tangents: dict = field(default_factory=dict)  # (l, V) -> (x, u, du/dx) of the cycle there (`jacobian`)
-    onsets_now: dict = field(default_factory=dict)  # l -> the onset of the evaluation in progress [m/s] (`speeds`)
 
     def params(self, x) -> ModelParameters:
         return replace(self.base, **{n: float(v) for n, v in zip(self.names, x, strict=True)})
@@ -105,7 +104,6 @@ class SpeedModel:
         """(onsets, decays) at each caster length [m/s]; nan where the model has none."""
         p = self.params(x)
         onsets = np.array([self.onset(p, l) for l in self.ls])
-        self.onsets_now = dict(zip(self.ls, onsets, strict=True))
         for l, V in zip(self.ls, onsets, strict=True):
             if np.isfinite(V):
                 lo, hi = self.onset_range.get(l, (V, V))
@@ -278,18 +276,20 @@ class SpeedModel:
         self.last_x = np.array(x, dtype=float)  # where the cycles' tangents predict from
         p = self.params(x)
         onsets, decays = self.speeds(x)
-        solved = {pt: self.amplitude(p, *pt) for pt in dict.fromkeys(self.points)}  # a point of several runs once
+        onset_at = dict(zip(self.ls, onsets, strict=True))
+        solved = {pt: self.amplitude(p, *pt, onset_at[pt[0]]) for pt in dict.fromkeys(self.points)}  # several runs' point once
         amplitudes = np.array([solved[pt] for pt in self.points])
         for i, l in enumerate(self.ls):
             self.predicted[l] = (onsets[i], decays[i], amplitudes[self._rows_at(l)])
         return onsets, decays, amplitudes
 
-    def amplitude(self, p, l, V) -> float:
+    def amplitude(self, p, l, V, onset: float) -> float:
         """ψ_max [rad] of the stable cycle at (V, l) on the branch above the fold (`folds[l]`,
         set by `speeds`): Newton at V from the cycle predicted along its tangent (`jacobian`'s),
         else from the last cycle there, else the branch followed
         from the fold cycle up to V. nan where there is none (no fold, V below it, the branch
-        ends first). A cycle solved from a neighbour counts only on that branch (`_above_fold`)."""
+        ends first). A cycle solved from a neighbour counts only on that branch (`_above_fold`,
+        with this evaluation's onset [m/s])."""
         from ..model import kink_folds as kf
         from ..numerics.collocation import PeriodicMesh
 
@@ -309,12 +309,12 @@ class SpeedModel:
                 reuse=CHORD,
                 stall=CHORD_STALL,
             )
-            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(u0) and self._above_fold(orbit, u, l, V):
+            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(u0) and _above_fold(orbit, u, V, fold, onset):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)
         if last is not None:
             u, ok = orbit.solve(V, last, tol=self.cont.newton_tol, max_iter=CHORD * 20, reuse=CHORD, stall=CHORD_STALL)
-            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(last) and self._above_fold(orbit, u, l, V):
+            if ok and orbit.amplitude(u) > 0.5 * orbit.amplitude(last) and _above_fold(orbit, u, V, fold, onset):
                 self.cycles[(l, V)] = u
                 return peak_amplitude(orbit, u)
         if fold is None:
@@ -324,16 +324,6 @@ class SpeedModel:
             return float("nan")
         self.cycles[(l, V)] = u
         return peak_amplitude(orbit, u)
-
-    def _above_fold(self, orbit, u, l, V) -> bool:
-        """Whether the cycle u at V lies on the branch above the decay's fold: between the fold
-        and the onset, where the unstable cycles from the onset's Hopf point coexist with it,
-        its amplitude is at least the fold cycle's (Newton from a neighbour's cycle can land on
-        the unstable one: on the example at l = 0.15 m, 0.61 m/s, 0.0081 rad for 0.0131)."""
-        fold = self.folds.get(l)
-        if fold is None or not fold[1] <= V <= self.onsets_now.get(l, -np.inf):
-            return True
-        return orbit.amplitude(u) >= orbit.amplitude(fold[0])
 
     def _cycle_from_fold(self, orbit, u_fold, V_fold, V):
         """The cycle at V on the branch leaving the fold (u_fold, V_fold) towards larger
@@ -485,6 +475,16 @@ def _predict_at(item):
     t0 = time.perf_counter()
     model._predict(x)
     return model.caches(), time.perf_counter() - t0
+
+
+def _above_fold(orbit, u, V, fold, onset) -> bool:
+    """Whether the cycle u at V lies on the branch above the decay's fold (u_fold, V_fold):
+    between the fold and the onset, where the unstable cycles from the onset's Hopf point
+    coexist with it, its amplitude is at least the fold cycle's (Newton from a neighbour's cycle
+    can land on the unstable one: on the example at l = 0.15 m, 0.61 m/s, 0.0081 rad for 0.0131)."""
+    if fold is None or not fold[1] <= V <= onset:
+        return True
+    return orbit.amplitude(u) >= orbit.amplitude(fold[0])
 
 
 def peak_amplitude(orbit, u) -> float:

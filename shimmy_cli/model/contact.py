@@ -18,7 +18,7 @@ history, `TipState`) and the collocation (a periodic yaw history, `periodic_cont
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -270,11 +270,14 @@ def contact_kind(p, towing_speed, caster_length, psi, period) -> str:
 
 
 def _sliding_kind(p, caster_length, psi, ds, scale: float) -> str:
-    """`contact_kind`'s answer with the sliding limits scaled by `scale` (tips followed with them)."""
-    N = p.sliding_coefficient * scale
-    xs, qts = compiled("contact").follow_tips(p.a, N, float(caster_length), psi, float(ds), True, _max_steps(p, ds))
+    """`contact_kind`'s answer with the sliding limits scaled by `scale` (the limits are linear
+    in mu: the tips followed with mu scaled)."""
+    p = replace(p, mu=p.mu * scale)
+    xs, qts = compiled("contact").follow_tips(
+        p.a, p.sliding_coefficient, float(caster_length), psi, float(ds), True, _max_steps(p, ds)
+    )
     inside = xs > -p.a  # row = age, column = entry time: each column one tip's life
-    slides = inside & (np.abs(qts) > N * np.maximum(p.a**2 - xs**2, 0.0))
+    slides = inside & clamp(p, xs, qts)[1]
     if not slides.any():
         return "sticking"
     return "resticking" if (slides[:-1] & ~slides[1:] & inside[1:]).any() else "sliding"
